@@ -1,0 +1,211 @@
+//! The [`Flow`] trait: all that grains and statistics may know about the air,
+//! and a prescribed log-law flow that proves the grain engine without a solver.
+//!
+//! Grains see the air only through this trait, so the column model and the LES
+//! run the same grain, bed and splash code and differ only in the wind.
+
+use thiserror::Error;
+
+/// von Kármán constant κ.
+pub const KARMAN: f64 = 0.4;
+
+/// The extent of the periodic box [m].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Domain {
+    pub lx: f64,
+    pub ly: f64,
+    pub lz: f64,
+}
+
+impl Domain {
+    pub fn bed_area(&self) -> f64 {
+        self.lx * self.ly
+    }
+}
+
+/// The bed as the flow resolves it: `nx × ny` equal rectangular patches, each
+/// with its own surface friction velocity (1 × 1 for horizontally averaged flows).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BedPatches {
+    pub nx: usize,
+    pub ny: usize,
+}
+
+impl BedPatches {
+    pub fn count(&self) -> usize {
+        self.nx * self.ny
+    }
+}
+
+/// A flow that went wrong: the run stops with this diagnosis.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum FlowError {
+    #[error("flow became unstable at t = {time:.4} s: {what}")]
+    Unstable { time: f64, what: String },
+}
+
+/// All that grains and statistics may know about the air.
+///
+/// Sampling is batched over slices (struct of arrays) and takes `&self`, so the
+/// grain engine may call it from several threads on disjoint chunks.
+pub trait Flow: Sync {
+    /// Extent of the domain.
+    fn domain(&self) -> Domain;
+
+    /// Air velocity [m s⁻¹] at the points (`x`, `y`, `z`), written to `u`, `v`, `w`.
+    #[allow(clippy::too_many_arguments)]
+    fn sample_velocity(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        u: &mut [f64],
+        v: &mut [f64],
+        w: &mut [f64],
+    );
+
+    /// How the bed is divided for surface processes.
+    fn bed_patches(&self) -> BedPatches;
+
+    /// Local surface friction velocity u*,s = √(|τ_w|/ρ_f) of each bed patch [m s⁻¹].
+    fn surface_friction_velocity(&self, out: &mut [f64]);
+
+    /// Bed-averaged surface friction velocity √(⟨|τ_w|⟩/ρ_f) [m s⁻¹].
+    fn mean_surface_friction_velocity(&self) -> f64;
+
+    /// Friction velocity of the turbulence at height `z` (√ of the turbulent
+    /// stress over ρ_f) [m s⁻¹]; sets the fluctuations that a column model adds.
+    fn local_friction_velocity(&self, _z: f64) -> f64 {
+        self.mean_surface_friction_velocity()
+    }
+
+    /// Horizontally averaged streamwise wind at heights `z` [m s⁻¹].
+    fn mean_wind(&self, z: &[f64], out: &mut [f64]);
+
+    /// Add the grains' reaction forces on the air [N] at the given points
+    /// (two-way coupling). They act during the next [`Flow::step`] and are then cleared.
+    #[allow(clippy::too_many_arguments)]
+    fn add_particle_forces(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        fx: &[f64],
+        fy: &[f64],
+        fz: &[f64],
+    );
+
+    /// Total force [N] the grains exert on the air now (sum of the pending sources).
+    fn particle_force_total(&self) -> [f64; 3];
+
+    /// Largest time step the flow can take from its present state [s].
+    fn max_stable_dt(&self) -> f64;
+
+    /// Advance the air by `dt` seconds. No I/O, no statistics.
+    fn step(&mut self, dt: f64) -> Result<(), FlowError>;
+
+    /// Short name written into summaries (`prescribed`, `column`, `les`).
+    fn model_name(&self) -> &'static str;
+}
+
+/// Law of the wall: u(z) = (u*/κ) ln(z/z₀) above z₀, zero below.
+#[inline]
+pub fn log_law(u_star: f64, z: f64, z0: f64) -> f64 {
+    if z > z0 {
+        u_star / KARMAN * (z / z0).ln()
+    } else {
+        0.0
+    }
+}
+
+/// A fixed, horizontally uniform log-law wind that grains cannot change
+/// (one-way coupling): the trivial implementation that tests the grain engine.
+#[derive(Debug, Clone)]
+pub struct PrescribedFlow {
+    domain: Domain,
+    u_star: f64,
+    z0: f64,
+    pending_force: [f64; 3],
+}
+
+impl PrescribedFlow {
+    pub fn new(domain: Domain, u_star: f64, z0: f64) -> Self {
+        PrescribedFlow {
+            domain,
+            u_star,
+            z0,
+            pending_force: [0.0; 3],
+        }
+    }
+}
+
+impl Flow for PrescribedFlow {
+    fn domain(&self) -> Domain {
+        self.domain
+    }
+
+    fn sample_velocity(
+        &self,
+        _x: &[f64],
+        _y: &[f64],
+        z: &[f64],
+        u: &mut [f64],
+        v: &mut [f64],
+        w: &mut [f64],
+    ) {
+        for i in 0..z.len() {
+            u[i] = log_law(self.u_star, z[i], self.z0);
+            v[i] = 0.0;
+            w[i] = 0.0;
+        }
+    }
+
+    fn bed_patches(&self) -> BedPatches {
+        BedPatches { nx: 1, ny: 1 }
+    }
+
+    fn surface_friction_velocity(&self, out: &mut [f64]) {
+        out.fill(self.u_star);
+    }
+
+    fn mean_surface_friction_velocity(&self) -> f64 {
+        self.u_star
+    }
+
+    fn mean_wind(&self, z: &[f64], out: &mut [f64]) {
+        for (o, &zi) in out.iter_mut().zip(z) {
+            *o = log_law(self.u_star, zi, self.z0);
+        }
+    }
+
+    fn add_particle_forces(
+        &mut self,
+        _x: &[f64],
+        _y: &[f64],
+        _z: &[f64],
+        fx: &[f64],
+        fy: &[f64],
+        fz: &[f64],
+    ) {
+        self.pending_force[0] += fx.iter().sum::<f64>();
+        self.pending_force[1] += fy.iter().sum::<f64>();
+        self.pending_force[2] += fz.iter().sum::<f64>();
+    }
+
+    fn particle_force_total(&self) -> [f64; 3] {
+        self.pending_force
+    }
+
+    fn max_stable_dt(&self) -> f64 {
+        f64::INFINITY
+    }
+
+    fn step(&mut self, _dt: f64) -> Result<(), FlowError> {
+        self.pending_force = [0.0; 3];
+        Ok(())
+    }
+
+    fn model_name(&self) -> &'static str {
+        "prescribed"
+    }
+}

@@ -1,0 +1,508 @@
+//! Grain parcels (struct of arrays), Schiller–Naumann drag, the two integrators,
+//! impact detection at the interpolated bed crossing, periodic sides and exit
+//! through the top.
+//!
+//! A parcel carries `count` identical grains on one trajectory; every mass,
+//! momentum and statistic is weighted by it.
+
+pub mod turbulence;
+
+use crate::flow::Flow;
+use crate::scene::Integrator;
+use rayon::prelude::*;
+
+/// Parcels per rayon task: below this a step runs on one thread.
+const CHUNK: usize = 2048;
+
+/// Air and grain properties the drag law needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DragParams {
+    /// Air density ρ_f [kg m⁻³].
+    pub fluid_density: f64,
+    /// Air kinematic viscosity ν_f [m² s⁻¹].
+    pub viscosity: f64,
+    /// Grain density ρ_p [kg m⁻³].
+    pub grain_density: f64,
+    /// Gravity g [m s⁻²].
+    pub gravity: f64,
+}
+
+impl DragParams {
+    /// Stokes relaxation rate 18 ρ_f ν_f / (ρ_p d²) [s⁻¹] (1/τ_p in the Stokes limit).
+    #[inline]
+    pub fn stokes_rate(&self, d: f64) -> f64 {
+        18.0 * self.fluid_density * self.viscosity / (self.grain_density * d * d)
+    }
+}
+
+/// Schiller–Naumann drag coefficient C_D = 24/Re (1 + 0.15 Re^0.687).
+#[inline]
+pub fn drag_coefficient(reynolds: f64) -> f64 {
+    24.0 / reynolds * (1.0 + 0.15 * reynolds.powf(0.687))
+}
+
+/// Relaxation rate 1/τ_p = (3/4)(ρ_f/ρ_p)(C_D/d) U_r, written as the Stokes rate
+/// times the Schiller–Naumann correction (finite as U_r → 0).
+#[inline]
+pub fn relaxation_rate(stokes_rate: f64, relative_speed: f64, d: f64, viscosity: f64) -> f64 {
+    let re = relative_speed * d / viscosity;
+    stokes_rate * (1.0 + 0.15 * re.powf(0.687))
+}
+
+/// Terminal settling speed [m s⁻¹] of a grain of diameter `d` in still air
+/// (fixed point of g τ_p(w) = w, solved by bisection).
+pub fn terminal_velocity(p: &DragParams, d: f64) -> f64 {
+    let k0 = p.stokes_rate(d);
+    let (mut lo, mut hi) = (0.0, p.gravity / k0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if p.gravity / relaxation_rate(k0, mid, d, p.viscosity) > mid {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// A grain parcel to be launched from the bed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Launch {
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    pub diameter: f64,
+    /// Number of grains in the parcel.
+    pub count: f64,
+}
+
+/// A parcel that reached the bed: state at the interpolated crossing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Impact {
+    pub position: [f64; 2],
+    pub velocity: [f64; 3],
+    pub diameter: f64,
+    pub count: f64,
+    pub grain_mass: f64,
+}
+
+impl Impact {
+    pub fn speed(&self) -> f64 {
+        let [u, v, w] = self.velocity;
+        (u * u + v * v + w * w).sqrt()
+    }
+    /// Vertical impact angle from the horizontal [rad].
+    pub fn angle(&self) -> f64 {
+        let [u, v, w] = self.velocity;
+        (-w).atan2((u * u + v * v).sqrt())
+    }
+    pub fn mass(&self) -> f64 {
+        self.count * self.grain_mass
+    }
+}
+
+/// The parcels aloft, struct of arrays.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Parcels {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
+    pub u: Vec<f64>,
+    pub v: Vec<f64>,
+    pub w: Vec<f64>,
+    pub diameter: Vec<f64>,
+    /// Grains per parcel.
+    pub count: Vec<f64>,
+    /// Mass of one grain [kg].
+    pub grain_mass: Vec<f64>,
+    /// Stokes rate of the grain size, cached [s⁻¹].
+    pub stokes_rate: Vec<f64>,
+    /// Turbulent velocity fluctuation seen by the parcel (column model) [m s⁻¹].
+    pub turb_u: Vec<f64>,
+    pub turb_v: Vec<f64>,
+    pub turb_w: Vec<f64>,
+}
+
+impl Parcels {
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    pub fn push(&mut self, l: &Launch, grain_mass: f64, drag: &DragParams) {
+        self.x.push(l.position[0]);
+        self.y.push(l.position[1]);
+        self.z.push(l.position[2]);
+        self.u.push(l.velocity[0]);
+        self.v.push(l.velocity[1]);
+        self.w.push(l.velocity[2]);
+        self.diameter.push(l.diameter);
+        self.count.push(l.count);
+        self.grain_mass.push(grain_mass);
+        self.stokes_rate.push(drag.stokes_rate(l.diameter));
+        self.turb_u.push(0.0);
+        self.turb_v.push(0.0);
+        self.turb_w.push(0.0);
+    }
+
+    /// Remove parcel `i`, moving the last one into its place.
+    pub fn swap_remove(&mut self, i: usize) {
+        for a in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.u,
+            &mut self.v,
+            &mut self.w,
+            &mut self.diameter,
+            &mut self.count,
+            &mut self.grain_mass,
+            &mut self.stokes_rate,
+            &mut self.turb_u,
+            &mut self.turb_v,
+            &mut self.turb_w,
+        ] {
+            a.swap_remove(i);
+        }
+    }
+
+    /// Mass of parcel `i` [kg].
+    #[inline]
+    pub fn mass(&self, i: usize) -> f64 {
+        self.count[i] * self.grain_mass[i]
+    }
+
+    /// Total mass aloft [kg], compensated summation.
+    pub fn total_mass(&self) -> f64 {
+        let mut s = crate::stats::CompensatedSum::default();
+        for i in 0..self.len() {
+            s.add(self.mass(i));
+        }
+        s.value()
+    }
+}
+
+/// Scratch arrays of the grain step, owned and reused (no allocation per step
+/// once they have grown to the parcel count).
+#[derive(Debug, Default, Clone)]
+pub struct StepScratch {
+    pub fluid_u: Vec<f64>,
+    pub fluid_v: Vec<f64>,
+    pub fluid_w: Vec<f64>,
+    pub start_x: Vec<f64>,
+    pub start_y: Vec<f64>,
+    pub start_z: Vec<f64>,
+    pub start_u: Vec<f64>,
+    pub start_v: Vec<f64>,
+    pub start_w: Vec<f64>,
+    pub force_x: Vec<f64>,
+    pub force_y: Vec<f64>,
+    pub force_z: Vec<f64>,
+}
+
+impl StepScratch {
+    fn resize(&mut self, n: usize) {
+        for a in [
+            &mut self.fluid_u,
+            &mut self.fluid_v,
+            &mut self.fluid_w,
+            &mut self.start_x,
+            &mut self.start_y,
+            &mut self.start_z,
+            &mut self.start_u,
+            &mut self.start_v,
+            &mut self.start_w,
+            &mut self.force_x,
+            &mut self.force_y,
+            &mut self.force_z,
+        ] {
+            a.resize(n, 0.0);
+        }
+    }
+}
+
+/// Advance one grain's velocity and position by `dt` in a fluid velocity frozen
+/// over the step. Returns the drag velocity change (per unit grain mass times dt).
+///
+/// - `Euler`: forward Euler, x¹ = x⁰ + dt u⁰, u¹ = u⁰ + dt (a_drag − g e_z); unstable
+///   for dt > 2 τ_p.
+/// - `Exponential`: with the relaxation rate k frozen, du/dt = k (u_f − u) − g e_z is
+///   solved exactly: u¹ = u_∞ + (u⁰ − u_∞) e^{−k dt}, u_∞ = u_f − (g/k) e_z, and x
+///   integrates that exponential exactly. k is taken at the midpoint velocity of
+///   a half-step predictor, which makes the scheme second order in the drag
+///   nonlinearity; it is stable and bounded for any dt/τ_p.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub fn advance_grain(
+    scheme: Integrator,
+    pos: &mut [f64; 3],
+    vel: &mut [f64; 3],
+    fluid: [f64; 3],
+    stokes_rate: f64,
+    d: f64,
+    viscosity: f64,
+    gravity: f64,
+    dt: f64,
+) -> [f64; 3] {
+    let rel = [vel[0] - fluid[0], vel[1] - fluid[1], vel[2] - fluid[2]];
+    let speed = (rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]).sqrt();
+    let k0 = relaxation_rate(stokes_rate, speed, d, viscosity);
+    match scheme {
+        Integrator::Euler => {
+            let dv = [-k0 * rel[0] * dt, -k0 * rel[1] * dt, -k0 * rel[2] * dt];
+            for a in 0..3 {
+                pos[a] += dt * vel[a];
+            }
+            vel[0] += dv[0];
+            vel[1] += dv[1];
+            vel[2] += dv[2] - gravity * dt;
+            dv
+        }
+        Integrator::Exponential => {
+            // Predictor: half step with the rate at the start.
+            let decay_half = (-0.5 * k0 * dt).exp();
+            let sink0 = gravity / k0;
+            let mut rel_half = [rel[0] * decay_half, rel[1] * decay_half, 0.0];
+            rel_half[2] = -sink0 + (rel[2] + sink0) * decay_half;
+            let speed_half = (rel_half[0] * rel_half[0]
+                + rel_half[1] * rel_half[1]
+                + rel_half[2] * rel_half[2])
+                .sqrt();
+            let k = relaxation_rate(stokes_rate, speed_half, d, viscosity);
+            // Full step with the midpoint rate, exact for frozen k.
+            let decay = (-k * dt).exp();
+            // (1 − e^{−k dt})/k, written to stay accurate for small k dt.
+            let lag = -(-k * dt).exp_m1() / k;
+            let sink = gravity / k;
+            let u_inf = [fluid[0], fluid[1], fluid[2] - sink];
+            let mut dv = [0.0; 3];
+            for a in 0..3 {
+                let excess = vel[a] - u_inf[a];
+                pos[a] += u_inf[a] * dt + excess * lag;
+                let new_vel = u_inf[a] + excess * decay;
+                dv[a] = new_vel - vel[a];
+                vel[a] = new_vel;
+            }
+            // The drag part of the velocity change: total change plus gravity's.
+            dv[2] += gravity * dt;
+            dv
+        }
+    }
+}
+
+/// What [`step_parcels`] found: parcels that hit the bed or left through the top.
+#[derive(Debug, Default, Clone)]
+pub struct StepEvents {
+    pub impacts: Vec<Impact>,
+    /// Mass that left through the top [kg].
+    pub exited_mass: f64,
+    /// Indices of parcels that left the air this step (ascending).
+    pub removed: Vec<usize>,
+    /// Largest grain speed after the step [m s⁻¹] (infinite if any is not finite).
+    pub max_speed: f64,
+}
+
+impl StepEvents {
+    pub fn clear(&mut self) {
+        self.impacts.clear();
+        self.exited_mass = 0.0;
+        self.removed.clear();
+        self.max_speed = 0.0;
+    }
+}
+
+/// Everything that fixes how grains move, apart from the flow.
+#[derive(Debug, Clone, Copy)]
+pub struct GrainStep {
+    pub scheme: Integrator,
+    pub drag: DragParams,
+    pub dt: f64,
+}
+
+/// Advance every parcel by one step in `flow`: sample the air, integrate drag and
+/// gravity (in parallel over chunks; deterministic, each parcel is independent),
+/// hand the reaction forces to the flow, wrap the periodic sides, and detect
+/// impacts (state linearly interpolated to the bed crossing) and exits. Parcels
+/// that hit the bed or left are removed; impacts are returned in `events`.
+pub fn step_parcels<F: Flow>(
+    flow: &mut F,
+    parcels: &mut Parcels,
+    scratch: &mut StepScratch,
+    events: &mut StepEvents,
+    cfg: &GrainStep,
+) {
+    events.clear();
+    let n = parcels.len();
+    if n == 0 {
+        return;
+    }
+    scratch.resize(n);
+    let domain = flow.domain();
+    {
+        let flow_ref: &F = flow;
+        let p = &*parcels;
+        (
+            p.x.par_chunks(CHUNK),
+            p.y.par_chunks(CHUNK),
+            p.z.par_chunks(CHUNK),
+            scratch.fluid_u.par_chunks_mut(CHUNK),
+            scratch.fluid_v.par_chunks_mut(CHUNK),
+            scratch.fluid_w.par_chunks_mut(CHUNK),
+        )
+            .into_par_iter()
+            .for_each(|(x, y, z, u, v, w)| flow_ref.sample_velocity(x, y, z, u, v, w));
+    }
+    let GrainStep { scheme, drag, dt } = *cfg;
+    let state = (
+        parcels.x.par_chunks_mut(CHUNK),
+        parcels.y.par_chunks_mut(CHUNK),
+        parcels.z.par_chunks_mut(CHUNK),
+        parcels.u.par_chunks_mut(CHUNK),
+        parcels.v.par_chunks_mut(CHUNK),
+        parcels.w.par_chunks_mut(CHUNK),
+    )
+        .into_par_iter();
+    let start = (
+        scratch.start_x.par_chunks_mut(CHUNK),
+        scratch.start_y.par_chunks_mut(CHUNK),
+        scratch.start_z.par_chunks_mut(CHUNK),
+        scratch.start_u.par_chunks_mut(CHUNK),
+        scratch.start_v.par_chunks_mut(CHUNK),
+        scratch.start_w.par_chunks_mut(CHUNK),
+    )
+        .into_par_iter();
+    let force = (
+        scratch.force_x.par_chunks_mut(CHUNK),
+        scratch.force_y.par_chunks_mut(CHUNK),
+        scratch.force_z.par_chunks_mut(CHUNK),
+    )
+        .into_par_iter();
+    let inputs = (
+        scratch.fluid_u.par_chunks(CHUNK),
+        scratch.fluid_v.par_chunks(CHUNK),
+        scratch.fluid_w.par_chunks(CHUNK),
+        parcels.turb_u.par_chunks(CHUNK),
+        parcels.turb_v.par_chunks(CHUNK),
+        parcels.turb_w.par_chunks(CHUNK),
+        parcels.stokes_rate.par_chunks(CHUNK),
+        parcels.diameter.par_chunks(CHUNK),
+        parcels.count.par_chunks(CHUNK),
+        parcels.grain_mass.par_chunks(CHUNK),
+    )
+        .into_par_iter();
+    state.zip(start).zip(force).zip(inputs).for_each(
+        |(
+            (((x, y, z, u, v, w), (sx, sy, sz, su, sv, sw)), (fx, fy, fz)),
+            (uf, vf, wf, tu, tv, tw, rate, d, count, mass),
+        )| {
+            for i in 0..x.len() {
+                sx[i] = x[i];
+                sy[i] = y[i];
+                sz[i] = z[i];
+                su[i] = u[i];
+                sv[i] = v[i];
+                sw[i] = w[i];
+                let mut pos = [x[i], y[i], z[i]];
+                let mut vel = [u[i], v[i], w[i]];
+                let fluid = [uf[i] + tu[i], vf[i] + tv[i], wf[i] + tw[i]];
+                let dv = advance_grain(
+                    scheme,
+                    &mut pos,
+                    &mut vel,
+                    fluid,
+                    rate[i],
+                    d[i],
+                    drag.viscosity,
+                    drag.gravity,
+                    dt,
+                );
+                // Reaction on the air: minus the drag impulse over the step.
+                let m = count[i] * mass[i] / dt;
+                fx[i] = -m * dv[0];
+                fy[i] = -m * dv[1];
+                fz[i] = -m * dv[2];
+                x[i] = pos[0].rem_euclid(domain.lx);
+                y[i] = pos[1].rem_euclid(domain.ly);
+                // A wrap can round to exactly lx; keep the half-open interval.
+                if x[i] >= domain.lx {
+                    x[i] = 0.0;
+                }
+                if y[i] >= domain.ly {
+                    y[i] = 0.0;
+                }
+                z[i] = pos[2];
+                u[i] = vel[0];
+                v[i] = vel[1];
+                w[i] = vel[2];
+            }
+        },
+    );
+    flow.add_particle_forces(
+        &scratch.start_x[..n],
+        &scratch.start_y[..n],
+        &scratch.start_z[..n],
+        &scratch.force_x[..n],
+        &scratch.force_y[..n],
+        &scratch.force_z[..n],
+    );
+    let mut max_speed2: f64 = 0.0;
+    for i in 0..n {
+        let speed2 = parcels.u[i].powi(2) + parcels.v[i].powi(2) + parcels.w[i].powi(2);
+        if speed2.is_finite() && parcels.z[i].is_finite() {
+            max_speed2 = max_speed2.max(speed2);
+        } else {
+            max_speed2 = f64::INFINITY;
+        }
+        let z1 = parcels.z[i];
+        if z1 <= 0.0 {
+            let z0 = scratch.start_z[i];
+            let f = if z0 > z1 { z0 / (z0 - z1) } else { 1.0 };
+            // Horizontal crossing point along the unwrapped displacement.
+            let dx = unwrapped(parcels.x[i] - scratch.start_x[i], domain.lx);
+            let dy = unwrapped(parcels.y[i] - scratch.start_y[i], domain.ly);
+            let lerp = |a: f64, b: f64| a + f * (b - a);
+            events.impacts.push(Impact {
+                position: [
+                    (scratch.start_x[i] + f * dx).rem_euclid(domain.lx),
+                    (scratch.start_y[i] + f * dy).rem_euclid(domain.ly),
+                ],
+                velocity: [
+                    lerp(scratch.start_u[i], parcels.u[i]),
+                    lerp(scratch.start_v[i], parcels.v[i]),
+                    lerp(scratch.start_w[i], parcels.w[i]),
+                ],
+                diameter: parcels.diameter[i],
+                count: parcels.count[i],
+                grain_mass: parcels.grain_mass[i],
+            });
+            events.removed.push(i);
+        } else if z1 >= domain.lz {
+            events.exited_mass += parcels.mass(i);
+            events.removed.push(i);
+        }
+    }
+    events.max_speed = max_speed2.sqrt();
+    for &i in events.removed.iter().rev() {
+        parcels.swap_remove(i);
+    }
+}
+
+/// A periodic displacement brought back to (−L/2, L/2].
+#[inline]
+fn unwrapped(d: f64, l: f64) -> f64 {
+    d - l * (d / l).round()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drag_coefficient_limits() {
+        // Stokes limit: C_D Re → 24.
+        approx::assert_relative_eq!(drag_coefficient(1e-6) * 1e-6, 24.0, max_relative = 1e-4);
+        // Re = 100: 24/100 (1 + 0.15 * 100^0.687) = 1.09173.
+        approx::assert_relative_eq!(drag_coefficient(100.0), 1.09173, max_relative = 1e-4);
+    }
+}

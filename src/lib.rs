@@ -1,0 +1,22 @@
+//! saltation: wind-blown snow over a flat erodible bed, computed by a 3-D LES or
+//! a horizontally averaged column model that share one Lagrangian grain engine,
+//! one bed and one splash law.
+//!
+//! Module map (see ARCHITECTURE.md):
+//! - [`scene`]: TOML scenes, defaults, validation (the serde boundary)
+//! - [`bed`]: grain-size laws, grain-mass moments, fluid threshold
+//! - [`grains`]: parcels, drag, integrators, impact detection, turbulence seen by grains
+//! - [`surface`]: entrainment, rebound, splash and their mass accounts
+//! - [`flow`]: the [`flow::Flow`] trait and a prescribed log-law flow
+//! - [`sim`]: the simulation loop and the run driver
+//! - [`stats`]: observers: profiles, time series, Q, u*,eq, steady state
+//! - [`io`]: atomic files and run directories
+
+pub mod bed;
+pub mod flow;
+pub mod grains;
+pub mod io;
+pub mod scene;
+pub mod sim;
+pub mod stats;
+pub mod surface;

@@ -1,0 +1,641 @@
+//! Scenes: the serde boundary. TOML in, a validated [`Scene`] out.
+//!
+//! A scene file may give any subset of the keys of [`spec::KEYS`]; the rest keep
+//! their defaults. `--set section.key=value` overrides are applied to the same
+//! tree before validation, so a file and an override are checked alike. Every
+//! error names the key, the value and what is accepted.
+
+pub mod spec;
+
+use serde::{Deserialize, Serialize};
+use spec::{Accept, DefaultValue, KeySpec, KEYS, SECTIONS};
+use std::fmt::Write as _;
+use thiserror::Error;
+use toml::{Table, Value};
+
+/// A scene that could not be read or is out of range. Display is one line.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SceneError {
+    #[error("scene file {path}: {reason}")]
+    File { path: String, reason: String },
+    #[error("scene is not valid TOML: {0}")]
+    Syntax(String),
+    #[error("unknown key `{key}` (accepted keys in [{section}]: {accepted})")]
+    UnknownKey {
+        key: String,
+        section: String,
+        accepted: String,
+    },
+    #[error("unknown section `[{section}]` (accepted sections: {accepted})")]
+    UnknownSection { section: String, accepted: String },
+    #[error("{key} = {value}: expected {expected}")]
+    Invalid {
+        key: String,
+        value: String,
+        expected: String,
+    },
+    #[error("--set {0}: expected section.key=value")]
+    BadOverride(String),
+}
+
+/// Which wind the grains see.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlowModel {
+    Prescribed,
+    Column,
+    Les,
+    Auto,
+}
+
+impl FlowModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            FlowModel::Prescribed => "prescribed",
+            FlowModel::Column => "column",
+            FlowModel::Les => "les",
+            FlowModel::Auto => "auto",
+        }
+    }
+}
+
+/// Stochastic turbulence seen by grains in the column model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Switch {
+    Off,
+    On,
+    Auto,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ColumnScheme {
+    Transient,
+    QuasiSteady,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Closure {
+    Lasd,
+    Smagorinsky,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    Exponential,
+    Euler,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlowSection {
+    pub model: FlowModel,
+    pub turbulence: Switch,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Forcing {
+    pub u_star: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fluid {
+    pub density: f64,
+    pub kinematic_viscosity: f64,
+    pub gravity: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BedSection {
+    pub grain_density: f64,
+    pub mean_diameter: f64,
+    pub diameter_sd: f64,
+    pub min_diameter: f64,
+    pub roughness_length: f64,
+    pub threshold_coefficient: f64,
+    pub cohesion_energy: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EntrainmentSection {
+    pub coefficient: f64,
+    pub launch_height_diameters: f64,
+    pub speed_mean_ustar: f64,
+    pub speed_sd_ustar: f64,
+    pub angle_sd_deg: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReboundSection {
+    pub max_probability: f64,
+    pub probability_rate: f64,
+    pub energy_fraction: f64,
+    pub angle_mean_deg: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SplashSection {
+    pub friction_energy_factor: f64,
+    pub friction_momentum_fraction: f64,
+    pub mass_energy_correlation: f64,
+    pub mass_speed_correlation: f64,
+    pub mean_cos_vertical: f64,
+    pub mean_cos_horizontal: f64,
+    pub speed_coefficient: f64,
+    pub speed_exponent: f64,
+    pub angle_mean_deg: f64,
+    pub horizontal_angle_sd_deg: f64,
+    pub min_angle_deg: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainSection {
+    pub lx: f64,
+    pub ly: f64,
+    pub lz: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ColumnSection {
+    pub nz: i64,
+    pub first_cell: f64,
+    pub scheme: ColumnScheme,
+    pub max_mixing_length: f64,
+    pub relaxation_time: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LesSection {
+    pub nx: i64,
+    pub ny: i64,
+    pub nz: i64,
+    pub stretching: f64,
+    pub cfl: f64,
+    pub closure: Closure,
+    pub smagorinsky_constant: f64,
+    pub closure_interval: i64,
+    pub noise: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NumericsSection {
+    pub dt: f64,
+    pub integrator: Integrator,
+    pub parcel_mass: f64,
+    pub seed: i64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    pub spinup: f64,
+    pub duration: f64,
+    pub window: f64,
+    pub stop_when_steady: bool,
+    pub steady_tolerance: f64,
+    pub max_parcels: i64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSection {
+    pub layer_thickness: f64,
+    pub profile_top: f64,
+    pub flux_top: f64,
+    pub sample_interval: f64,
+}
+
+/// A complete, validated scene. Build it with [`Scene::default`],
+/// [`Scene::from_toml_str`] or [`Scene::load`]; then every value is in range.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    pub flow: FlowSection,
+    pub forcing: Forcing,
+    pub fluid: Fluid,
+    pub bed: BedSection,
+    pub entrainment: EntrainmentSection,
+    pub rebound: ReboundSection,
+    pub splash: SplashSection,
+    pub domain: DomainSection,
+    pub column: ColumnSection,
+    pub les: LesSection,
+    pub numerics: NumericsSection,
+    pub run: RunSection,
+    pub output: OutputSection,
+}
+
+fn default_value(d: DefaultValue) -> Value {
+    match d {
+        DefaultValue::Float(x) => Value::Float(x),
+        DefaultValue::Int(i) => Value::Integer(i),
+        DefaultValue::Bool(b) => Value::Boolean(b),
+        DefaultValue::Str(s) => Value::String(s.to_string()),
+    }
+}
+
+/// The default scene as a TOML tree (built from the key table).
+pub fn default_tree() -> Table {
+    let mut root = Table::new();
+    for k in KEYS {
+        let (section, key) = k.path.split_once('.').expect("key paths are section.key");
+        let sec = root
+            .entry(section.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        if let Value::Table(t) = sec {
+            t.insert(key.to_string(), default_value(k.default));
+        }
+    }
+    root
+}
+
+fn show_value(v: &Value) -> String {
+    match v {
+        Value::String(s) => format!("\"{s}\""),
+        Value::Float(x) => spec::fmt_num(*x),
+        other => other.to_string(),
+    }
+}
+
+fn accepted_keys(section: &str) -> String {
+    KEYS.iter()
+        .filter_map(|k| k.path.strip_prefix(&format!("{section}.")))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn accepted_sections() -> String {
+    SECTIONS
+        .iter()
+        .map(|(s, _)| *s)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Check one value against its key's type and range; returns it normalised
+/// (integers given for float keys become floats).
+fn check_value(spec: &KeySpec, v: &Value) -> Result<Value, SceneError> {
+    let invalid = || SceneError::Invalid {
+        key: spec.path.to_string(),
+        value: show_value(v),
+        expected: spec::describe_accept(spec),
+    };
+    match (spec.default, spec.accept) {
+        (DefaultValue::Float(_), Accept::Range { .. }) | (DefaultValue::Int(_), Accept::Range { .. }) => {
+            let is_int_key = matches!(spec.default, DefaultValue::Int(_));
+            let x = match v {
+                Value::Float(x) if !is_int_key => *x,
+                Value::Integer(i) => *i as f64,
+                Value::Float(x) if is_int_key && x.fract() == 0.0 && x.is_finite() => *x,
+                _ => return Err(invalid()),
+            };
+            if let Accept::Range {
+                min,
+                max,
+                open_min,
+                open_max,
+            } = spec.accept
+            {
+                let above = if open_min { x > min } else { x >= min };
+                let below = if open_max { x < max } else { x <= max };
+                if !(x.is_finite() && above && below) {
+                    return Err(invalid());
+                }
+            }
+            Ok(if is_int_key {
+                Value::Integer(x as i64)
+            } else {
+                Value::Float(x)
+            })
+        }
+        (_, Accept::Choice(choices)) => match v {
+            Value::String(s) if choices.contains(&s.as_str()) => Ok(v.clone()),
+            _ => Err(invalid()),
+        },
+        (_, Accept::Flag) => match v {
+            Value::Boolean(_) => Ok(v.clone()),
+            _ => Err(invalid()),
+        },
+        _ => Err(invalid()),
+    }
+}
+
+/// Set `path` in the tree after checking that it is a key and the value fits.
+fn set_checked(tree: &mut Table, path: &str, v: &Value) -> Result<(), SceneError> {
+    let (section, key) = path
+        .split_once('.')
+        .ok_or_else(|| SceneError::BadOverride(path.to_string()))?;
+    if !SECTIONS.iter().any(|(s, _)| *s == section) {
+        return Err(SceneError::UnknownSection {
+            section: section.to_string(),
+            accepted: accepted_sections(),
+        });
+    }
+    let spec = spec::find(path).ok_or_else(|| SceneError::UnknownKey {
+        key: path.to_string(),
+        section: section.to_string(),
+        accepted: accepted_keys(section),
+    })?;
+    let value = check_value(spec, v)?;
+    if let Some(Value::Table(t)) = tree.get_mut(section) {
+        t.insert(key.to_string(), value);
+    }
+    Ok(())
+}
+
+/// Parse the right-hand side of `--set key=value` as a TOML value; a bare word
+/// that is not TOML is taken as a string (so `--set flow.model=les` works).
+fn parse_override_value(raw: &str) -> Value {
+    let trimmed = raw.trim();
+    match toml::from_str::<Table>(&format!("v = {trimmed}")) {
+        Ok(mut t) => t.remove("v").unwrap_or(Value::String(trimmed.to_string())),
+        Err(_) => Value::String(trimmed.to_string()),
+    }
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Scene::from_tree(default_tree()).expect("the default scene is valid")
+    }
+}
+
+impl Scene {
+    /// Read a scene from TOML text, apply `overrides` (`section.key=value`), validate.
+    pub fn from_toml_str(text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
+        let given: Table = toml::from_str(text).map_err(|e| {
+            SceneError::Syntax(e.to_string().lines().next().unwrap_or("").to_string())
+        })?;
+        let mut tree = default_tree();
+        for (section, body) in &given {
+            let Value::Table(body) = body else {
+                return Err(SceneError::Invalid {
+                    key: section.clone(),
+                    value: show_value(body),
+                    expected: "a [section] table".into(),
+                });
+            };
+            if !SECTIONS.iter().any(|(s, _)| s == section) {
+                return Err(SceneError::UnknownSection {
+                    section: section.clone(),
+                    accepted: accepted_sections(),
+                });
+            }
+            for (key, v) in body {
+                set_checked(&mut tree, &format!("{section}.{key}"), v)?;
+            }
+        }
+        Self::apply_overrides(&mut tree, overrides)?;
+        Scene::from_tree(tree)
+    }
+
+    /// Read a scene file (or the default scene when `path` is `None`), apply overrides.
+    pub fn load(path: Option<&std::path::Path>, overrides: &[String]) -> Result<Scene, SceneError> {
+        match path {
+            None => Scene::from_toml_str("", overrides),
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| SceneError::File {
+                    path: p.display().to_string(),
+                    reason: e.to_string(),
+                })?;
+                Scene::from_toml_str(&text, overrides)
+            }
+        }
+    }
+
+    /// A copy of this scene with overrides applied and validated.
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<Scene, SceneError> {
+        let mut tree = self.to_tree();
+        Self::apply_overrides(&mut tree, overrides)?;
+        Scene::from_tree(tree)
+    }
+
+    fn apply_overrides(tree: &mut Table, overrides: &[String]) -> Result<(), SceneError> {
+        for o in overrides {
+            let (path, raw) = o
+                .split_once('=')
+                .ok_or_else(|| SceneError::BadOverride(o.clone()))?;
+            let path = path.trim();
+            if !path.contains('.') || raw.trim().is_empty() {
+                return Err(SceneError::BadOverride(o.clone()));
+            }
+            set_checked(tree, path, &parse_override_value(raw))?;
+        }
+        Ok(())
+    }
+
+    /// The scene as a TOML tree.
+    pub fn to_tree(&self) -> Table {
+        Table::try_from(self).expect("a scene serialises")
+    }
+
+    /// The scene as TOML text (what a run directory stores as `scene.toml`).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a scene serialises")
+    }
+
+    fn from_tree(tree: Table) -> Result<Scene, SceneError> {
+        let scene: Scene = Value::Table(tree)
+            .try_into()
+            .map_err(|e: toml::de::Error| SceneError::Syntax(e.to_string()))?;
+        scene.check_consistency()?;
+        Ok(scene)
+    }
+
+    /// Checks that involve more than one key.
+    fn check_consistency(&self) -> Result<(), SceneError> {
+        let b = &self.bed;
+        if b.diameter_sd > 0.0 && b.min_diameter >= b.mean_diameter {
+            return Err(SceneError::Invalid {
+                key: "bed.min_diameter".into(),
+                value: spec::fmt_num(b.min_diameter),
+                expected: format!(
+                    "a diameter below bed.mean_diameter = {} m for a lognormal bed",
+                    spec::fmt_num(b.mean_diameter)
+                ),
+            });
+        }
+        if b.grain_density <= self.fluid.density {
+            return Err(SceneError::Invalid {
+                key: "bed.grain_density".into(),
+                value: spec::fmt_num(b.grain_density),
+                expected: format!(
+                    "a density above fluid.density = {} kg m-3",
+                    spec::fmt_num(self.fluid.density)
+                ),
+            });
+        }
+        if self.run.window > self.run.duration {
+            return Err(SceneError::Invalid {
+                key: "run.window".into(),
+                value: spec::fmt_num(self.run.window),
+                expected: format!(
+                    "a window no longer than run.duration = {} s",
+                    spec::fmt_num(self.run.duration)
+                ),
+            });
+        }
+        if self.output.sample_interval * 4.0 > self.run.window {
+            return Err(SceneError::Invalid {
+                key: "output.sample_interval".into(),
+                value: spec::fmt_num(self.output.sample_interval),
+                expected: format!(
+                    "at most a quarter of run.window = {} s",
+                    spec::fmt_num(self.run.window)
+                ),
+            });
+        }
+        if self.numerics.dt > self.output.sample_interval {
+            return Err(SceneError::Invalid {
+                key: "numerics.dt".into(),
+                value: spec::fmt_num(self.numerics.dt),
+                expected: format!(
+                    "a step no longer than output.sample_interval = {} s",
+                    spec::fmt_num(self.output.sample_interval)
+                ),
+            });
+        }
+        for (key, top) in [
+            ("output.profile_top", self.output.profile_top),
+            ("output.flux_top", self.output.flux_top),
+            ("column.first_cell", self.column.first_cell),
+        ] {
+            if top > self.domain.lz {
+                return Err(SceneError::Invalid {
+                    key: key.into(),
+                    value: spec::fmt_num(top),
+                    expected: format!(
+                        "a height no larger than domain.lz = {} m",
+                        spec::fmt_num(self.domain.lz)
+                    ),
+                });
+            }
+        }
+        if self.output.layer_thickness > self.output.profile_top {
+            return Err(SceneError::Invalid {
+                key: "output.layer_thickness".into(),
+                value: spec::fmt_num(self.output.layer_thickness),
+                expected: format!(
+                    "a thickness no larger than output.profile_top = {} m",
+                    spec::fmt_num(self.output.profile_top)
+                ),
+            });
+        }
+        let z0 = b.roughness_length;
+        if 0.5 * self.column.first_cell <= z0 {
+            return Err(SceneError::Invalid {
+                key: "column.first_cell".into(),
+                value: spec::fmt_num(self.column.first_cell),
+                expected: format!(
+                    "more than twice bed.roughness_length = {} m (the first level must lie above z0)",
+                    spec::fmt_num(z0)
+                ),
+            });
+        }
+        if self.column.first_cell * self.column.nz as f64 > self.domain.lz {
+            return Err(SceneError::Invalid {
+                key: "column.nz".into(),
+                value: self.column.nz.to_string(),
+                expected: format!(
+                    "at most domain.lz / column.first_cell = {:.0} cells",
+                    (self.domain.lz / self.column.first_cell).floor()
+                ),
+            });
+        }
+        for (key, n) in [("les.nx", self.les.nx), ("les.ny", self.les.ny)] {
+            if n % 2 != 0 {
+                return Err(SceneError::Invalid {
+                    key: key.into(),
+                    value: n.to_string(),
+                    expected: "an even number of cells".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The default scene as commented TOML: every key with its unit, default and
+/// accepted range. Parsing this text gives the default scene back.
+pub fn documented_default() -> String {
+    let mut out = String::new();
+    out.push_str(
+        "# saltation: the built-in default scene.\n\
+         # SI units throughout. Every key may be omitted (its default is used) or\n\
+         # overridden on the command line with --set section.key=value.\n",
+    );
+    for (section, about) in SECTIONS {
+        let _ = writeln!(out, "\n# {about}\n[{section}]");
+        for k in KEYS.iter().filter(|k| k.path.starts_with(&format!("{section}."))) {
+            let key = &k.path[section.len() + 1..];
+            let unit = if k.unit == "-" {
+                String::new()
+            } else {
+                format!(" [{}]", k.unit)
+            };
+            let _ = writeln!(out, "# {}{unit}; {}", k.doc, spec::describe_accept(k));
+            let _ = writeln!(out, "{key} = {}", show_value(&default_value(k.default)));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn leaf_paths(t: &Table) -> Vec<String> {
+        let mut v = Vec::new();
+        for (s, body) in t {
+            if let Value::Table(b) = body {
+                for k in b.keys() {
+                    v.push(format!("{s}.{k}"));
+                }
+            }
+        }
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn every_field_of_scene_has_a_spec_and_back() {
+        let from_struct = leaf_paths(&Scene::default().to_tree());
+        let mut from_spec: Vec<String> = KEYS.iter().map(|k| k.path.to_string()).collect();
+        from_spec.sort();
+        assert_eq!(from_struct, from_spec);
+    }
+
+    #[test]
+    fn documented_default_parses_back_to_default() {
+        let s = Scene::from_toml_str(&documented_default(), &[]).unwrap();
+        assert_eq!(s, Scene::default());
+    }
+
+    #[test]
+    fn overrides_are_validated() {
+        let s = Scene::default()
+            .with_overrides(&["forcing.u_star=0.6".into(), "flow.model=les".into()])
+            .unwrap();
+        assert_eq!(s.forcing.u_star, 0.6);
+        assert_eq!(s.flow.model, FlowModel::Les);
+        let e = Scene::default()
+            .with_overrides(&["bed.mean_diameter=-1".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bed.mean_diameter") && e.contains("-1") && e.contains("(0, 0.01]"), "{e}");
+        let e = Scene::from_toml_str("[bed]\nmean_diameter = nan\n", &[]).unwrap_err().to_string();
+        assert!(e.contains("nan"), "{e}");
+    }
+}

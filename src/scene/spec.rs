@@ -1,0 +1,622 @@
+//! The table of every scene key: its default, unit, accepted range and meaning.
+//!
+//! This table is the single source of truth for defaults, for validation of
+//! ranges and for the documented default scene that `saltation scene` prints.
+//! The typed [`super::Scene`] is deserialised from a TOML tree built from it, so
+//! a key cannot have a default in one place and a range in another.
+
+/// Default value of a key, in the TOML type the key must have.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DefaultValue {
+    Float(f64),
+    Int(i64),
+    Bool(bool),
+    Str(&'static str),
+}
+
+/// What a key accepts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Accept {
+    /// A finite number in a range; `open_*` excludes the bound.
+    Range {
+        min: f64,
+        max: f64,
+        open_min: bool,
+        open_max: bool,
+    },
+    /// One of these strings.
+    Choice(&'static [&'static str]),
+    /// true or false.
+    Flag,
+}
+
+/// One key of a scene.
+#[derive(Debug, Clone, Copy)]
+pub struct KeySpec {
+    /// `section.key`.
+    pub path: &'static str,
+    pub default: DefaultValue,
+    /// SI unit, `-` for dimensionless.
+    pub unit: &'static str,
+    pub accept: Accept,
+    pub doc: &'static str,
+}
+
+const fn closed(min: f64, max: f64) -> Accept {
+    Accept::Range {
+        min,
+        max,
+        open_min: false,
+        open_max: false,
+    }
+}
+
+const fn positive(max: f64) -> Accept {
+    Accept::Range {
+        min: 0.0,
+        max,
+        open_min: true,
+        open_max: false,
+    }
+}
+
+use Accept::{Choice, Flag};
+use DefaultValue::{Bool, Float, Int, Str};
+
+macro_rules! key {
+    ($path:expr, $default:expr, $unit:expr, $accept:expr, $doc:expr) => {
+        KeySpec {
+            path: $path,
+            default: $default,
+            unit: $unit,
+            accept: $accept,
+            doc: $doc,
+        }
+    };
+}
+
+/// Every section, in the order `saltation scene` prints them, with its meaning.
+pub const SECTIONS: &[(&str, &str)] = &[
+    ("flow", "Which wind the grains see."),
+    ("forcing", "What drives the wind."),
+    ("fluid", "Properties of the air."),
+    ("bed", "The erodible snow bed (PHYSICS: bed grain sizes, thresholds, cohesion)."),
+    (
+        "entrainment",
+        "Aerodynamic entrainment: grains lifted by the wind alone.",
+    ),
+    ("rebound", "Rebound of impacting grains."),
+    (
+        "splash",
+        "Splash: grains ejected by impacts (Comola & Lehning 2017).",
+    ),
+    ("domain", "Extent of the simulated box."),
+    ("column", "The column model's vertical grid and closure."),
+    ("les", "The 3-D LES grid and closure."),
+    ("numerics", "Time stepping, parcels and the random seed."),
+    ("run", "Run control: spin-up, duration, averaging, stop rule."),
+    ("output", "Statistics layers and sampling."),
+];
+
+/// Every key of a scene.
+pub const KEYS: &[KeySpec] = &[
+    // flow
+    key!(
+        "flow.model",
+        Str("column"),
+        "-",
+        Choice(&["prescribed", "column", "les", "auto"]),
+        "prescribed: fixed log-law wind, one-way (tests); column: horizontally averaged mixing-length wind; les: 3-D large-eddy simulation; auto: column unless the scene needs the LES"
+    ),
+    key!(
+        "flow.turbulence",
+        Str("auto"),
+        "-",
+        Choice(&["off", "on", "auto"]),
+        "stochastic (Ornstein-Uhlenbeck) velocity fluctuations seen by grains in the column model; auto: on when grains are light enough to feel them"
+    ),
+    // forcing
+    key!(
+        "forcing.u_star",
+        Float(0.4),
+        "m s-1",
+        positive(5.0),
+        "imposed friction velocity u*: the pressure gradient is rho u*^2 / lz"
+    ),
+    // fluid
+    key!(
+        "fluid.density",
+        Float(1.34),
+        "kg m-3",
+        positive(10.0),
+        "air density rho_f"
+    ),
+    key!(
+        "fluid.kinematic_viscosity",
+        Float(1.24e-5),
+        "m2 s-1",
+        positive(1e-3),
+        "air kinematic viscosity nu_f"
+    ),
+    key!(
+        "fluid.gravity",
+        Float(9.81),
+        "m s-2",
+        positive(100.0),
+        "gravitational acceleration g"
+    ),
+    // bed
+    key!(
+        "bed.grain_density",
+        Float(918.4),
+        "kg m-3",
+        positive(1.0e4),
+        "particle (ice) density rho_p"
+    ),
+    key!(
+        "bed.mean_diameter",
+        Float(200e-6),
+        "m",
+        positive(0.01),
+        "mean grain diameter <d> (arithmetic mean of d)"
+    ),
+    key!(
+        "bed.diameter_sd",
+        Float(0.0),
+        "m",
+        closed(0.0, 0.01),
+        "standard deviation of d (0: uniform bed; > 0: lognormal bed truncated below min_diameter)"
+    ),
+    key!(
+        "bed.min_diameter",
+        Float(50e-6),
+        "m",
+        positive(0.01),
+        "smallest grain drawn from a lognormal bed d_min (must be below mean_diameter)"
+    ),
+    key!(
+        "bed.roughness_length",
+        Float(1e-5),
+        "m",
+        positive(0.01),
+        "aerodynamic roughness length z0 of the bed"
+    ),
+    key!(
+        "bed.threshold_coefficient",
+        Float(0.1),
+        "-",
+        positive(1.0),
+        "fluid-threshold coefficient A: tau_ft = A^2 (rho_p - rho_f) g <d>"
+    ),
+    key!(
+        "bed.cohesion_energy",
+        Float(0.0),
+        "J",
+        closed(0.0, 1e-6),
+        "cohesive bond energy phi to break per ejected grain (0: loose snow)"
+    ),
+    // entrainment
+    key!(
+        "entrainment.coefficient",
+        Float(1.5),
+        "m2 N-1 s-1",
+        closed(0.0, 1e3),
+        "aerodynamic entrainment coefficient C_ae: N_ae = C_ae/(8 pi <d>^2) (tau_s - tau_ft)"
+    ),
+    key!(
+        "entrainment.launch_height_diameters",
+        Float(4.0),
+        "-",
+        positive(1e3),
+        "launch height of entrained grains in mean diameters"
+    ),
+    key!(
+        "entrainment.speed_mean_ustar",
+        Float(3.5),
+        "-",
+        positive(100.0),
+        "mean launch speed of entrained grains in units of the local surface friction velocity"
+    ),
+    key!(
+        "entrainment.speed_sd_ustar",
+        Float(2.5),
+        "-",
+        positive(100.0),
+        "standard deviation of that speed (lognormal), same unit"
+    ),
+    key!(
+        "entrainment.angle_sd_deg",
+        Float(15.0),
+        "deg",
+        positive(90.0),
+        "standard deviation of the lognormal vertical launch angle (mean 75 - 55 (1 - exp(-d/175 um)))"
+    ),
+    // rebound
+    key!(
+        "rebound.max_probability",
+        Float(0.9),
+        "-",
+        closed(0.0, 1.0),
+        "maximum rebound probability P_m: P_r = P_m (1 - exp(-gamma |u_I|))"
+    ),
+    key!(
+        "rebound.probability_rate",
+        Float(2.0),
+        "s m-1",
+        closed(0.0, 1e3),
+        "rebound probability rate gamma"
+    ),
+    key!(
+        "rebound.energy_fraction",
+        Float(0.25),
+        "-",
+        closed(0.0, 1.0),
+        "kinetic-energy fraction eps_r kept by a rebounding grain (momentum fraction mu_r = sqrt(eps_r))"
+    ),
+    key!(
+        "rebound.angle_mean_deg",
+        Float(45.0),
+        "deg",
+        positive(90.0),
+        "mean of the exponential vertical rebound angle"
+    ),
+    // splash
+    key!(
+        "splash.friction_energy_factor",
+        Float(0.96),
+        "-",
+        closed(0.0, 1.0),
+        "bed friction loss eps_f as a fraction of what rebound leaves: eps_f = factor (1 - P_r eps_r)"
+    ),
+    key!(
+        "splash.friction_momentum_fraction",
+        Float(0.4),
+        "-",
+        closed(0.0, 1.0),
+        "momentum fraction mu_f lost to friction in the bed"
+    ),
+    key!(
+        "splash.mass_energy_correlation",
+        Float(0.0),
+        "-",
+        closed(-1.0, 1.0),
+        "correlation r_E of ejected grain mass and squared speed"
+    ),
+    key!(
+        "splash.mass_speed_correlation",
+        Float(0.0),
+        "-",
+        closed(-1.0, 1.0),
+        "correlation r_M of ejected grain mass and speed"
+    ),
+    key!(
+        "splash.mean_cos_vertical",
+        Float(0.75),
+        "-",
+        positive(1.0),
+        "mean cosine <cos alpha> of the vertical ejection angle (a fixed constant of the law)"
+    ),
+    key!(
+        "splash.mean_cos_horizontal",
+        Float(0.96),
+        "-",
+        positive(1.0),
+        "mean cosine <cos beta> of the horizontal ejection angle"
+    ),
+    key!(
+        "splash.speed_coefficient",
+        Float(0.25),
+        "m s-1",
+        positive(100.0),
+        "mean ejection speed <u_o> = coefficient |u_I|^exponent (speeds in m s-1)"
+    ),
+    key!(
+        "splash.speed_exponent",
+        Float(0.3),
+        "-",
+        closed(0.0, 2.0),
+        "exponent of that law"
+    ),
+    key!(
+        "splash.angle_mean_deg",
+        Float(50.0),
+        "deg",
+        positive(90.0),
+        "mean of the exponential vertical ejection angle"
+    ),
+    key!(
+        "splash.horizontal_angle_sd_deg",
+        Float(15.0),
+        "deg",
+        closed(0.0, 90.0),
+        "standard deviation of the normal horizontal ejection angle around the impact direction"
+    ),
+    key!(
+        "splash.min_angle_deg",
+        Float(1.0),
+        "deg",
+        closed(0.01, 89.0),
+        "launch angles (rebound, splash, entrainment) are clipped to [min_angle_deg, 180 - min_angle_deg], so every launched grain moves upward"
+    ),
+    // domain
+    key!(
+        "domain.lx",
+        Float(6.4),
+        "m",
+        positive(1e4),
+        "streamwise length of the (periodic) domain; with ly the bed area"
+    ),
+    key!(
+        "domain.ly",
+        Float(6.4),
+        "m",
+        positive(1e4),
+        "spanwise width of the (periodic) domain"
+    ),
+    key!(
+        "domain.lz",
+        Float(6.4),
+        "m",
+        positive(1e4),
+        "height of the domain; grains crossing it leave"
+    ),
+    // column
+    key!(
+        "column.nz",
+        Int(96),
+        "-",
+        closed(4.0, 100_000.0),
+        "number of vertical cells of the column model"
+    ),
+    key!(
+        "column.first_cell",
+        Float(1e-3),
+        "m",
+        positive(10.0),
+        "thickness of the lowest cell: the grid grows geometrically from it to lz (first level at half of it)"
+    ),
+    key!(
+        "column.scheme",
+        Str("transient"),
+        "-",
+        Choice(&["transient", "quasi-steady"]),
+        "transient: 1-D momentum equation stepped with the grains (implicit diffusion); quasi-steady: wind from the stress balance, under-relaxed (COMSALT)"
+    ),
+    key!(
+        "column.max_mixing_length",
+        Float(0.0),
+        "m",
+        closed(0.0, 1e4),
+        "upper bound of the mixing length kappa z (0: none, pure kappa z)"
+    ),
+    key!(
+        "column.relaxation_time",
+        Float(0.5),
+        "s",
+        positive(1e3),
+        "quasi-steady scheme: time scale over which the wind relaxes to the stress-balance profile"
+    ),
+    // les
+    key!(
+        "les.nx",
+        Int(32),
+        "-",
+        closed(4.0, 4096.0),
+        "LES cells in x (even)"
+    ),
+    key!(
+        "les.ny",
+        Int(32),
+        "-",
+        closed(4.0, 4096.0),
+        "LES cells in y (even)"
+    ),
+    key!(
+        "les.nz",
+        Int(64),
+        "-",
+        closed(4.0, 4096.0),
+        "LES cells in z"
+    ),
+    key!(
+        "les.stretching",
+        Float(1.5),
+        "-",
+        closed(0.0, 10.0),
+        "hyperbolic-tangent stretching of the LES vertical grid (0: uniform)"
+    ),
+    key!(
+        "les.cfl",
+        Float(0.1),
+        "-",
+        positive(1.0),
+        "CFL number that sets the LES time step (capped by numerics.dt)"
+    ),
+    key!(
+        "les.closure",
+        Str("lasd"),
+        "-",
+        Choice(&["lasd", "smagorinsky"]),
+        "sub-grid closure: scale-dependent Lagrangian dynamic (Bou-Zeid et al. 2005) or Smagorinsky with wall damping"
+    ),
+    key!(
+        "les.smagorinsky_constant",
+        Float(0.16),
+        "-",
+        positive(1.0),
+        "Smagorinsky constant C_s (closure = smagorinsky)"
+    ),
+    key!(
+        "les.closure_interval",
+        Int(5),
+        "-",
+        closed(1.0, 1000.0),
+        "steps between updates of the dynamic coefficient"
+    ),
+    key!(
+        "les.noise",
+        Float(0.1),
+        "-",
+        closed(0.0, 1.0),
+        "amplitude of the initial random velocity noise, as a fraction of the local mean wind"
+    ),
+    // numerics
+    key!(
+        "numerics.dt",
+        Float(1e-3),
+        "s",
+        Accept::Range {
+            min: 1e-7,
+            max: 0.1,
+            open_min: false,
+            open_max: false
+        },
+        "time step of grains and column flow; the LES caps its CFL step at it"
+    ),
+    key!(
+        "numerics.integrator",
+        Str("exponential"),
+        "-",
+        Choice(&["exponential", "euler"]),
+        "grain integrator: exponential (drag integrated exactly over the step with the rate at the midpoint: stable for any dt / tau_p) or euler (forward Euler, the seed's scheme)"
+    ),
+    key!(
+        "numerics.parcel_mass",
+        Float(2e-5),
+        "kg",
+        positive(1.0),
+        "target mass of one parcel: every entrained or ejected parcel carries round(parcel_mass / <m>) grains"
+    ),
+    key!(
+        "numerics.seed",
+        Int(1),
+        "-",
+        closed(0.0, 9.0e15),
+        "seed of the random generator: same scene and seed, same output"
+    ),
+    // run
+    key!(
+        "run.spinup",
+        Float(0.0),
+        "s",
+        closed(0.0, 1e6),
+        "time the wind develops alone before the bed becomes erodible"
+    ),
+    key!(
+        "run.duration",
+        Float(120.0),
+        "s",
+        positive(1e7),
+        "longest simulated time after the bed becomes erodible"
+    ),
+    key!(
+        "run.window",
+        Float(10.0),
+        "s",
+        positive(1e7),
+        "averaging window at the end of the run (statistics, steady-state test)"
+    ),
+    key!(
+        "run.stop_when_steady",
+        Bool(true),
+        "-",
+        Flag,
+        "end the run as soon as the last window is steady"
+    ),
+    key!(
+        "run.steady_tolerance",
+        Float(0.05),
+        "-",
+        positive(10.0),
+        "steady: the halves of the window differ in mean mass aloft and in mean Q by less than this fraction (plus 3 standard errors)"
+    ),
+    key!(
+        "run.max_parcels",
+        Int(2_000_000),
+        "-",
+        closed(1.0, 1e9),
+        "stop with a diagnosis when more parcels than this are aloft"
+    ),
+    // output
+    key!(
+        "output.layer_thickness",
+        Float(2.5e-3),
+        "m",
+        positive(1.0),
+        "thickness of the horizontal statistics layers of profiles.csv"
+    ),
+    key!(
+        "output.profile_top",
+        Float(0.3),
+        "m",
+        positive(1e3),
+        "top of the profiles of profiles.csv"
+    ),
+    key!(
+        "output.flux_top",
+        Float(0.15),
+        "m",
+        positive(1e3),
+        "H_Q: Q integrates q from the bed up to this height"
+    ),
+    key!(
+        "output.sample_interval",
+        Float(0.02),
+        "s",
+        positive(1e4),
+        "interval between samples of the time series and of the averages"
+    ),
+];
+
+/// The spec of `path`, if it is a key.
+pub fn find(path: &str) -> Option<&'static KeySpec> {
+    KEYS.iter().find(|k| k.path == path)
+}
+
+/// Human-readable accepted range, e.g. `(0, 0.01] m`.
+pub fn describe_accept(spec: &KeySpec) -> String {
+    match spec.accept {
+        Accept::Range {
+            min,
+            max,
+            open_min,
+            open_max,
+        } => {
+            let kind = if matches!(spec.default, DefaultValue::Int(_)) {
+                "an integer"
+            } else {
+                "a number"
+            };
+            format!(
+                "{kind} in {}{}, {}{}{}",
+                if open_min { "(" } else { "[" },
+                fmt_num(min),
+                fmt_num(max),
+                if open_max { ")" } else { "]" },
+                if spec.unit == "-" {
+                    String::new()
+                } else {
+                    format!(" {}", spec.unit)
+                }
+            )
+        }
+        Accept::Choice(c) => format!("one of {}", c.join(", ")),
+        Accept::Flag => "true or false".to_string(),
+    }
+}
+
+/// Compact number formatting for messages and the printed scene.
+pub fn fmt_num(x: f64) -> String {
+    if x == 0.0 {
+        "0".into()
+    } else if x.abs() >= 1e-3 && x.abs() < 1e6 {
+        let s = format!("{x}");
+        if s.len() > 12 {
+            format!("{x:e}")
+        } else {
+            s
+        }
+    } else {
+        format!("{x:e}")
+    }
+}

@@ -1,0 +1,210 @@
+//! The run driver: spin-up, erosion until steady or the longest duration,
+//! statistics over the final window, and the summary a run directory holds.
+//! The scene's model choice is matched once here; the hot loop is monomorphised
+//! for the chosen flow.
+
+use super::{SimError, Simulation};
+use crate::flow::{Flow, PrescribedFlow};
+use crate::scene::{FlowModel, Scene};
+use crate::stats::{height_below, Observer, Profiles, Sample, Statistics};
+use serde::Serialize;
+use std::time::Instant;
+
+/// What a run reports (written as `summary.json`). SI units; names as in the product.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    /// Integrated mass flux up to H_Q, window mean [kg m⁻¹ s⁻¹].
+    #[serde(rename = "Q")]
+    pub q: f64,
+    /// Its standard deviation over the window's samples [kg m⁻¹ s⁻¹].
+    #[serde(rename = "Q_sd")]
+    pub q_sd: f64,
+    /// Imposed friction velocity [m s⁻¹].
+    pub u_star: f64,
+    /// Equilibrium surface friction velocity: window mean of u*,s [m s⁻¹].
+    pub u_star_eq: f64,
+    pub u_star_eq_sd: f64,
+    /// Fluid-threshold friction velocity of the bed [m s⁻¹].
+    pub u_star_ft: f64,
+    /// Mass aloft per unit bed area, window mean [kg m⁻²].
+    pub mass_aloft: f64,
+    pub mass_aloft_sd: f64,
+    /// Whether the window was steady (two-halves test).
+    pub steady: bool,
+    /// Time after erosion began at which the window was first steady [s]; null if never.
+    pub time_to_steady_s: Option<f64>,
+    /// Simulated time after erosion began [s].
+    pub simulated_s: f64,
+    /// Heights below which 50 % and 95 % of q travels [m].
+    pub z50_m: f64,
+    pub z95_m: f64,
+    /// Mass-weighted streamwise grain speed below 1 cm [m s⁻¹].
+    pub near_bed_speed: f64,
+    /// Net downward flux of grain streamwise momentum at the bed, window mean [Pa].
+    pub grain_stress_bed: f64,
+    /// Mean parcels aloft over the window.
+    pub parcels: f64,
+    pub steps: u64,
+    /// Stochastic turbulence seen by grains was on.
+    pub turbulence: bool,
+    /// Mass budget residual Δ(aloft) − (entrained + splashed − deposited − exited),
+    /// relative to the total mass launched.
+    pub mass_budget_residual: f64,
+    pub model: String,
+    pub seed: i64,
+    pub wall_time_s: f64,
+    pub version: String,
+}
+
+/// Everything a run produces.
+#[derive(Debug, Clone)]
+pub struct RunOutput {
+    pub summary: Summary,
+    pub profiles: Profiles,
+    pub series: Vec<Sample>,
+    /// Heights [m], wind before erosion and at the end [m s⁻¹], up to the domain top.
+    pub wind_profile: Vec<[f64; 3]>,
+}
+
+/// Where a run is, for progress displays.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    /// Time since erosion began [s] (negative during spin-up).
+    pub time: f64,
+    /// Longest time after erosion [s].
+    pub duration: f64,
+    pub steps: u64,
+    pub parcels: usize,
+    pub u_star_s: f64,
+}
+
+/// Run `scene` with the flow it names, reporting progress now and then.
+pub fn run_scene(scene: &Scene, progress: &mut dyn FnMut(&Progress)) -> Result<RunOutput, SimError> {
+    match resolve_model(scene) {
+        FlowModel::Prescribed => {
+            let flow = PrescribedFlow::new(
+                crate::flow::Domain {
+                    lx: scene.domain.lx,
+                    ly: scene.domain.ly,
+                    lz: scene.domain.lz,
+                },
+                scene.forcing.u_star,
+                scene.bed.roughness_length,
+            );
+            run_simulation(scene, Simulation::new(scene, flow)?, progress)
+        }
+        FlowModel::Column | FlowModel::Les | FlowModel::Auto => Err(SimError::Unsupported(
+            format!("flow.model = \"{}\" is not built yet", scene.flow.model.name()),
+        )),
+    }
+}
+
+/// The model `auto` stands for (see ARCHITECTURE.md, "model only what a scene requires").
+pub fn resolve_model(scene: &Scene) -> FlowModel {
+    match scene.flow.model {
+        FlowModel::Auto => FlowModel::Column,
+        m => m,
+    }
+}
+
+/// Heights at which the full wind profile is written: logarithmic from just
+/// above z₀ to the domain top.
+fn profile_heights(scene: &Scene) -> Vec<f64> {
+    let lo = (2.0 * scene.bed.roughness_length).max(1e-4).min(0.5 * scene.domain.lz);
+    let hi = scene.domain.lz;
+    let n = 64;
+    (0..n)
+        .map(|k| lo * (hi / lo).powf(k as f64 / (n - 1) as f64))
+        .collect()
+}
+
+/// Drive a built simulation through spin-up and erosion to its statistics.
+pub fn run_simulation<F: Flow>(
+    scene: &Scene,
+    mut sim: Simulation<F>,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunOutput, SimError> {
+    let started = Instant::now();
+    let mut stats = Statistics::new(scene);
+    let report_every = (scene.run.duration / 200.0).max(scene.output.sample_interval);
+    let mut next_report = -scene.run.spinup;
+    let mut report = |sim: &Simulation<F>, next: &mut f64, force: bool| {
+        let t = sim.time_since_erosion();
+        if force || t >= *next {
+            progress(&Progress {
+                time: t,
+                duration: scene.run.duration,
+                steps: sim.steps(),
+                parcels: sim.parcels.len(),
+                u_star_s: sim.flow.mean_surface_friction_velocity(),
+            });
+            *next = t + report_every;
+        }
+    };
+    while sim.time() + 0.5 * sim.next_dt() < scene.run.spinup {
+        sim.step()?;
+        report(&sim, &mut next_report, false);
+    }
+    let heights = profile_heights(scene);
+    let mut wind_before = vec![0.0; heights.len()];
+    sim.flow.mean_wind(&heights, &mut wind_before);
+    stats.record_wind_before(&sim.flow);
+    let initial_mass = sim.parcels.total_mass();
+    loop {
+        sim.step()?;
+        stats.observe(&sim);
+        report(&sim, &mut next_report, false);
+        let t = sim.time_since_erosion();
+        if t + 0.5 * sim.last_dt() >= scene.run.duration {
+            break;
+        }
+        if scene.run.stop_when_steady && stats.steady_since.is_some() {
+            break;
+        }
+    }
+    report(&sim, &mut next_report, true);
+    let window = stats.window();
+    let p = &window.profiles;
+    let tops: Vec<f64> = p.z.iter().zip(&p.dz).map(|(z, dz)| z + 0.5 * dz).collect();
+    let q_dz: Vec<f64> = p.mass_flux.iter().zip(&p.dz).map(|(q, dz)| q * dz).collect();
+    let mut wind_end = vec![0.0; heights.len()];
+    sim.flow.mean_wind(&heights, &mut wind_end);
+    let launched = sim.tally.entrained_mass.value() + sim.tally.splashed_mass.value();
+    let residual = sim.mass_budget_residual(initial_mass);
+    let summary = Summary {
+        q: window.q.mean,
+        q_sd: window.q.sd,
+        u_star: scene.forcing.u_star,
+        u_star_eq: window.u_star_s.mean,
+        u_star_eq_sd: window.u_star_s.sd,
+        u_star_ft: sim.bed.threshold_u_star,
+        mass_aloft: window.mass_aloft.mean,
+        mass_aloft_sd: window.mass_aloft.sd,
+        steady: window.steady,
+        time_to_steady_s: stats.steady_since,
+        simulated_s: sim.time_since_erosion(),
+        z50_m: height_below(&tops, &q_dz, 0.5),
+        z95_m: height_below(&tops, &q_dz, 0.95),
+        near_bed_speed: window.near_bed_speed,
+        grain_stress_bed: window.grain_stress,
+        parcels: window.parcels,
+        steps: sim.steps(),
+        turbulence: sim.turbulence,
+        mass_budget_residual: if launched > 0.0 { residual / launched } else { residual },
+        model: sim.flow.model_name().to_string(),
+        seed: scene.numerics.seed,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    let wind_profile = heights
+        .iter()
+        .zip(wind_before.iter().zip(&wind_end))
+        .map(|(z, (b, e))| [*z, *b, *e])
+        .collect();
+    Ok(RunOutput {
+        summary,
+        profiles: window.profiles,
+        series: stats.series,
+        wind_profile,
+    })
+}

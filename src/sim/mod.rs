@@ -1,0 +1,232 @@
+//! The simulation: one loop, generic over the [`Flow`], that owns the grains,
+//! the bed, the surface processes, the clock and the seeded generator.
+//!
+//! One step: (optional) turbulent fluctuations seen by grains; grains advanced
+//! in the air sampled at their positions, reaction forces handed to the flow;
+//! impacts rebound, deposit and splash; aerodynamic entrainment from the local
+//! surface friction velocity; the flow advances with the grains' forces.
+
+pub mod driver;
+
+use crate::bed::Bed;
+use crate::flow::{Flow, FlowError};
+use crate::grains::{self, DragParams, GrainStep, Launch, Parcels, StepEvents, StepScratch};
+use crate::scene::{Scene, SceneError, Switch};
+use crate::stats::CompensatedSum;
+use crate::surface::{Surface, SurfaceTally};
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use thiserror::Error;
+
+pub use driver::{run_scene, RunOutput, Summary};
+
+/// Why a run stopped before its end.
+#[derive(Debug, Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Flow(#[from] FlowError),
+    #[error("grains became unstable at t = {time:.4} s: {what}")]
+    UnstableGrains { time: f64, what: String },
+    #[error("{count} parcels aloft at t = {time:.3} s exceed run.max_parcels = {limit}: saltation is running away (a one-way prescribed flow cannot feed back), or numerics.parcel_mass is too small")]
+    TooManyParcels { count: usize, limit: usize, time: f64 },
+    #[error("{0}")]
+    Unsupported(String),
+}
+
+/// Grain speed beyond which a step is declared unstable [m s⁻¹]: far above
+/// any wind a scene accepts (u* ≤ 5 m s⁻¹ gives winds of order 100 m s⁻¹).
+const MAX_GRAIN_SPEED: f64 = 1.0e3;
+
+/// A running simulation on flow `F`.
+pub struct Simulation<F: Flow> {
+    pub flow: F,
+    pub parcels: Parcels,
+    pub bed: Bed,
+    pub surface: Surface,
+    pub grain_step: GrainStep,
+    pub rng: Xoshiro256PlusPlus,
+    /// Accounts of entrainment, splash, deposition and bed momentum.
+    pub tally: SurfaceTally,
+    /// Mass that left through the top [kg].
+    pub exited_mass: CompensatedSum,
+    /// Whether grains feel stochastic turbulent fluctuations.
+    pub turbulence: bool,
+    time: f64,
+    spinup: f64,
+    last_dt: f64,
+    steps: u64,
+    max_parcels: usize,
+    scratch: StepScratch,
+    events: StepEvents,
+    launches: Vec<Launch>,
+    u_star_scratch: Vec<f64>,
+}
+
+impl<F: Flow> Simulation<F> {
+    /// A simulation of `scene` on `flow`, no grains aloft, clock at zero.
+    pub fn new(scene: &Scene, flow: F) -> Result<Simulation<F>, SimError> {
+        let bed = Bed::from_scene(scene)?;
+        let surface = Surface::from_scene(scene, &bed)?;
+        let drag = DragParams {
+            fluid_density: scene.fluid.density,
+            viscosity: scene.fluid.kinematic_viscosity,
+            grain_density: scene.bed.grain_density,
+            gravity: scene.fluid.gravity,
+        };
+        let turbulence = match scene.flow.turbulence {
+            Switch::On => true,
+            Switch::Off => false,
+            Switch::Auto => turbulence_needed(scene, &drag),
+        } && flow.model_name() == "column";
+        Ok(Simulation {
+            flow,
+            parcels: Parcels::default(),
+            bed,
+            surface,
+            grain_step: GrainStep {
+                scheme: scene.numerics.integrator,
+                drag,
+                dt: scene.numerics.dt,
+            },
+            rng: Xoshiro256PlusPlus::seed_from_u64(scene.numerics.seed as u64),
+            tally: SurfaceTally::default(),
+            exited_mass: CompensatedSum::default(),
+            turbulence,
+            time: 0.0,
+            spinup: scene.run.spinup,
+            last_dt: scene.numerics.dt,
+            steps: 0,
+            max_parcels: scene.run.max_parcels as usize,
+            scratch: StepScratch::default(),
+            events: StepEvents::default(),
+            launches: Vec::new(),
+            u_star_scratch: Vec::new(),
+        })
+    }
+
+    /// Simulated time since the start [s].
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Simulated time since the bed became erodible [s] (negative in spin-up).
+    pub fn time_since_erosion(&self) -> f64 {
+        self.time - self.spinup
+    }
+
+    /// Whether the bed is erodible now.
+    pub fn erodible(&self) -> bool {
+        self.time + 0.5 * self.last_dt >= self.spinup
+    }
+
+    /// The step just taken [s].
+    pub fn last_dt(&self) -> f64 {
+        self.last_dt
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Launch one parcel from the bed into the air (tests, initial seeding).
+    pub fn launch(&mut self, l: &Launch) {
+        let m = self.bed.grain_mass(l.diameter);
+        self.parcels.push(l, m, &self.grain_step.drag);
+    }
+
+    /// The step the next advance will take: the scene's dt, capped by the flow.
+    pub fn next_dt(&self) -> f64 {
+        self.grain_step.dt.min(self.flow.max_stable_dt())
+    }
+
+    /// Advance everything by one step.
+    pub fn step(&mut self) -> Result<(), SimError> {
+        let dt = self.next_dt();
+        let cfg = GrainStep {
+            dt,
+            ..self.grain_step
+        };
+        if self.turbulence {
+            grains::turbulence::update_fluctuations(&self.flow, &mut self.parcels, dt, &mut self.rng);
+        }
+        grains::step_parcels(
+            &mut self.flow,
+            &mut self.parcels,
+            &mut self.scratch,
+            &mut self.events,
+            &cfg,
+        );
+        if !(self.events.max_speed <= MAX_GRAIN_SPEED) {
+            return Err(SimError::UnstableGrains {
+                time: self.time,
+                what: format!(
+                    "a grain reached speed {:.3e} m s-1 with numerics.dt = {dt:.3e} s and integrator {:?}; forward Euler needs dt below about twice the grain response time: use numerics.integrator = \"exponential\" or a smaller numerics.dt",
+                    self.events.max_speed, self.grain_step.scheme
+                ),
+            });
+        }
+        self.exited_mass.add(self.events.exited_mass);
+        let erodible = self.erodible();
+        self.launches.clear();
+        if erodible {
+            self.surface.process_impacts(
+                &self.flow,
+                &self.events.impacts,
+                &self.bed,
+                &mut self.rng,
+                &mut self.launches,
+                &mut self.tally,
+            );
+            self.surface.entrain(
+                &self.flow,
+                &self.bed,
+                dt,
+                &mut self.rng,
+                &mut self.u_star_scratch,
+                &mut self.launches,
+                &mut self.tally,
+            );
+        } else {
+            // Before erosion grains that land simply deposit.
+            for imp in &self.events.impacts {
+                self.tally.deposited_mass.add(imp.mass());
+            }
+        }
+        for l in &self.launches {
+            let m = self.bed.grain_mass(l.diameter);
+            self.parcels.push(l, m, &self.grain_step.drag);
+        }
+        self.flow.step(dt)?;
+        self.time += dt;
+        self.last_dt = dt;
+        self.steps += 1;
+        if self.parcels.len() > self.max_parcels {
+            return Err(SimError::TooManyParcels {
+                count: self.parcels.len(),
+                limit: self.max_parcels,
+                time: self.time,
+            });
+        }
+        Ok(())
+    }
+
+    /// Δ(mass aloft) − (entrained + splashed − deposited − exited) [kg], given the
+    /// mass aloft at the start: zero to round-off in a correct engine.
+    pub fn mass_budget_residual(&self, initial_mass: f64) -> f64 {
+        let t = &self.tally;
+        let sources = t.entrained_mass.value() + t.splashed_mass.value()
+            - t.deposited_mass.value()
+            - self.exited_mass.value();
+        (self.parcels.total_mass() - initial_mass) - sources
+    }
+}
+
+/// The `auto` rule for stochastic turbulence: on when the terminal settling
+/// speed of a mean grain is below σ_w = 1.4 u* (grains that turbulence can
+/// hold up, Rouse number w_s/(κ u*) below 3.5); off for ordinary saltation.
+pub fn turbulence_needed(scene: &Scene, drag: &DragParams) -> bool {
+    let w_s = grains::terminal_velocity(drag, scene.bed.mean_diameter);
+    w_s < grains::turbulence::SIGMA_W * scene.forcing.u_star
+}

@@ -1,0 +1,435 @@
+//! Statistics: observers of a running simulation. Profiles of concentration,
+//! grain velocity and mass flux on horizontal layers; the integrated flux Q;
+//! the surface friction velocity u*,s(t); mass aloft and the vertical mass
+//! fluxes; averages with standard deviations over the final window; and the
+//! steady-state test that ends a run.
+//!
+//! Definitions (PHYSICS §6): in layer k of thickness Δz_k,
+//! c = Σ m_n / (L_x L_y Δz_k), ⟨u_p⟩ = Σ m_n u_n / Σ m_n, q = Σ m_n u_n / (L_x L_y Δz_k),
+//! and Q = Σ over parcels below H_Q of m_n u_n / (L_x L_y) = ∫₀^{H_Q} q dz.
+
+use crate::flow::Flow;
+use crate::sim::Simulation;
+use serde::Serialize;
+
+/// Neumaier's compensated sum: budgets close to round-off over millions of terms.
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+pub struct CompensatedSum {
+    sum: f64,
+    compensation: f64,
+}
+
+impl CompensatedSum {
+    #[inline]
+    pub fn add(&mut self, x: f64) {
+        let t = self.sum + x;
+        if self.sum.abs() >= x.abs() {
+            self.compensation += (self.sum - t) + x;
+        } else {
+            self.compensation += (x - t) + self.sum;
+        }
+        self.sum = t;
+    }
+    #[inline]
+    pub fn value(&self) -> f64 {
+        self.sum + self.compensation
+    }
+}
+
+/// Something that watches the simulation after every step (statistics,
+/// writers, stop rules). It may read the simulation but not change it.
+pub trait Observer<F: Flow> {
+    fn observe(&mut self, sim: &Simulation<F>);
+}
+
+/// One sample of the time series.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sample {
+    /// Time since the bed became erodible [s] (negative during spin-up).
+    pub time: f64,
+    /// Mass of grains aloft per unit bed area [kg m⁻²].
+    pub mass_aloft: f64,
+    /// Integrated mass flux up to H_Q [kg m⁻¹ s⁻¹].
+    pub q_integrated: f64,
+    /// Bed-averaged surface friction velocity [m s⁻¹].
+    pub u_star_s: f64,
+    /// Vertical mass fluxes since the previous sample [kg m⁻² s⁻¹].
+    pub entrainment_flux: f64,
+    pub splash_flux: f64,
+    pub deposition_flux: f64,
+    pub exit_flux: f64,
+    /// Net downward flux of streamwise grain momentum at the bed [Pa].
+    pub grain_stress: f64,
+    pub parcels: usize,
+}
+
+/// Sums over one block of samples.
+#[derive(Debug, Clone, Default)]
+struct Block {
+    samples: f64,
+    mass: f64,
+    mass2: f64,
+    q: f64,
+    q2: f64,
+    us: f64,
+    us2: f64,
+    grain_stress: f64,
+    parcels: f64,
+    /// Per layer: Σ m n and Σ m n u_p (summed over samples).
+    layer_mass: Vec<f64>,
+    layer_momentum: Vec<f64>,
+    layer_wind: Vec<f64>,
+    /// Mass-weighted grain speed sum and mass below 1 cm.
+    near_bed_momentum: f64,
+    near_bed_mass: f64,
+}
+
+impl Block {
+    fn new(layers: usize) -> Block {
+        Block {
+            layer_mass: vec![0.0; layers],
+            layer_momentum: vec![0.0; layers],
+            layer_wind: vec![0.0; layers],
+            ..Default::default()
+        }
+    }
+    fn clear(&mut self) {
+        let n = self.layer_mass.len();
+        *self = Block::new(n);
+    }
+}
+
+/// Mean and standard deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeanSd {
+    pub mean: f64,
+    pub sd: f64,
+}
+
+fn mean_sd(sum: f64, sum2: f64, n: f64) -> MeanSd {
+    if n <= 0.0 {
+        return MeanSd { mean: 0.0, sd: 0.0 };
+    }
+    let mean = sum / n;
+    let var = (sum2 / n - mean * mean).max(0.0) * if n > 1.0 { n / (n - 1.0) } else { 0.0 };
+    MeanSd {
+        mean,
+        sd: var.sqrt(),
+    }
+}
+
+/// Profiles over the averaging window on the statistics layers.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Profiles {
+    /// Layer centres and thicknesses [m].
+    pub z: Vec<f64>,
+    pub dz: Vec<f64>,
+    /// Concentration [kg m⁻³].
+    pub concentration: Vec<f64>,
+    /// Mass-weighted mean streamwise grain velocity [m s⁻¹] (0 where no grains).
+    pub particle_velocity: Vec<f64>,
+    /// Streamwise mass flux [kg m⁻² s⁻¹].
+    pub mass_flux: Vec<f64>,
+    /// Horizontally averaged wind before erosion and during saltation [m s⁻¹].
+    pub wind_before: Vec<f64>,
+    pub wind_during: Vec<f64>,
+}
+
+/// What the window says about the run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowStats {
+    pub q: MeanSd,
+    pub u_star_s: MeanSd,
+    pub mass_aloft: MeanSd,
+    pub grain_stress: f64,
+    pub parcels: f64,
+    pub near_bed_speed: f64,
+    pub steady: bool,
+    pub profiles: Profiles,
+}
+
+/// Blocks per averaging window: the steady test compares the two halves.
+pub const BLOCKS_PER_WINDOW: usize = 10;
+/// Ring of blocks: a full window plus the one being filled.
+const RING: usize = BLOCKS_PER_WINDOW + 1;
+
+/// The statistics observer: samples the run on a fixed interval, keeps the
+/// time series, and averages over the last window in blocks.
+#[derive(Debug, Clone)]
+pub struct Statistics {
+    sample_interval: f64,
+    block_length: f64,
+    flux_top: f64,
+    layer_thickness: f64,
+    layers: usize,
+    tolerance: f64,
+    /// Bed area L_x L_y [m²].
+    area: f64,
+    pub series: Vec<Sample>,
+    blocks: Vec<Block>,
+    /// Index of the block being filled (ring buffer) and blocks completed.
+    current: usize,
+    completed: usize,
+    block_start: f64,
+    next_sample: f64,
+    last_sample_time: f64,
+    last_totals: [f64; 5],
+    layer_centres: Vec<f64>,
+    wind_scratch: Vec<f64>,
+    wind_before: Vec<f64>,
+    /// Time since erosion when the window was first found steady.
+    pub steady_since: Option<f64>,
+}
+
+impl Statistics {
+    pub fn new(scene: &crate::scene::Scene) -> Statistics {
+        let o = &scene.output;
+        let layers = (o.profile_top / o.layer_thickness).round().max(1.0) as usize;
+        let layer_thickness = o.profile_top / layers as f64;
+        let layer_centres: Vec<f64> = (0..layers).map(|k| (k as f64 + 0.5) * layer_thickness).collect();
+        Statistics {
+            sample_interval: o.sample_interval,
+            block_length: scene.run.window / BLOCKS_PER_WINDOW as f64,
+            flux_top: o.flux_top,
+            layer_thickness,
+            layers,
+            tolerance: scene.run.steady_tolerance,
+            area: scene.domain.lx * scene.domain.ly,
+            series: Vec::new(),
+            blocks: (0..RING).map(|_| Block::new(layers)).collect(),
+            current: 0,
+            completed: 0,
+            block_start: 0.0,
+            next_sample: 0.0,
+            last_sample_time: 0.0,
+            last_totals: [0.0; 5],
+            wind_scratch: vec![0.0; layers],
+            wind_before: vec![0.0; layers],
+            layer_centres,
+            steady_since: None,
+        }
+    }
+
+    /// Heights of the layer centres [m].
+    pub fn layer_centres(&self) -> &[f64] {
+        &self.layer_centres
+    }
+
+    /// Record the wind profile just before the bed becomes erodible.
+    pub fn record_wind_before<F: Flow>(&mut self, flow: &F) {
+        flow.mean_wind(&self.layer_centres, &mut self.wind_before);
+    }
+
+    /// Whether a full window of blocks has been completed.
+    pub fn window_complete(&self) -> bool {
+        self.completed >= BLOCKS_PER_WINDOW
+    }
+
+    /// Number of blocks completed since erosion began.
+    pub fn blocks_completed(&self) -> usize {
+        self.completed
+    }
+
+    fn totals<F: Flow>(sim: &Simulation<F>) -> [f64; 5] {
+        let t = &sim.tally;
+        [
+            t.entrained_mass.value(),
+            t.splashed_mass.value(),
+            t.deposited_mass.value(),
+            sim.exited_mass.value(),
+            t.impact_momentum_x.value() - t.launch_momentum_x.value(),
+        ]
+    }
+
+    fn take_sample<F: Flow>(&mut self, sim: &Simulation<F>, t: f64) {
+        let area = sim.flow.domain().bed_area();
+        let p = &sim.parcels;
+        let mut q = CompensatedSum::default();
+        let block = &mut self.blocks[self.current];
+        for i in 0..p.len() {
+            let m = p.mass(i);
+            let z = p.z[i];
+            if z < self.flux_top {
+                q.add(m * p.u[i]);
+            }
+            let k = (z / self.layer_thickness) as usize;
+            if k < self.layers {
+                block.layer_mass[k] += m;
+                block.layer_momentum[k] += m * p.u[i];
+            }
+            if z < 0.01 {
+                block.near_bed_mass += m;
+                block.near_bed_momentum += m * p.u[i];
+            }
+        }
+        sim.flow.mean_wind(&self.layer_centres, &mut self.wind_scratch);
+        for (acc, w) in block.layer_wind.iter_mut().zip(&self.wind_scratch) {
+            *acc += w;
+        }
+        let totals = Self::totals(sim);
+        let span = (t - self.last_sample_time).max(f64::MIN_POSITIVE);
+        let rate = |k: usize| (totals[k] - self.last_totals[k]) / (area * span);
+        let sample = Sample {
+            time: t,
+            mass_aloft: p.total_mass() / area,
+            q_integrated: q.value() / area,
+            u_star_s: sim.flow.mean_surface_friction_velocity(),
+            entrainment_flux: rate(0),
+            splash_flux: rate(1),
+            deposition_flux: rate(2),
+            exit_flux: rate(3),
+            grain_stress: rate(4),
+            parcels: p.len(),
+        };
+        block.samples += 1.0;
+        block.mass += sample.mass_aloft;
+        block.mass2 += sample.mass_aloft.powi(2);
+        block.q += sample.q_integrated;
+        block.q2 += sample.q_integrated.powi(2);
+        block.us += sample.u_star_s;
+        block.us2 += sample.u_star_s.powi(2);
+        block.grain_stress += sample.grain_stress;
+        block.parcels += sample.parcels as f64;
+        self.series.push(sample);
+        self.last_totals = totals;
+        self.last_sample_time = t;
+    }
+
+    fn window_blocks(&self) -> impl Iterator<Item = &Block> {
+        // Oldest first: the completed blocks after the one being filled.
+        (1..RING).map(move |k| &self.blocks[(self.current + k) % RING])
+    }
+
+    /// The two-halves test over the last full window: mean mass aloft and mean
+    /// Q of the halves differ by at most tolerance × mean + 3 standard errors
+    /// (from the spread of block means).
+    fn halves_agree(&self) -> bool {
+        let means: Vec<(f64, f64)> = self
+            .window_blocks()
+            .map(|b| {
+                let n = b.samples.max(1.0);
+                (b.mass / n, b.q / n)
+            })
+            .collect();
+        let half = BLOCKS_PER_WINDOW / 2;
+        let test = |pick: &dyn Fn(&(f64, f64)) -> f64| {
+            let a: Vec<f64> = means[..half].iter().map(pick).collect();
+            let b: Vec<f64> = means[half..].iter().map(pick).collect();
+            let stats = |v: &[f64]| {
+                let n = v.len() as f64;
+                let m = v.iter().sum::<f64>() / n;
+                let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+                (m, (var / n).sqrt())
+            };
+            let (ma, sa) = stats(&a);
+            let (mb, sb) = stats(&b);
+            let scale = 0.5 * (ma.abs() + mb.abs());
+            (ma - mb).abs() <= self.tolerance * scale + 3.0 * (sa * sa + sb * sb).sqrt()
+        };
+        test(&|p| p.0) && test(&|p| p.1)
+    }
+
+    /// Whether the last window is steady (false before a full window exists).
+    pub fn is_steady(&self) -> bool {
+        self.window_complete() && self.halves_agree()
+    }
+
+    /// Averages over the last full window (or what exists of it).
+    pub fn window(&self) -> WindowStats {
+        let mut acc = Block::new(self.layers);
+        for b in self.window_blocks() {
+            acc.samples += b.samples;
+            acc.mass += b.mass;
+            acc.mass2 += b.mass2;
+            acc.q += b.q;
+            acc.q2 += b.q2;
+            acc.us += b.us;
+            acc.us2 += b.us2;
+            acc.grain_stress += b.grain_stress;
+            acc.parcels += b.parcels;
+            acc.near_bed_mass += b.near_bed_mass;
+            acc.near_bed_momentum += b.near_bed_momentum;
+            for k in 0..self.layers {
+                acc.layer_mass[k] += b.layer_mass[k];
+                acc.layer_momentum[k] += b.layer_momentum[k];
+                acc.layer_wind[k] += b.layer_wind[k];
+            }
+        }
+        let n = acc.samples.max(1.0);
+        let dz = self.layer_thickness;
+        let volume = self.area * dz;
+        let profiles = Profiles {
+            z: self.layer_centres.clone(),
+            dz: vec![dz; self.layers],
+            concentration: acc.layer_mass.iter().map(|m| m / n / volume).collect(),
+            particle_velocity: acc
+                .layer_mass
+                .iter()
+                .zip(&acc.layer_momentum)
+                .map(|(m, p)| if *m > 0.0 { p / m } else { 0.0 })
+                .collect(),
+            mass_flux: acc.layer_momentum.iter().map(|p| p / n / volume).collect(),
+            wind_before: self.wind_before.clone(),
+            wind_during: acc.layer_wind.iter().map(|w| w / n).collect(),
+        };
+        WindowStats {
+            q: mean_sd(acc.q, acc.q2, acc.samples),
+            u_star_s: mean_sd(acc.us, acc.us2, acc.samples),
+            mass_aloft: mean_sd(acc.mass, acc.mass2, acc.samples),
+            grain_stress: acc.grain_stress / n,
+            parcels: acc.parcels / n,
+            near_bed_speed: if acc.near_bed_mass > 0.0 {
+                acc.near_bed_momentum / acc.near_bed_mass
+            } else {
+                0.0
+            },
+            steady: self.is_steady(),
+            profiles,
+        }
+    }
+}
+
+impl<F: Flow> Observer<F> for Statistics {
+    fn observe(&mut self, sim: &Simulation<F>) {
+        let t = sim.time_since_erosion();
+        // Half a step of slack: boundaries fall on steps despite rounding of t.
+        let slack = 0.5 * sim.last_dt();
+        if t + slack < 0.0 {
+            return;
+        }
+        if t + slack >= self.next_sample {
+            self.take_sample(sim, t);
+            self.next_sample += self.sample_interval;
+        }
+        if t + slack >= self.block_start + self.block_length {
+            self.completed += 1;
+            self.block_start += self.block_length;
+            self.current = (self.current + 1) % RING;
+            self.blocks[self.current].clear();
+            if self.steady_since.is_none() && self.is_steady() {
+                self.steady_since = Some(t);
+            }
+        }
+    }
+}
+
+/// Heights below which `fraction` of the integrated profile lies, by linear
+/// interpolation of the cumulative sum (e.g. the saltation heights z₅₀, z₉₅ of q).
+pub fn height_below(z_top_edges: &[f64], values_times_dz: &[f64], fraction: f64) -> f64 {
+    let total: f64 = values_times_dz.iter().sum();
+    if total <= 0.0 {
+        return 0.0;
+    }
+    let target = fraction * total;
+    let mut cum = 0.0;
+    let mut bottom = 0.0;
+    for (top, v) in z_top_edges.iter().zip(values_times_dz) {
+        if cum + v >= target {
+            let f = if *v > 0.0 { (target - cum) / v } else { 0.0 };
+            return bottom + f * (top - bottom);
+        }
+        cum += v;
+        bottom = *top;
+    }
+    bottom
+}

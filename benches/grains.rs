@@ -1,1 +1,57 @@
-fn main(){}
+//! Grain step on the prescribed flow: drag, integration, impact test, force
+//! hand-off, in ns per parcel-step. Run on one core:
+//! `RAYON_NUM_THREADS=1 cargo bench --bench grains`.
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use rand::{Rng, SeedableRng};
+use saltation::flow::{Domain, PrescribedFlow};
+use saltation::grains::{step_parcels, DragParams, GrainStep, Launch, Parcels, StepEvents, StepScratch};
+use saltation::scene::Integrator;
+
+const PARCELS: usize = 20_000;
+
+fn parcels(drag: &DragParams) -> Parcels {
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
+    let mut p = Parcels::default();
+    for _ in 0..PARCELS {
+        let d = 200e-6;
+        let l = Launch {
+            position: [rng.random::<f64>() * 6.4, rng.random::<f64>() * 6.4, 0.01 + 0.1 * rng.random::<f64>()],
+            velocity: [2.0 * rng.random::<f64>(), 0.0, rng.random::<f64>() - 0.5],
+            diameter: d,
+            count: 100.0,
+        };
+        p.push(&l, 918.4 * std::f64::consts::PI / 6.0 * d * d * d, drag);
+    }
+    p
+}
+
+fn bench_step(c: &mut Criterion) {
+    let drag = DragParams {
+        fluid_density: 1.34,
+        viscosity: 1.24e-5,
+        grain_density: 918.4,
+        gravity: 9.81,
+    };
+    let domain = Domain { lx: 6.4, ly: 6.4, lz: 6.4 };
+    let initial = parcels(&drag);
+    let mut group = c.benchmark_group("grain_step");
+    group.throughput(Throughput::Elements(PARCELS as u64));
+    for (name, scheme) in [("exponential", Integrator::Exponential), ("euler", Integrator::Euler)] {
+        let cfg = GrainStep { scheme, drag, dt: 1e-3 };
+        let mut flow = PrescribedFlow::new(domain, 0.4, 1e-5);
+        let mut scratch = StepScratch::default();
+        let mut events = StepEvents::default();
+        group.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || initial.clone(),
+                |p| step_parcels(&mut flow, p, &mut scratch, &mut events, &cfg),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_step);
+criterion_main!(benches);

@@ -8,11 +8,13 @@
 //! - [`grains`]: parcels, drag, integrators, impact detection, turbulence seen by grains
 //! - [`surface`]: entrainment, rebound, splash and their mass accounts
 //! - [`flow`]: the [`flow::Flow`] trait and a prescribed log-law flow
+//! - [`column`]: the horizontally averaged mixing-length flow
 //! - [`sim`]: the simulation loop and the run driver
 //! - [`stats`]: observers: profiles, time series, Q, u*,eq, steady state
 //! - [`io`]: atomic files and run directories
 
 pub mod bed;
+pub mod column;
 pub mod flow;
 pub mod grains;
 pub mod io;

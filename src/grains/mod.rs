@@ -187,15 +187,6 @@ impl Parcels {
 /// once they have grown to the parcel count).
 #[derive(Debug, Default, Clone)]
 pub struct StepScratch {
-    pub fluid_u: Vec<f64>,
-    pub fluid_v: Vec<f64>,
-    pub fluid_w: Vec<f64>,
-    pub start_x: Vec<f64>,
-    pub start_y: Vec<f64>,
-    pub start_z: Vec<f64>,
-    pub start_u: Vec<f64>,
-    pub start_v: Vec<f64>,
-    pub start_w: Vec<f64>,
     pub force_x: Vec<f64>,
     pub force_y: Vec<f64>,
     pub force_z: Vec<f64>,
@@ -203,35 +194,25 @@ pub struct StepScratch {
 
 impl StepScratch {
     fn resize(&mut self, n: usize) {
-        for a in [
-            &mut self.fluid_u,
-            &mut self.fluid_v,
-            &mut self.fluid_w,
-            &mut self.start_x,
-            &mut self.start_y,
-            &mut self.start_z,
-            &mut self.start_u,
-            &mut self.start_v,
-            &mut self.start_w,
-            &mut self.force_x,
-            &mut self.force_y,
-            &mut self.force_z,
-        ] {
+        for a in [&mut self.force_x, &mut self.force_y, &mut self.force_z] {
             a.resize(n, 0.0);
         }
     }
 }
 
 /// Advance one grain's velocity and position by `dt` in a fluid velocity frozen
-/// over the step. Returns the drag velocity change (per unit grain mass times dt).
+/// over the step. Returns the drag velocity change (the drag impulse per unit
+/// grain mass).
 ///
 /// - `Euler`: forward Euler, x¹ = x⁰ + dt u⁰, u¹ = u⁰ + dt (a_drag − g e_z); unstable
-///   for dt > 2 τ_p.
+///   for dt > 2 τ_p (PHYSICS §2, the seed's scheme).
 /// - `Exponential`: with the relaxation rate k frozen, du/dt = k (u_f − u) − g e_z is
 ///   solved exactly: u¹ = u_∞ + (u⁰ − u_∞) e^{−k dt}, u_∞ = u_f − (g/k) e_z, and x
-///   integrates that exponential exactly. k is taken at the midpoint velocity of
-///   a half-step predictor, which makes the scheme second order in the drag
-///   nonlinearity; it is stable and bounded for any dt/τ_p.
+///   integrates that exponential exactly (an exponential integrator, Hochbruck &
+///   Ostermann 2010). k is evaluated at the midpoint velocity of a half-step
+///   predictor, Re^0.687 there from a first-order expansion about the start
+///   (exact to the order that matters), which makes the scheme second order in
+///   time for a frozen fluid velocity; it is stable and bounded for any dt/τ_p.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 pub fn advance_grain(
@@ -247,7 +228,10 @@ pub fn advance_grain(
 ) -> [f64; 3] {
     let rel = [vel[0] - fluid[0], vel[1] - fluid[1], vel[2] - fluid[2]];
     let speed = (rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]).sqrt();
-    let k0 = relaxation_rate(stokes_rate, speed, d, viscosity);
+    let re0 = speed * d / viscosity;
+    // Re^0.687 as exp(0.687 ln Re): glibc's pow is several times slower than exp and log.
+    let p0 = if re0 > 0.0 { (0.687 * re0.ln()).exp() } else { 0.0 };
+    let k0 = stokes_rate * (1.0 + 0.15 * p0);
     match scheme {
         Integrator::Euler => {
             let dv = [-k0 * rel[0] * dt, -k0 * rel[1] * dt, -k0 * rel[2] * dt];
@@ -260,21 +244,31 @@ pub fn advance_grain(
             dv
         }
         Integrator::Exponential => {
-            // Predictor: half step with the rate at the start.
+            // Predictor: relative velocity after half a step at the start rate.
             let decay_half = (-0.5 * k0 * dt).exp();
             let sink0 = gravity / k0;
-            let mut rel_half = [rel[0] * decay_half, rel[1] * decay_half, 0.0];
-            rel_half[2] = -sink0 + (rel[2] + sink0) * decay_half;
+            let rel_half = [
+                rel[0] * decay_half,
+                rel[1] * decay_half,
+                -sink0 + (rel[2] + sink0) * decay_half,
+            ];
             let speed_half = (rel_half[0] * rel_half[0]
                 + rel_half[1] * rel_half[1]
                 + rel_half[2] * rel_half[2])
                 .sqrt();
-            let k = relaxation_rate(stokes_rate, speed_half, d, viscosity);
-            // Full step with the midpoint rate, exact for frozen k.
+            // Re_half^0.687 ≈ Re0^0.687 (1 + 0.687 (Re_half/Re0 − 1)): the error is
+            // second order in the (first-order) change of Re over half a step.
+            let p_half = if re0 > 1e-3 {
+                (p0 * (1.0 + 0.687 * (speed_half / speed - 1.0))).max(0.0)
+            } else {
+                (speed_half * d / viscosity).powf(0.687)
+            };
+            let k = stokes_rate * (1.0 + 0.15 * p_half);
             let decay = (-k * dt).exp();
-            // (1 − e^{−k dt})/k, written to stay accurate for small k dt.
-            let lag = -(-k * dt).exp_m1() / k;
-            let sink = gravity / k;
+            let inv_k = 1.0 / k;
+            // (1 − e^{−k dt})/k; accurate while k dt ≫ 1e-8 (true for any grain here).
+            let lag = (1.0 - decay) * inv_k;
+            let sink = gravity * inv_k;
             let u_inf = [fluid[0], fluid[1], fluid[2] - sink];
             let mut dv = [0.0; 3];
             for a in 0..3 {
@@ -339,20 +333,7 @@ pub fn step_parcels<F: Flow>(
     }
     scratch.resize(n);
     let domain = flow.domain();
-    {
-        let flow_ref: &F = flow;
-        let p = &*parcels;
-        (
-            p.x.par_chunks(CHUNK),
-            p.y.par_chunks(CHUNK),
-            p.z.par_chunks(CHUNK),
-            scratch.fluid_u.par_chunks_mut(CHUNK),
-            scratch.fluid_v.par_chunks_mut(CHUNK),
-            scratch.fluid_w.par_chunks_mut(CHUNK),
-        )
-            .into_par_iter()
-            .for_each(|(x, y, z, u, v, w)| flow_ref.sample_velocity(x, y, z, u, v, w));
-    }
+    let flow_ref: &F = flow;
     let GrainStep { scheme, drag, dt } = *cfg;
     let state = (
         parcels.x.par_chunks_mut(CHUNK),
@@ -363,15 +344,6 @@ pub fn step_parcels<F: Flow>(
         parcels.w.par_chunks_mut(CHUNK),
     )
         .into_par_iter();
-    let start = (
-        scratch.start_x.par_chunks_mut(CHUNK),
-        scratch.start_y.par_chunks_mut(CHUNK),
-        scratch.start_z.par_chunks_mut(CHUNK),
-        scratch.start_u.par_chunks_mut(CHUNK),
-        scratch.start_v.par_chunks_mut(CHUNK),
-        scratch.start_w.par_chunks_mut(CHUNK),
-    )
-        .into_par_iter();
     let force = (
         scratch.force_x.par_chunks_mut(CHUNK),
         scratch.force_y.par_chunks_mut(CHUNK),
@@ -379,9 +351,6 @@ pub fn step_parcels<F: Flow>(
     )
         .into_par_iter();
     let inputs = (
-        scratch.fluid_u.par_chunks(CHUNK),
-        scratch.fluid_v.par_chunks(CHUNK),
-        scratch.fluid_w.par_chunks(CHUNK),
         parcels.turb_u.par_chunks(CHUNK),
         parcels.turb_v.par_chunks(CHUNK),
         parcels.turb_w.par_chunks(CHUNK),
@@ -391,20 +360,17 @@ pub fn step_parcels<F: Flow>(
         parcels.grain_mass.par_chunks(CHUNK),
     )
         .into_par_iter();
-    state.zip(start).zip(force).zip(inputs).for_each(
-        |(
-            (((x, y, z, u, v, w), (sx, sy, sz, su, sv, sw)), (fx, fy, fz)),
-            (uf, vf, wf, tu, tv, tw, rate, d, count, mass),
-        )| {
-            for i in 0..x.len() {
-                sx[i] = x[i];
-                sy[i] = y[i];
-                sz[i] = z[i];
-                su[i] = u[i];
-                sv[i] = v[i];
-                sw[i] = w[i];
-                let mut pos = [x[i], y[i], z[i]];
-                let mut vel = [u[i], v[i], w[i]];
+    state.zip(force).zip(inputs).for_each(
+        |(((x, y, z, u, v, w), (fx, fy, fz)), (tu, tv, tw, rate, d, count, mass))| {
+            // Sample the air for this chunk while it is in cache.
+            let len = x.len();
+            let (mut uf, mut vf, mut wf) = ([0.0; CHUNK], [0.0; CHUNK], [0.0; CHUNK]);
+            flow_ref.sample_velocity(x, y, z, &mut uf[..len], &mut vf[..len], &mut wf[..len]);
+            for i in 0..len {
+                let start_pos = [x[i], y[i], z[i]];
+                let start_vel = [u[i], v[i], w[i]];
+                let mut pos = start_pos;
+                let mut vel = start_vel;
                 let fluid = [uf[i] + tu[i], vf[i] + tv[i], wf[i] + tw[i]];
                 let dv = advance_grain(
                     scheme,
@@ -422,15 +388,23 @@ pub fn step_parcels<F: Flow>(
                 fx[i] = -m * dv[0];
                 fy[i] = -m * dv[1];
                 fz[i] = -m * dv[2];
-                x[i] = pos[0].rem_euclid(domain.lx);
-                y[i] = pos[1].rem_euclid(domain.ly);
-                // A wrap can round to exactly lx; keep the half-open interval.
-                if x[i] >= domain.lx {
-                    x[i] = 0.0;
+                if pos[2] <= 0.0 {
+                    // Impact: position and velocity linearly interpolated to the
+                    // bed crossing (COMSALT); z keeps its sign as the marker.
+                    let f = if start_pos[2] > pos[2] {
+                        start_pos[2] / (start_pos[2] - pos[2])
+                    } else {
+                        1.0
+                    };
+                    for a in 0..2 {
+                        pos[a] = start_pos[a] + f * (pos[a] - start_pos[a]);
+                    }
+                    for a in 0..3 {
+                        vel[a] = start_vel[a] + f * (vel[a] - start_vel[a]);
+                    }
                 }
-                if y[i] >= domain.ly {
-                    y[i] = 0.0;
-                }
+                x[i] = wrap(pos[0], domain.lx);
+                y[i] = wrap(pos[1], domain.ly);
                 z[i] = pos[2];
                 u[i] = vel[0];
                 v[i] = vel[1];
@@ -438,10 +412,11 @@ pub fn step_parcels<F: Flow>(
             }
         },
     );
+    // Forces act where the step ended (at the crossing for impacts).
     flow.add_particle_forces(
-        &scratch.start_x[..n],
-        &scratch.start_y[..n],
-        &scratch.start_z[..n],
+        &parcels.x,
+        &parcels.y,
+        &parcels.z,
         &scratch.force_x[..n],
         &scratch.force_y[..n],
         &scratch.force_z[..n],
@@ -456,22 +431,9 @@ pub fn step_parcels<F: Flow>(
         }
         let z1 = parcels.z[i];
         if z1 <= 0.0 {
-            let z0 = scratch.start_z[i];
-            let f = if z0 > z1 { z0 / (z0 - z1) } else { 1.0 };
-            // Horizontal crossing point along the unwrapped displacement.
-            let dx = unwrapped(parcels.x[i] - scratch.start_x[i], domain.lx);
-            let dy = unwrapped(parcels.y[i] - scratch.start_y[i], domain.ly);
-            let lerp = |a: f64, b: f64| a + f * (b - a);
             events.impacts.push(Impact {
-                position: [
-                    (scratch.start_x[i] + f * dx).rem_euclid(domain.lx),
-                    (scratch.start_y[i] + f * dy).rem_euclid(domain.ly),
-                ],
-                velocity: [
-                    lerp(scratch.start_u[i], parcels.u[i]),
-                    lerp(scratch.start_v[i], parcels.v[i]),
-                    lerp(scratch.start_w[i], parcels.w[i]),
-                ],
+                position: [parcels.x[i], parcels.y[i]],
+                velocity: [parcels.u[i], parcels.v[i], parcels.w[i]],
                 diameter: parcels.diameter[i],
                 count: parcels.count[i],
                 grain_mass: parcels.grain_mass[i],
@@ -488,10 +450,20 @@ pub fn step_parcels<F: Flow>(
     }
 }
 
-/// A periodic displacement brought back to (−L/2, L/2].
+/// A coordinate brought back into [0, L) (periodic sides).
 #[inline]
-fn unwrapped(d: f64, l: f64) -> f64 {
-    d - l * (d / l).round()
+fn wrap(x: f64, l: f64) -> f64 {
+    let w = if (0.0..l).contains(&x) {
+        x
+    } else {
+        x.rem_euclid(l)
+    };
+    // rem_euclid can round up to exactly L; keep the half-open interval.
+    if w >= l {
+        0.0
+    } else {
+        w
+    }
 }
 
 #[cfg(test)]

@@ -377,7 +377,7 @@ pub const KEYS: &[KeySpec] = &[
     ),
     key!(
         "column.scheme",
-        Str("transient"),
+        Str("quasi-steady"),
         "-",
         Choice(&["transient", "quasi-steady"]),
         "transient: 1-D momentum equation stepped with the grains (implicit diffusion); quasi-steady: wind from the stress balance, under-relaxed (COMSALT)"
@@ -528,7 +528,7 @@ pub const KEYS: &[KeySpec] = &[
         Float(0.05),
         "-",
         positive(10.0),
-        "steady: the halves of the window differ in mean mass aloft and in mean Q by less than this fraction (plus 3 standard errors)"
+        "steady: the two halves of the window agree in mean mass aloft, Q and u*,s to this fraction of the later mean (plus 3 standard errors from the block-to-block noise)"
     ),
     key!(
         "run.max_parcels",

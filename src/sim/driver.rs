@@ -4,6 +4,7 @@
 //! for the chosen flow.
 
 use super::{SimError, Simulation};
+use crate::column::ColumnFlow;
 use crate::flow::{Flow, PrescribedFlow};
 use crate::scene::{FlowModel, Scene};
 use crate::stats::{height_below, Observer, Profiles, Sample, Statistics};
@@ -29,7 +30,7 @@ pub struct Summary {
     /// Mass aloft per unit bed area, window mean [kg m⁻²].
     pub mass_aloft: f64,
     pub mass_aloft_sd: f64,
-    /// Whether the window was steady (two-halves test).
+    /// Whether the window was steady (its halves agree in mass aloft, Q and u*,s).
     pub steady: bool,
     /// Time after erosion began at which the window was first steady [s]; null if never.
     pub time_to_steady_s: Option<f64>,
@@ -93,8 +94,12 @@ pub fn run_scene(scene: &Scene, progress: &mut dyn FnMut(&Progress)) -> Result<R
             );
             run_simulation(scene, Simulation::new(scene, flow)?, progress)
         }
-        FlowModel::Column | FlowModel::Les | FlowModel::Auto => Err(SimError::Unsupported(
-            format!("flow.model = \"{}\" is not built yet", scene.flow.model.name()),
+        FlowModel::Column | FlowModel::Auto => {
+            let flow = ColumnFlow::from_scene(scene);
+            run_simulation(scene, Simulation::new(scene, flow)?, progress)
+        }
+        FlowModel::Les => Err(SimError::Unsupported(
+            "flow.model = \"les\" is not built yet".to_string(),
         )),
     }
 }

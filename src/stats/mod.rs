@@ -148,7 +148,7 @@ pub struct WindowStats {
     pub profiles: Profiles,
 }
 
-/// Blocks per averaging window: the steady test compares the two halves.
+/// Blocks per averaging window: the steady test compares the means of its halves.
 pub const BLOCKS_PER_WINDOW: usize = 10;
 /// Ring of blocks: a full window plus the one being filled.
 const RING: usize = BLOCKS_PER_WINDOW + 1;
@@ -179,6 +179,9 @@ pub struct Statistics {
     wind_before: Vec<f64>,
     /// Time since erosion when the window was first found steady.
     pub steady_since: Option<f64>,
+    /// First sample of (mass aloft, Q, u*,s): blocks sum deviations from it, so
+    /// variances do not suffer cancellation.
+    shift: Option<[f64; 3]>,
 }
 
 impl Statistics {
@@ -207,6 +210,7 @@ impl Statistics {
             wind_before: vec![0.0; layers],
             layer_centres,
             steady_since: None,
+            shift: None,
         }
     }
 
@@ -281,13 +285,17 @@ impl Statistics {
             grain_stress: rate(4),
             parcels: p.len(),
         };
+        let [m0, q0, u0] = *self
+            .shift
+            .get_or_insert([sample.mass_aloft, sample.q_integrated, sample.u_star_s]);
+        let (dm, dq, du) = (sample.mass_aloft - m0, sample.q_integrated - q0, sample.u_star_s - u0);
         block.samples += 1.0;
-        block.mass += sample.mass_aloft;
-        block.mass2 += sample.mass_aloft.powi(2);
-        block.q += sample.q_integrated;
-        block.q2 += sample.q_integrated.powi(2);
-        block.us += sample.u_star_s;
-        block.us2 += sample.u_star_s.powi(2);
+        block.mass += dm;
+        block.mass2 += dm * dm;
+        block.q += dq;
+        block.q2 += dq * dq;
+        block.us += du;
+        block.us2 += du * du;
         block.grain_stress += sample.grain_stress;
         block.parcels += sample.parcels as f64;
         self.series.push(sample);
@@ -300,38 +308,36 @@ impl Statistics {
         (1..RING).map(move |k| &self.blocks[(self.current + k) % RING])
     }
 
-    /// The two-halves test over the last full window: mean mass aloft and mean
-    /// Q of the halves differ by at most tolerance × mean + 3 standard errors
-    /// (from the spread of block means).
-    fn halves_agree(&self) -> bool {
-        let means: Vec<(f64, f64)> = self
+    /// The steady test over the last full window, on the block means of mass
+    /// aloft, Q and u*,s: the means of the two halves of the window differ by at
+    /// most tolerance × the later half's mean plus 3 standard errors of that
+    /// difference, the block-to-block noise taken from the later half (a drift
+    /// or a start-up transient in the earlier half fails it).
+    fn window_is_flat(&self) -> bool {
+        let [m0, q0, u0] = self.shift.unwrap_or([0.0; 3]);
+        let means: Vec<[f64; 3]> = self
             .window_blocks()
             .map(|b| {
                 let n = b.samples.max(1.0);
-                (b.mass / n, b.q / n)
+                [m0 + b.mass / n, q0 + b.q / n, u0 + b.us / n]
             })
             .collect();
-        let half = BLOCKS_PER_WINDOW / 2;
-        let test = |pick: &dyn Fn(&(f64, f64)) -> f64| {
-            let a: Vec<f64> = means[..half].iter().map(pick).collect();
-            let b: Vec<f64> = means[half..].iter().map(pick).collect();
-            let stats = |v: &[f64]| {
-                let n = v.len() as f64;
-                let m = v.iter().sum::<f64>() / n;
-                let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
-                (m, (var / n).sqrt())
-            };
-            let (ma, sa) = stats(&a);
-            let (mb, sb) = stats(&b);
-            let scale = 0.5 * (ma.abs() + mb.abs());
-            (ma - mb).abs() <= self.tolerance * scale + 3.0 * (sa * sa + sb * sb).sqrt()
-        };
-        test(&|p| p.0) && test(&|p| p.1)
+        let half = means.len() / 2;
+        (0..3).all(|c| {
+            let early: Vec<f64> = means[..half].iter().map(|m| m[c]).collect();
+            let late: Vec<f64> = means[half..].iter().map(|m| m[c]).collect();
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let (me, ml) = (mean(&early), mean(&late));
+            let var_late =
+                late.iter().map(|x| (x - ml).powi(2)).sum::<f64>() / (late.len() as f64 - 1.0);
+            let se_diff = (var_late * (1.0 / early.len() as f64 + 1.0 / late.len() as f64)).sqrt();
+            (me - ml).abs() <= self.tolerance * ml.abs() + 3.0 * se_diff
+        })
     }
 
     /// Whether the last window is steady (false before a full window exists).
     pub fn is_steady(&self) -> bool {
-        self.window_complete() && self.halves_agree()
+        self.window_complete() && self.window_is_flat()
     }
 
     /// Averages over the last full window (or what exists of it).
@@ -372,10 +378,18 @@ impl Statistics {
             wind_before: self.wind_before.clone(),
             wind_during: acc.layer_wind.iter().map(|w| w / n).collect(),
         };
+        let [m0, q0, u0] = self.shift.unwrap_or([0.0; 3]);
+        let shifted = |sum: f64, sum2: f64, origin: f64| {
+            let ms = mean_sd(sum, sum2, acc.samples);
+            MeanSd {
+                mean: origin + ms.mean,
+                sd: ms.sd,
+            }
+        };
         WindowStats {
-            q: mean_sd(acc.q, acc.q2, acc.samples),
-            u_star_s: mean_sd(acc.us, acc.us2, acc.samples),
-            mass_aloft: mean_sd(acc.mass, acc.mass2, acc.samples),
+            q: shifted(acc.q, acc.q2, q0),
+            u_star_s: shifted(acc.us, acc.us2, u0),
+            mass_aloft: shifted(acc.mass, acc.mass2, m0),
             grain_stress: acc.grain_stress / n,
             parcels: acc.parcels / n,
             near_bed_speed: if acc.near_bed_mass > 0.0 {

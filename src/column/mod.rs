@@ -1,0 +1,480 @@
+//! The column model: the horizontally averaged streamwise momentum balance on a
+//! vertical grid refined near the bed (PHYSICS §5), the same problem as the LES
+//! with the horizontal dimensions averaged out.
+//!
+//! ∂u/∂t = u*²/L_z + ∂/∂z[(ν_f + ν_t) ∂u/∂z] + f_p/ρ_f,  ν_t = l² |∂u/∂z|,
+//! l = κz (optionally capped at a constant), a log-law wall stress
+//! τ_w = [κ u₁ / ln(z₁/z₀)]² at the first level and a stress-free top.
+//!
+//! Two schemes (scene key `column.scheme`):
+//! - `transient`: the equation above stepped with the grains, backward Euler
+//!   with the eddy viscosity and the wall drag lagged (Picard), so the step is
+//!   set by the grains, not by the fine grid: unconditionally stable.
+//! - `quasi-steady` (COMSALT, Kok & Renno 2009): the air stress is the imposed
+//!   stress minus the grain-borne stress, τ_air(z) = u*²(1 − z/L_z) − τ_p(z), where
+//!   τ_p(z) is the drag the air exerts on all grains above z (per unit area,
+//!   relaxed in time over `column.relaxation_time`); the wind follows from
+//!   du/dz = sign(τ_air) √|τ_air| / l(z) with u(z₀) = 0. In steady saltation this
+//!   is the steady state of the transient scheme, reached without the slow
+//!   deceleration of the air far above the saltation layer.
+//!
+//! The grains' forces on the air are spread linearly to the two nearest levels
+//! and divided by ρ_f L_x L_y Δz (PHYSICS §2); only the streamwise component
+//! acts on a horizontally averaged flow (the mean spanwise and vertical
+//! velocities are zero by symmetry and continuity).
+
+use crate::flow::{BedPatches, Domain, Flow, FlowError, KARMAN};
+use crate::scene::{ColumnScheme, Scene};
+
+/// A horizontally averaged mixing-length flow.
+#[derive(Debug, Clone)]
+pub struct ColumnFlow {
+    domain: Domain,
+    scheme: ColumnScheme,
+    /// Cell faces z_f[0..=nz] (z_f[0] = 0, z_f[nz] = L_z) and centres [m].
+    faces: Vec<f64>,
+    centres: Vec<f64>,
+    thickness: Vec<f64>,
+    /// Geometric growth of the cell thickness, and the first thickness.
+    ratio: f64,
+    first_cell: f64,
+    /// Mean streamwise wind at the centres [m s⁻¹].
+    u: Vec<f64>,
+    /// Kinematic turbulent stress at the faces (index k: face below cell k) [m² s⁻²].
+    stress: Vec<f64>,
+    u_star: f64,
+    z0: f64,
+    viscosity: f64,
+    density: f64,
+    max_mixing_length: f64,
+    relaxation_time: f64,
+    /// Pending streamwise force of the grains on the air per cell [N].
+    pending_force: Vec<f64>,
+    /// Pending force components not acting on the column (y, z) [N], for accounting.
+    pending_other: [f64; 2],
+    /// Quasi-steady scheme: time-relaxed grain drag per cell [N].
+    relaxed_force: Vec<f64>,
+    /// Surface friction velocity [m s⁻¹].
+    u_star_s: f64,
+    time: f64,
+    // Tridiagonal scratch.
+    lower: Vec<f64>,
+    diag: Vec<f64>,
+    upper: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+/// Growth ratio r ≥ 1 of a geometric grid of `n` cells starting at `first` that
+/// fills `height`: first (rⁿ − 1)/(r − 1) = height (bisection).
+pub fn geometric_ratio(first: f64, n: usize, height: f64) -> f64 {
+    let total = |r: f64| {
+        if (r - 1.0).abs() < 1e-12 {
+            first * n as f64
+        } else {
+            first * (r.powi(n as i32) - 1.0) / (r - 1.0)
+        }
+    };
+    if total(1.0) >= height {
+        return 1.0;
+    }
+    let (mut lo, mut hi) = (1.0, 2.0);
+    while total(hi) < height {
+        hi *= 2.0;
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if total(mid) < height {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+impl ColumnFlow {
+    /// The column of `scene`, started from its steady particle-free profile.
+    pub fn from_scene(scene: &Scene) -> ColumnFlow {
+        let c = &scene.column;
+        let nz = c.nz as usize;
+        let lz = scene.domain.lz;
+        let ratio = geometric_ratio(c.first_cell, nz, lz);
+        let mut faces = Vec::with_capacity(nz + 1);
+        faces.push(0.0);
+        let mut dz = c.first_cell;
+        for k in 0..nz {
+            let next = if k + 1 == nz { lz } else { faces[k] + dz };
+            faces.push(next);
+            dz *= ratio;
+        }
+        let centres: Vec<f64> = faces.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
+        let thickness: Vec<f64> = faces.windows(2).map(|w| w[1] - w[0]).collect();
+        let mut flow = ColumnFlow {
+            domain: Domain {
+                lx: scene.domain.lx,
+                ly: scene.domain.ly,
+                lz,
+            },
+            scheme: c.scheme,
+            faces,
+            centres,
+            thickness,
+            ratio,
+            first_cell: c.first_cell,
+            u: vec![0.0; nz],
+            stress: vec![0.0; nz + 1],
+            u_star: scene.forcing.u_star,
+            z0: scene.bed.roughness_length,
+            viscosity: scene.fluid.kinematic_viscosity,
+            density: scene.fluid.density,
+            max_mixing_length: c.max_mixing_length,
+            relaxation_time: c.relaxation_time,
+            pending_force: vec![0.0; nz],
+            pending_other: [0.0; 2],
+            relaxed_force: vec![0.0; nz],
+            u_star_s: scene.forcing.u_star,
+            time: 0.0,
+            lower: vec![0.0; nz],
+            diag: vec![0.0; nz],
+            upper: vec![0.0; nz],
+            rhs: vec![0.0; nz],
+        };
+        flow.set_stress_balance_profile();
+        flow
+    }
+
+    /// Heights of the levels (cell centres) [m].
+    pub fn levels(&self) -> &[f64] {
+        &self.centres
+    }
+
+    /// Cell thicknesses [m].
+    pub fn thicknesses(&self) -> &[f64] {
+        &self.thickness
+    }
+
+    /// Wind at the levels [m s⁻¹].
+    pub fn wind(&self) -> &[f64] {
+        &self.u
+    }
+
+    /// ∫ dz / l(z) from `a` to `b`, l = min(κz, l_max).
+    fn inverse_mixing_length_integral(&self, a: f64, b: f64) -> f64 {
+        let lmax = self.max_mixing_length;
+        if lmax <= 0.0 {
+            return (b / a).ln() / KARMAN;
+        }
+        let zc = lmax / KARMAN;
+        if b <= zc {
+            (b / a).ln() / KARMAN
+        } else if a >= zc {
+            (b - a) / lmax
+        } else {
+            (zc / a).ln() / KARMAN + (b - zc) / lmax
+        }
+    }
+
+    fn mixing_length(&self, z: f64) -> f64 {
+        let l = KARMAN * z;
+        if self.max_mixing_length > 0.0 {
+            l.min(self.max_mixing_length)
+        } else {
+            l
+        }
+    }
+
+    /// Kinematic grain-borne stress at each face from a per-cell force profile:
+    /// the drag of the air on all grains above the face, per unit bed area.
+    fn grain_stress_at_faces(&self, force: &[f64], out: &mut [f64]) {
+        let scale = -1.0 / (self.density * self.domain.bed_area());
+        let nz = self.u.len();
+        out[nz] = 0.0;
+        for k in (0..nz).rev() {
+            out[k] = out[k + 1] + scale * force[k];
+        }
+    }
+
+    /// Set the wind to the mixing-length profile of the air stress
+    /// τ_air = u*²(1 − z/L_z) − τ_p(z), τ_p from `relaxed_force`.
+    fn set_stress_balance_profile(&mut self) {
+        let nz = self.u.len();
+        let mut tau_p = std::mem::take(&mut self.stress);
+        let relaxed = std::mem::take(&mut self.relaxed_force);
+        self.grain_stress_at_faces(&relaxed, &mut tau_p);
+        self.relaxed_force = relaxed;
+        let lz = self.domain.lz;
+        for k in 0..=nz {
+            tau_p[k] = self.u_star * self.u_star * (1.0 - self.faces[k] / lz) - tau_p[k];
+        }
+        self.stress = tau_p;
+        let tau_bed = self.stress[0];
+        self.u_star_s = tau_bed.max(0.0).sqrt();
+        self.u[0] = self.u_star_s / KARMAN * (self.centres[0] / self.z0).ln();
+        for k in 1..nz {
+            let tau = self.stress[k];
+            let shear = tau.signum() * tau.abs().sqrt();
+            self.u[k] = self.u[k - 1]
+                + shear * self.inverse_mixing_length_integral(self.centres[k - 1], self.centres[k]);
+        }
+    }
+
+    /// Wall drag coefficient (κ / ln(z₁/z₀))².
+    fn wall_coefficient(&self) -> f64 {
+        (KARMAN / (self.centres[0] / self.z0).ln()).powi(2)
+    }
+
+    /// One backward-Euler step of the transient scheme.
+    fn step_transient(&mut self, dt: f64) {
+        let nz = self.u.len();
+        let area = self.domain.bed_area();
+        let forcing = self.u_star * self.u_star / self.domain.lz;
+        // Conductances at interior faces from the lagged shear.
+        for k in 0..nz {
+            self.lower[k] = 0.0;
+            self.upper[k] = 0.0;
+        }
+        for k in 1..nz {
+            let h = self.centres[k] - self.centres[k - 1];
+            let shear = (self.u[k] - self.u[k - 1]) / h;
+            let l = self.mixing_length(self.faces[k]);
+            let conductance = (self.viscosity + l * l * shear.abs()) / h;
+            self.stress[k] = conductance * (self.u[k] - self.u[k - 1]);
+            self.lower[k] = -dt * conductance / self.thickness[k];
+            self.upper[k - 1] = -dt * conductance / self.thickness[k - 1];
+        }
+        let cw = self.wall_coefficient() * self.u[0].abs();
+        for k in 0..nz {
+            let source = self.pending_force[k] / (self.density * area * self.thickness[k]);
+            self.diag[k] = 1.0 - self.lower[k] - self.upper[k];
+            self.rhs[k] = self.u[k] + dt * (forcing + source);
+        }
+        self.diag[0] += dt * cw / self.thickness[0];
+        solve_tridiagonal(&self.lower, &mut self.diag, &self.upper, &mut self.rhs);
+        self.u.copy_from_slice(&self.rhs);
+        self.stress[0] = self.wall_coefficient() * self.u[0] * self.u[0].abs();
+        self.stress[nz] = 0.0;
+        self.u_star_s = self.stress[0].abs().sqrt();
+    }
+
+    /// Index k of the centre pair bracketing z (z_c[k] ≤ z < z_c[k+1]); None
+    /// below the first centre; nz − 1 at or above the last.
+    #[inline]
+    fn bracket(&self, z: f64) -> Option<usize> {
+        let nz = self.centres.len();
+        if z < self.centres[0] {
+            return None;
+        }
+        if z >= self.centres[nz - 1] {
+            return Some(nz - 1);
+        }
+        // Cell containing z on the geometric grid, then step to the centre pair.
+        let guess = if (self.ratio - 1.0).abs() < 1e-12 {
+            z / self.first_cell
+        } else {
+            (1.0 + z * (self.ratio - 1.0) / self.first_cell).ln() / self.ratio.ln()
+        };
+        let mut k = (guess as usize).min(nz - 1);
+        while k > 0 && self.faces[k] > z {
+            k -= 1;
+        }
+        while k + 1 < nz && self.faces[k + 1] <= z {
+            k += 1;
+        }
+        if z < self.centres[k] {
+            k -= 1;
+        }
+        Some(k)
+    }
+
+    /// Wind at height z [m s⁻¹]: the log law with the surface friction velocity
+    /// below the first level, linear between levels, constant above the last.
+    #[inline]
+    pub fn wind_at(&self, z: f64) -> f64 {
+        match self.bracket(z) {
+            None => {
+                if z > self.z0 {
+                    self.u_star_s / KARMAN * (z / self.z0).ln()
+                } else {
+                    0.0
+                }
+            }
+            Some(k) if k + 1 >= self.centres.len() => self.u[k],
+            Some(k) => {
+                let f = (z - self.centres[k]) / (self.centres[k + 1] - self.centres[k]);
+                self.u[k] + f * (self.u[k + 1] - self.u[k])
+            }
+        }
+    }
+}
+
+/// Thomas algorithm for a tridiagonal system (diagonally dominant here);
+/// `lower[0]` and `upper[n−1]` are ignored. The solution overwrites `rhs`.
+pub fn solve_tridiagonal(lower: &[f64], diag: &mut [f64], upper: &[f64], rhs: &mut [f64]) {
+    let n = rhs.len();
+    for k in 1..n {
+        let w = lower[k] / diag[k - 1];
+        diag[k] -= w * upper[k - 1];
+        rhs[k] -= w * rhs[k - 1];
+    }
+    rhs[n - 1] /= diag[n - 1];
+    for k in (0..n - 1).rev() {
+        rhs[k] = (rhs[k] - upper[k] * rhs[k + 1]) / diag[k];
+    }
+}
+
+impl Flow for ColumnFlow {
+    fn domain(&self) -> Domain {
+        self.domain
+    }
+
+    fn sample_velocity(
+        &self,
+        _x: &[f64],
+        _y: &[f64],
+        z: &[f64],
+        u: &mut [f64],
+        v: &mut [f64],
+        w: &mut [f64],
+    ) {
+        for i in 0..z.len() {
+            u[i] = self.wind_at(z[i]);
+        }
+        v[..z.len()].fill(0.0);
+        w[..z.len()].fill(0.0);
+    }
+
+    fn bed_patches(&self) -> BedPatches {
+        BedPatches { nx: 1, ny: 1 }
+    }
+
+    fn surface_friction_velocity(&self, out: &mut [f64]) {
+        out.fill(self.u_star_s);
+    }
+
+    fn mean_surface_friction_velocity(&self) -> f64 {
+        self.u_star_s
+    }
+
+    fn local_friction_velocity(&self, z: f64) -> f64 {
+        match self.bracket(z) {
+            None => self.u_star_s,
+            Some(k) => {
+                // Stress at the face nearest above the bracketing centre.
+                let face = (k + 1).min(self.stress.len() - 1);
+                self.stress[face].abs().sqrt()
+            }
+        }
+    }
+
+    fn mean_wind(&self, z: &[f64], out: &mut [f64]) {
+        for (o, &zi) in out.iter_mut().zip(z) {
+            *o = self.wind_at(zi);
+        }
+    }
+
+    fn add_particle_forces(
+        &mut self,
+        _x: &[f64],
+        _y: &[f64],
+        z: &[f64],
+        fx: &[f64],
+        fy: &[f64],
+        fz: &[f64],
+    ) {
+        for i in 0..z.len() {
+            match self.bracket(z[i]) {
+                None => self.pending_force[0] += fx[i],
+                Some(k) if k + 1 >= self.centres.len() => self.pending_force[k] += fx[i],
+                Some(k) => {
+                    let f = (z[i] - self.centres[k]) / (self.centres[k + 1] - self.centres[k]);
+                    let upper = f * fx[i];
+                    self.pending_force[k + 1] += upper;
+                    self.pending_force[k] += fx[i] - upper;
+                }
+            }
+            self.pending_other[0] += fy[i];
+            self.pending_other[1] += fz[i];
+        }
+    }
+
+    fn particle_force_total(&self) -> [f64; 3] {
+        let mut s = crate::stats::CompensatedSum::default();
+        for f in &self.pending_force {
+            s.add(*f);
+        }
+        [s.value(), self.pending_other[0], self.pending_other[1]]
+    }
+
+    fn max_stable_dt(&self) -> f64 {
+        f64::INFINITY
+    }
+
+    fn step(&mut self, dt: f64) -> Result<(), FlowError> {
+        match self.scheme {
+            ColumnScheme::Transient => self.step_transient(dt),
+            ColumnScheme::QuasiSteady => {
+                let w = (dt / self.relaxation_time).min(1.0);
+                for (r, f) in self.relaxed_force.iter_mut().zip(&self.pending_force) {
+                    // The pending force is an impulse rate over this step.
+                    *r += w * (f - *r);
+                }
+                self.set_stress_balance_profile();
+            }
+        }
+        self.pending_force.fill(0.0);
+        self.pending_other = [0.0; 2];
+        self.time += dt;
+        if let Some(k) = self.u.iter().position(|x| !x.is_finite()) {
+            return Err(FlowError::Unstable {
+                time: self.time,
+                what: format!(
+                    "column wind at z = {:.4e} m is {}; reduce numerics.dt or numerics.parcel_mass",
+                    self.centres[k], self.u[k]
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    fn model_name(&self) -> &'static str {
+        "column"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn geometric_grid_fills_the_domain() {
+        let r = geometric_ratio(1e-3, 96, 6.4);
+        let total = 1e-3 * (r.powi(96) - 1.0) / (r - 1.0);
+        approx::assert_relative_eq!(total, 6.4, max_relative = 1e-10);
+    }
+
+    #[test]
+    fn tridiagonal_solves_a_known_system() {
+        // [2 -1 0; -1 2 -1; 0 -1 2] x = [1 0 1] → x = [1 1 1].
+        let lower = [0.0, -1.0, -1.0];
+        let upper = [-1.0, -1.0, 0.0];
+        let mut diag = [2.0, 2.0, 2.0];
+        let mut rhs = [1.0, 0.0, 1.0];
+        solve_tridiagonal(&lower, &mut diag, &upper, &mut rhs);
+        for x in rhs {
+            approx::assert_relative_eq!(x, 1.0, max_relative = 1e-14);
+        }
+    }
+
+    #[test]
+    fn bracket_finds_the_centre_pair() {
+        let scene = Scene::default();
+        let c = ColumnFlow::from_scene(&scene);
+        for &z in &[1e-4, 6e-4, 0.01, 0.1, 1.0, 6.3] {
+            match c.bracket(z) {
+                None => assert!(z < c.centres[0]),
+                Some(k) if k + 1 == c.centres.len() => assert!(z >= c.centres[k]),
+                Some(k) => assert!(c.centres[k] <= z && z < c.centres[k + 1], "z = {z}"),
+            }
+        }
+    }
+}

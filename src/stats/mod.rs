@@ -163,6 +163,13 @@ pub struct Statistics {
     layer_thickness: f64,
     layers: usize,
     tolerance: f64,
+    /// Imposed kinematic stress u*² [m² s⁻²] and air density [kg m⁻³], for the
+    /// momentum-balance part of the steady test.
+    imposed_stress: f64,
+    air_density: f64,
+    /// Whether the flow feels the grains (two-way): only then must the bed
+    /// momentum balance close in steady state.
+    pub check_momentum_balance: bool,
     /// Bed area L_x L_y [m²].
     area: f64,
     pub series: Vec<Sample>,
@@ -197,6 +204,9 @@ impl Statistics {
             layer_thickness,
             layers,
             tolerance: scene.run.steady_tolerance,
+            imposed_stress: scene.forcing.u_star.powi(2),
+            air_density: scene.fluid.density,
+            check_momentum_balance: scene.flow.model != crate::scene::FlowModel::Prescribed,
             area: scene.domain.lx * scene.domain.ly,
             series: Vec::new(),
             blocks: (0..RING).map(|_| Block::new(layers)).collect(),
@@ -337,7 +347,32 @@ impl Statistics {
 
     /// Whether the last window is steady (false before a full window exists).
     pub fn is_steady(&self) -> bool {
-        self.window_complete() && self.window_is_flat()
+        self.window_complete()
+            && self.window_is_flat()
+            && (!self.check_momentum_balance || self.momentum_balance_closes())
+    }
+
+    /// Steady saltation carries the imposed stress to the bed, partly by the air
+    /// and partly by the grains: ρ⟨u*,s²⟩ + ⟨τ_grains⟩ = ρu*² within the
+    /// tolerance over the window. A column or LES whose air far above the bed is
+    /// still decelerating fails this even while Q and mass aloft look flat.
+    fn momentum_balance_closes(&self) -> bool {
+        let (mut n, mut us, mut us2, mut tau) = (0.0, 0.0, 0.0, 0.0);
+        for b in self.window_blocks() {
+            n += b.samples;
+            us += b.us;
+            us2 += b.us2;
+            tau += b.grain_stress;
+        }
+        if n <= 0.0 {
+            return false;
+        }
+        let u0 = self.shift.map_or(0.0, |s| s[2]);
+        // ⟨u*²⟩ from the shifted sums: ⟨(u0 + δ)²⟩ = u0² + 2 u0⟨δ⟩ + ⟨δ²⟩.
+        let mean_us2 = u0 * u0 + 2.0 * u0 * us / n + us2 / n;
+        let carried = self.air_density * mean_us2 + tau / n;
+        let imposed = self.air_density * self.imposed_stress;
+        (carried - imposed).abs() <= self.tolerance * imposed
     }
 
     /// Averages over the last full window (or what exists of it).

@@ -1,0 +1,171 @@
+//! The binary end to end: bad input gets one clear line, runs are
+//! deterministic whatever the thread count, run directories are complete.
+
+use std::path::Path;
+use std::process::Command;
+
+fn saltation() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_saltation"))
+}
+
+/// Run the binary; return (exit success, stdout, stderr).
+fn run(args: &[&str]) -> (bool, String, String) {
+    let out = saltation().args(args).env("CI", "1").output().expect("binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let not_toml = dir.path().join("broken.toml");
+    std::fs::write(&not_toml, "this is [not toml\n").unwrap();
+    let unknown_in_file = dir.path().join("unknown.toml");
+    std::fs::write(&unknown_in_file, "[bed]\ncolour = 3\n").unwrap();
+    let wrong_type_in_file = dir.path().join("type.toml");
+    std::fs::write(&wrong_type_in_file, "[forcing]\nu_star = \"fast\"\n").unwrap();
+    let bad_section_in_file = dir.path().join("section.toml");
+    std::fs::write(&bad_section_in_file, "[wind]\nspeed = 3.0\n").unwrap();
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+    let p = |path: &Path| path.to_str().unwrap().to_string();
+    // (extra arguments, words the one-line message must contain)
+    let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+        (vec!["--set".into(), "bed.mean_diameter=-1e-4".into()], vec!["bed.mean_diameter", "-1e-4", "(0, 0.01] m"]),
+        (vec!["--set".into(), "bed.mean_diameter=0".into()], vec!["bed.mean_diameter", "= 0", "(0, 0.01]"]),
+        (vec!["--set".into(), "bed.diameter_sd=-1e-5".into()], vec!["bed.diameter_sd", "-1e-5", "[0, 0.01]"]),
+        (vec!["--set".into(), "forcing.u_star=nan".into()], vec!["forcing.u_star", "NaN", "(0, 5]"]),
+        (vec!["--set".into(), "forcing.u_star=0".into()], vec!["forcing.u_star", "= 0", "(0, 5]"]),
+        (vec!["--set".into(), "forcing.u_star=-0.3".into()], vec!["forcing.u_star", "-0.3", "(0, 5]"]),
+        (vec!["--set".into(), "forcing.u_star=\"fast\"".into()], vec!["forcing.u_star", "fast", "a number"]),
+        (vec!["--set".into(), "bed.colour=1".into()], vec!["bed.colour", "mean_diameter"]),
+        (vec!["--set".into(), "wind.speed=3".into()], vec!["wind", "forcing"]),
+        (vec!["--set".into(), "u_star=0.4".into()], vec!["u_star=0.4", "section.key=value"]),
+        (vec!["--set".into(), "forcing.u_star=".into()], vec!["forcing.u_star=", "section.key=value"]),
+        (vec!["--set".into(), "run.window=500".into()], vec!["run.window", "500", "run.duration"]),
+        (
+            vec!["--set".into(), "bed.diameter_sd=1e-4".into(), "--set".into(), "bed.min_diameter=3e-4".into()],
+            vec!["bed.min_diameter", "3e-4", "bed.mean_diameter"],
+        ),
+        (vec!["--set".into(), "flow.model=quantum".into()], vec!["flow.model", "quantum", "column"]),
+        (vec!["--set".into(), "numerics.dt=1".into()], vec!["numerics.dt", "= 1", "[1e-7, 0.1] s"]),
+        (vec!["--set".into(), "column.nz=2.5".into()], vec!["column.nz", "2.5", "an integer"]),
+        (vec!["--set".into(), "run.stop_when_steady=maybe".into()], vec!["run.stop_when_steady", "maybe", "true or false"]),
+        (vec![p(&dir.path().join("missing.toml"))], vec!["missing.toml", "No such file"]),
+        (vec![p(&not_toml)], vec!["not valid TOML"]),
+        (vec![p(&unknown_in_file)], vec!["bed.colour", "accepted keys"]),
+        (vec![p(&wrong_type_in_file)], vec!["forcing.u_star", "fast", "a number"]),
+        (vec![p(&bad_section_in_file)], vec!["[wind]", "accepted sections"]),
+    ];
+    assert!(cases.len() >= 15);
+    for (extra, words) in cases {
+        let mut args = vec!["run", "--quiet", "--out", out];
+        args.extend(extra.iter().map(|s| s.as_str()));
+        let (ok, _, err) = run(&args);
+        assert!(!ok, "{extra:?} should fail");
+        let lines: Vec<&str> = err.lines().collect();
+        assert_eq!(lines.len(), 1, "{extra:?}: expected one line, got {err:?}");
+        for w in words {
+            assert!(lines[0].contains(w), "{extra:?}: message {:?} lacks {w:?}", lines[0]);
+        }
+        assert!(!err.contains("panicked"), "{extra:?} panicked");
+    }
+}
+
+fn short_run(dir: &Path, threads: &str, extra: &[&str]) -> String {
+    let out = dir.join(format!("run{threads}"));
+    let mut args = vec![
+        "run",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "run.duration=1.5",
+        "--set",
+        "run.window=1",
+        "--set",
+        "run.stop_when_steady=false",
+        "--set",
+        "numerics.parcel_mass=4e-5",
+    ];
+    args.extend_from_slice(extra);
+    let status = saltation()
+        .args(&args)
+        .env("RAYON_NUM_THREADS", threads)
+        .env("CI", "1")
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    out.to_str().unwrap().to_string()
+}
+
+fn summary_without_wall_time(dir: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(Path::new(dir).join("summary.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v.as_object_mut().unwrap().remove("wall_time_s");
+    v
+}
+
+#[test]
+fn same_scene_and_seed_give_identical_outputs_on_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = short_run(dir.path(), "1", &[]);
+    let b = short_run(dir.path(), "2", &[]);
+    let s = summary_without_wall_time(&a);
+    // Enough parcels for several parallel chunks.
+    assert!(s["parcels"].as_f64().unwrap() > 4096.0, "{s}");
+    for f in ["profiles.csv", "timeseries.csv", "wind_profile.csv", "scene.toml"] {
+        let fa = std::fs::read(Path::new(&a).join(f)).unwrap();
+        let fb = std::fs::read(Path::new(&b).join(f)).unwrap();
+        assert!(fa == fb, "{f} differs between 1 and 2 threads");
+    }
+    assert_eq!(s, summary_without_wall_time(&b));
+    // A different seed gives a different run.
+    let c = short_run(dir.path(), "3", &["--set", "numerics.seed=2"]);
+    assert_ne!(
+        std::fs::read(Path::new(&a).join("timeseries.csv")).unwrap(),
+        std::fs::read(Path::new(&c).join("timeseries.csv")).unwrap()
+    );
+}
+
+#[test]
+fn a_run_directory_holds_the_product_outputs_with_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = short_run(dir.path(), "2", &[]);
+    let s = summary_without_wall_time(&a);
+    for key in ["Q", "Q_sd", "u_star", "u_star_eq", "u_star_eq_sd", "mass_aloft", "steady", "model", "seed"] {
+        assert!(s.get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(s["model"], "column");
+    // The whole run's mass budget closes to round-off.
+    assert!(s["mass_budget_residual"].as_f64().unwrap().abs() < 1e-12, "{s}");
+    let profiles = std::fs::read_to_string(Path::new(&a).join("profiles.csv")).unwrap();
+    assert!(profiles.starts_with("z_m,dz_m,concentration_kg_m3,particle_velocity_m_s,mass_flux_kg_m2_s"));
+    let series = std::fs::read_to_string(Path::new(&a).join("timeseries.csv")).unwrap();
+    assert!(series.starts_with("t_s,mass_aloft_kg_m2,Q_kg_m_s,u_star_s_m_s"));
+    // Q equals the integral of the q profile up to H_Q (same window samples).
+    let mut integral = 0.0;
+    for line in profiles.lines().skip(1) {
+        let c: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        if c[0] < 0.15 {
+            integral += c[4] * c[1];
+        }
+    }
+    let q = s["Q"].as_f64().unwrap();
+    approx::assert_relative_eq!(integral, q, max_relative = 1e-9);
+}
+
+#[test]
+fn scene_command_prints_a_documented_scene_that_runs() {
+    let (ok, text, _) = run(&["scene"]);
+    assert!(ok);
+    assert!(text.contains("u_star = 0.4") && text.contains("[m s-1]"));
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("default.toml");
+    std::fs::write(&f, &text).unwrap();
+    let (ok, _, err) = run(&["scene", "--set", "forcing.u_star=0.55"]);
+    assert!(ok, "{err}");
+}

@@ -1,0 +1,170 @@
+//! Grain physics: drag law limits, terminal settling, integrator order and
+//! stability, bed-size moments against Monte Carlo.
+
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use saltation::bed::{Bed, SizeLaw};
+use saltation::grains::{advance_grain, drag_coefficient, terminal_velocity, DragParams};
+use saltation::scene::{Integrator, Scene};
+
+fn air() -> DragParams {
+    DragParams {
+        fluid_density: 1.34,
+        viscosity: 1.24e-5,
+        grain_density: 918.4,
+        gravity: 9.81,
+    }
+}
+
+#[test]
+fn drag_coefficient_stokes_limit_and_high_reynolds() {
+    // Stokes: C_D → 24/Re.
+    for re in [1e-8, 1e-6] {
+        approx::assert_relative_eq!(drag_coefficient(re) * re / 24.0, 1.0, max_relative = 1e-3);
+    }
+    // Re = 500: 24/500 (1 + 0.15 · 500^0.687) = 0.56267 (hand value).
+    let expected = 24.0 / 500.0 * (1.0 + 0.15 * (500f64.ln() * 0.687).exp());
+    approx::assert_relative_eq!(drag_coefficient(500.0), expected, max_relative = 1e-12);
+    approx::assert_relative_eq!(drag_coefficient(500.0), 0.56267, max_relative = 1e-4);
+}
+
+/// Integrate a grain at rest in still air until it stops accelerating.
+fn settle(scheme: Integrator, d: f64, dt: f64, steps: usize) -> f64 {
+    let p = air();
+    let mut pos = [0.0, 0.0, 100.0];
+    let mut vel = [0.0; 3];
+    for _ in 0..steps {
+        advance_grain(scheme, &mut pos, &mut vel, [0.0; 3], p.stokes_rate(d), d, p.viscosity, p.gravity, dt);
+    }
+    -vel[2]
+}
+
+#[test]
+fn settling_reaches_the_terminal_velocity() {
+    let p = air();
+    for d in [20e-6, 200e-6, 1e-3] {
+        let wt = terminal_velocity(&p, d);
+        // The fixed point of the drag law: g = k(w) w.
+        let k = p.stokes_rate(d) * (1.0 + 0.15 * (wt * d / p.viscosity).powf(0.687));
+        approx::assert_relative_eq!(p.gravity / k, wt, max_relative = 1e-9);
+        for scheme in [Integrator::Exponential, Integrator::Euler] {
+            let tau = 1.0 / p.stokes_rate(d);
+            let w = settle(scheme, d, 0.05 * tau, 2000);
+            approx::assert_relative_eq!(w, wt, max_relative = 1e-6);
+        }
+    }
+    // Small grains settle at the Stokes velocity ρ_p d² g / (18 ρ_f ν).
+    let d = 10e-6;
+    let stokes = 918.4 * d * d * 9.81 / (18.0 * 1.34 * 1.24e-5);
+    approx::assert_relative_eq!(terminal_velocity(&p, d), stokes, max_relative = 0.01);
+}
+
+/// Velocity after time `t` of a 200 µm grain launched into a uniform wind.
+fn launch_into_wind(scheme: Integrator, t: f64, steps: usize) -> [f64; 3] {
+    let p = air();
+    let d = 200e-6;
+    let mut pos = [0.0, 0.0, 0.0];
+    let mut vel = [0.5, 0.0, 2.0];
+    let dt = t / steps as f64;
+    for _ in 0..steps {
+        advance_grain(scheme, &mut pos, &mut vel, [6.0, 0.5, 0.0], p.stokes_rate(d), d, p.viscosity, p.gravity, dt);
+    }
+    [pos[0], pos[2], vel[0]]
+}
+
+fn observed_order(scheme: Integrator) -> f64 {
+    let t = 0.1;
+    let reference = launch_into_wind(scheme, t, 1 << 16);
+    let err = |steps: usize| {
+        let s = launch_into_wind(scheme, t, steps);
+        (0..3).map(|i| (s[i] - reference[i]).abs()).fold(0.0, f64::max)
+    };
+    let (e1, e2) = (err(40), err(80));
+    (e1 / e2).log2()
+}
+
+#[test]
+fn exponential_scheme_is_second_order_euler_first() {
+    let exp_order = observed_order(Integrator::Exponential);
+    let euler_order = observed_order(Integrator::Euler);
+    assert!((exp_order - 2.0).abs() < 0.2, "exponential order {exp_order}");
+    assert!((euler_order - 1.0).abs() < 0.2, "Euler order {euler_order}");
+}
+
+#[test]
+fn exponential_stays_bounded_at_100_response_times_where_euler_blows_up() {
+    let p = air();
+    let d = 50e-6;
+    let tau = 1.0 / p.stokes_rate(d);
+    let wind = [8.0, 0.0, 0.0];
+    let wt = terminal_velocity(&p, d);
+    for scheme in [Integrator::Exponential, Integrator::Euler] {
+        let mut pos = [0.0, 0.0, 1.0];
+        let mut vel = [0.0, 0.0, 1.0];
+        let mut max_speed: f64 = 0.0;
+        for _ in 0..50 {
+            advance_grain(scheme, &mut pos, &mut vel, wind, p.stokes_rate(d), d, p.viscosity, p.gravity, 100.0 * tau);
+            max_speed = max_speed.max((vel[0].powi(2) + vel[2].powi(2)).sqrt());
+        }
+        match scheme {
+            Integrator::Exponential => {
+                // Bounded, and at the end exactly the wind plus settling.
+                assert!(max_speed < 8.0 + wt + 1.0, "max speed {max_speed}");
+                approx::assert_relative_eq!(vel[0], 8.0, max_relative = 1e-6);
+                approx::assert_relative_eq!(-vel[2], wt, max_relative = 1e-3);
+            }
+            Integrator::Euler => assert!(!(max_speed < 1e6), "Euler stayed bounded: {max_speed}"),
+        }
+    }
+}
+
+/// Monte Carlo mean of f(d) and its standard error over `n` draws.
+fn monte_carlo(law: &SizeLaw, n: usize, f: impl Fn(f64) -> f64) -> (f64, f64) {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(42);
+    let (mut s, mut s2) = (0.0, 0.0);
+    for _ in 0..n {
+        let x = f(law.sample(&mut rng));
+        s += x;
+        s2 += x * x;
+    }
+    let mean = s / n as f64;
+    let var = s2 / n as f64 - mean * mean;
+    (mean, (var / n as f64).sqrt())
+}
+
+#[test]
+fn truncated_lognormal_moments_match_monte_carlo() {
+    // A strongly truncated bed (σ_d = ⟨d⟩ = 100 µm, d_min = 50 µm keeps ~70 %).
+    let mut scene = Scene::default();
+    scene.bed.mean_diameter = 100e-6;
+    scene.bed.diameter_sd = 100e-6;
+    let scene = scene.with_overrides(&[]).unwrap();
+    let bed = Bed::from_scene(&scene).unwrap();
+    assert!(bed.law.kept_fraction() < 0.9);
+    let n = 1_000_000;
+    for k in [1.0, 2.0, 3.0] {
+        let (mean, se) = monte_carlo(&bed.law, n, |d| (d * 1e4).powf(k));
+        let analytic = bed.law.moment(k) * 1e4f64.powf(k);
+        assert!((mean - analytic).abs() < 3.0 * se, "<d^{k}>: MC {mean} ± {se}, analytic {analytic}");
+    }
+    // Mass moments used by the splash law.
+    let (m_mc, m_se) = monte_carlo(&bed.law, n, |d| bed.grain_mass(d));
+    assert!((m_mc - bed.mean_mass).abs() < 3.0 * m_se, "<m>: {m_mc} ± {m_se} vs {}", bed.mean_mass);
+    let (m2_mc, m2_se) = monte_carlo(&bed.law, n, |d| bed.grain_mass(d).powi(2));
+    let m2 = bed.mass_sd.powi(2) + bed.mean_mass.powi(2);
+    assert!((m2_mc - m2).abs() < 3.0 * m2_se, "<m²>: {m2_mc} ± {m2_se} vs {m2}");
+    // Every draw respects the truncation.
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
+    assert!((0..100_000).all(|_| bed.law.sample(&mut rng) >= 50e-6));
+}
+
+#[test]
+fn uniform_bed_and_fluid_threshold() {
+    let bed = Bed::from_scene(&Scene::default()).unwrap();
+    let m = 918.4 * std::f64::consts::PI / 6.0 * 200e-6f64.powi(3);
+    approx::assert_relative_eq!(bed.mean_mass, m, max_relative = 1e-12);
+    assert_eq!(bed.mass_sd, 0.0);
+    // τ_ft = A² (ρ_p − ρ_f) g ⟨d⟩ = 0.01 · 917.06 · 9.81 · 2e-4.
+    approx::assert_relative_eq!(bed.threshold_stress, 0.01 * (918.4 - 1.34) * 9.81 * 200e-6, max_relative = 1e-12);
+    approx::assert_relative_eq!(bed.threshold_u_star, (bed.threshold_stress / 1.34).sqrt(), max_relative = 1e-12);
+}

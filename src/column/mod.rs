@@ -2,9 +2,15 @@
 //! vertical grid refined near the bed (PHYSICS §5), the same problem as the LES
 //! with the horizontal dimensions averaged out.
 //!
-//! ∂u/∂t = u*²/L_z + ∂/∂z[(ν_f + ν_t) ∂u/∂z] + f_p/ρ_f,  ν_t = l² |∂u/∂z|,
+//! ∂u/∂t = u*²/L_z + ∂/∂z[ν_t ∂u/∂z] + f_p/ρ_f,  ν_t = l² |∂u/∂z|,
 //! l = κz (optionally capped at a constant), a log-law wall stress
 //! τ_w = [κ u₁ / ln(z₁/z₀)]² at the first level and a stress-free top.
+//!
+//! Molecular viscosity is left out, as in the LES: the bed is aerodynamically
+//! rough with roughness length z₀, and the rough-wall log law that sets the
+//! wall stress already stands for the stress below the first level; a viscous
+//! term on top of it would lower the particle-free wind by up to 8 % in the
+//! lowest millimetres and break the log law the wall model assumes.
 //!
 //! Two schemes (scene key `column.scheme`):
 //! - `transient`: the equation above stepped with the grains, backward Euler
@@ -44,7 +50,6 @@ pub struct ColumnFlow {
     stress: Vec<f64>,
     u_star: f64,
     z0: f64,
-    viscosity: f64,
     density: f64,
     max_mixing_length: f64,
     relaxation_time: f64,
@@ -125,7 +130,6 @@ impl ColumnFlow {
             stress: vec![0.0; nz + 1],
             u_star: scene.forcing.u_star,
             z0: scene.bed.roughness_length,
-            viscosity: scene.fluid.kinematic_viscosity,
             density: scene.fluid.density,
             max_mixing_length: c.max_mixing_length,
             relaxation_time: c.relaxation_time,
@@ -156,6 +160,11 @@ impl ColumnFlow {
     /// Wind at the levels [m s⁻¹].
     pub fn wind(&self) -> &[f64] {
         &self.u
+    }
+
+    /// Replace the wind at the levels (a perturbed start for tests and restarts).
+    pub fn set_wind(&mut self, u: &[f64]) {
+        self.u.copy_from_slice(u);
     }
 
     /// ∫ dz / l(z) from `a` to `b`, l = min(κz, l_max).
@@ -234,10 +243,14 @@ impl ColumnFlow {
             self.upper[k] = 0.0;
         }
         for k in 1..nz {
-            let h = self.centres[k] - self.centres[k - 1];
+            let (za, zb) = (self.centres[k - 1], self.centres[k]);
+            let h = zb - za;
             let shear = (self.u[k] - self.u[k - 1]) / h;
-            let l = self.mixing_length(self.faces[k]);
-            let conductance = (self.viscosity + l * l * shear.abs()) / h;
+            // Mixing length at the log-mean height of the two levels: then the
+            // discrete stress of a log profile is exactly u*² (the plain face
+            // height overestimates it by 20 % on a grid stretched by 3).
+            let l = self.mixing_length(h / (zb / za).ln());
+            let conductance = l * l * shear.abs() / h;
             self.stress[k] = conductance * (self.u[k] - self.u[k - 1]);
             self.lower[k] = -dt * conductance / self.thickness[k];
             self.upper[k - 1] = -dt * conductance / self.thickness[k - 1];

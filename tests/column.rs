@@ -1,0 +1,111 @@
+//! The column model: the particle-free log law, the momentum budget of steady
+//! saltation, the reference study's S1 trends and stability at the extremes.
+
+use saltation::column::ColumnFlow;
+use saltation::flow::{Flow, KARMAN};
+use saltation::scene::Scene;
+use saltation::sim::{run_scene, Summary};
+
+fn scene(overrides: &[&str]) -> Scene {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scene::default().with_overrides(&o).unwrap()
+}
+
+fn run(overrides: &[&str]) -> Summary {
+    run_scene(&scene(overrides), &mut |_| {}).unwrap().summary
+}
+
+fn assert_log_law(flow: &ColumnFlow, u_star: f64, z0: f64) {
+    for (z, u) in flow.levels().iter().zip(flow.wind()) {
+        if *z < 1.0 {
+            let log = u_star / KARMAN * (z / z0).ln();
+            assert!((u / log - 1.0).abs() < 0.01, "z = {z}: u = {u}, log law {log}");
+        }
+    }
+    let us = flow.mean_surface_friction_velocity();
+    assert!((us / u_star - 1.0).abs() < 0.005, "u*,s = {us}");
+}
+
+#[test]
+fn without_grains_both_schemes_hold_the_log_law() {
+    for scheme in ["quasi-steady", "transient"] {
+        let sc = scene(&[&format!("column.scheme={scheme}")]);
+        let mut flow = ColumnFlow::from_scene(&sc);
+        // Start 30 % slow: each scheme must find the log law itself. The
+        // transient column relaxes with an e-folding time of about 250 s
+        // (L_z = 6.4 m), so it is stepped for 4000 s with its implicit 0.2 s step.
+        let slow: Vec<f64> = flow.wind().iter().map(|u| 0.7 * u).collect();
+        flow.set_wind(&slow);
+        for _ in 0..20_000 {
+            flow.step(0.2).unwrap();
+        }
+        assert_log_law(&flow, 0.4, 1e-5);
+    }
+}
+
+#[test]
+fn steady_saltation_carries_the_imposed_stress_to_the_bed() {
+    let s = run(&["run.window=4"]);
+    assert!(s.steady);
+    let rho = 1.34;
+    let imposed = rho * 0.4f64.powi(2);
+    let air = rho * (s.u_star_eq.powi(2) + s.u_star_eq_sd.powi(2));
+    let carried = air + s.grain_stress_bed;
+    assert!((carried / imposed - 1.0).abs() < 0.02, "air {air} + grains {} vs {imposed}", s.grain_stress_bed);
+    // Grains carry most of it: the air stress at the bed is near the impact threshold.
+    assert!(s.grain_stress_bed > air);
+    assert!(s.mass_budget_residual.abs() < 1e-12);
+}
+
+#[test]
+fn s1_flux_rises_with_u_star_and_u_star_eq_is_near_the_reference() {
+    let mut last = 0.0;
+    let mut table = Vec::new();
+    for u in [0.3, 0.4, 0.5, 0.6, 0.7, 0.8] {
+        let s = run(&[&format!("forcing.u_star={u}"), "run.window=3", "numerics.parcel_mass=4e-4"]);
+        assert!(s.q > last, "Q({u}) = {} not above {last}", s.q);
+        last = s.q;
+        table.push((u, s.q, s.u_star_eq));
+        if u == 0.4 {
+            assert!((0.12..=0.25).contains(&s.u_star_eq), "u*,eq(0.4) = {}", s.u_star_eq);
+        }
+        assert!(s.u_star_eq < u);
+    }
+    eprintln!("S1 column: (u*, Q, u*,eq) = {table:?}");
+}
+
+fn assert_bounded(s: &Summary, u_star: f64) {
+    for (name, v) in [("Q", s.q), ("Q_sd", s.q_sd), ("u_star_eq", s.u_star_eq), ("mass_aloft", s.mass_aloft)] {
+        assert!(v.is_finite() && v >= 0.0, "{name} = {v}");
+    }
+    assert!(s.u_star_eq <= u_star * (1.0 + 1e-9), "u*,eq {} above u* {u_star}", s.u_star_eq);
+    assert!(s.mass_budget_residual.abs() < 1e-12, "mass budget {}", s.mass_budget_residual);
+}
+
+#[test]
+fn below_the_fluid_threshold_nothing_moves() {
+    // u*,ft = √(A²(ρ_p − ρ_f) g ⟨d⟩/ρ_f) = 0.116 m s-1 for 200 µm grains.
+    let s = run(&["forcing.u_star=0.11", "run.window=1"]);
+    assert_eq!(s.q, 0.0);
+    assert_eq!(s.mass_aloft, 0.0);
+    approx::assert_relative_eq!(s.u_star_eq, 0.11, max_relative = 1e-3);
+}
+
+#[test]
+fn extremes_finish_finite_and_bounded() {
+    let common = ["run.window=2", "run.duration=6", "numerics.parcel_mass=1e-3"];
+    let cases: &[(&[&str], f64)] = &[
+        (&["forcing.u_star=0.2"], 0.2),
+        (&["forcing.u_star=1.2"], 1.2),
+        (&["bed.mean_diameter=50e-6", "bed.min_diameter=10e-6"], 0.4),
+        (&["bed.mean_diameter=1e-3"], 0.4),
+        (&["bed.cohesion_energy=1e-8"], 0.4),
+    ];
+    for (extra, u_star) in cases {
+        let mut o: Vec<&str> = common.to_vec();
+        o.extend_from_slice(extra);
+        let s = run(&o);
+        assert_bounded(&s, *u_star);
+        eprintln!("{extra:?}: Q = {:.4e}, u*,eq = {:.4}, steady = {}", s.q, s.u_star_eq, s.steady);
+    }
+}

@@ -5,7 +5,9 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
 use saltation::flow::{Domain, PrescribedFlow};
-use saltation::grains::{step_parcels, DragParams, GrainStep, Launch, Parcels, StepEvents, StepScratch};
+use saltation::grains::{
+    step_parcels, DragParams, GrainStep, Launch, Parcels, StepEvents, StepScratch,
+};
 use saltation::scene::Integrator;
 
 const PARCELS: usize = 20_000;
@@ -16,7 +18,11 @@ fn parcels(drag: &DragParams) -> Parcels {
     for _ in 0..PARCELS {
         let d = 200e-6;
         let l = Launch {
-            position: [rng.random::<f64>() * 6.4, rng.random::<f64>() * 6.4, 0.01 + 0.1 * rng.random::<f64>()],
+            position: [
+                rng.random::<f64>() * 6.4,
+                rng.random::<f64>() * 6.4,
+                0.01 + 0.1 * rng.random::<f64>(),
+            ],
             velocity: [2.0 * rng.random::<f64>(), 0.0, rng.random::<f64>() - 0.5],
             diameter: d,
             count: 100.0,
@@ -33,12 +39,23 @@ fn bench_step(c: &mut Criterion) {
         grain_density: 918.4,
         gravity: 9.81,
     };
-    let domain = Domain { lx: 6.4, ly: 6.4, lz: 6.4 };
+    let domain = Domain {
+        lx: 6.4,
+        ly: 6.4,
+        lz: 6.4,
+    };
     let initial = parcels(&drag);
     let mut group = c.benchmark_group("grain_step");
     group.throughput(Throughput::Elements(PARCELS as u64));
-    for (name, scheme) in [("exponential", Integrator::Exponential), ("euler", Integrator::Euler)] {
-        let cfg = GrainStep { scheme, drag, dt: 1e-3 };
+    for (name, scheme) in [
+        ("exponential", Integrator::Exponential),
+        ("euler", Integrator::Euler),
+    ] {
+        let cfg = GrainStep {
+            scheme,
+            drag,
+            dt: 1e-3,
+        };
         let mut flow = PrescribedFlow::new(domain, 0.4, 1e-5);
         let mut scratch = StepScratch::default();
         let mut events = StepEvents::default();

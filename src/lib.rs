@@ -12,13 +12,21 @@
 //! - [`sim`]: the simulation loop and the run driver
 //! - [`stats`]: observers: profiles, time series, Q, u*,eq, steady state
 //! - [`io`]: atomic files and run directories
+//! - [`models`]: literature mass-flux laws and the Doorschot & Lehning model
+//! - [`fit`]: least-squares fits of those laws to sweep tables
+//! - [`sweep`]: tables of cases (cartesian sweeps, resumable, sharded)
+//! - [`tradeoff`]: one scene at rising fidelity, cost against error
 
 pub mod bed;
 pub mod column;
+pub mod fit;
 pub mod flow;
 pub mod grains;
 pub mod io;
+pub mod models;
 pub mod scene;
 pub mod sim;
 pub mod stats;
 pub mod surface;
+pub mod sweep;
+pub mod tradeoff;

@@ -10,7 +10,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "saltation", version, about = "Snow saltation: LES and column model sharing one grain engine")]
+#[command(
+    name = "saltation",
+    version,
+    about = "Snow saltation: LES and column model sharing one grain engine"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -31,6 +35,69 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Run a sweep (a table of cases) in parallel; rerun the same command to resume.
+    Sweep {
+        /// Sweep file (TOML): base scene, fixed overrides, axes, beds.
+        sweep: PathBuf,
+        #[arg(long, default_value = "out/sweep")]
+        out: PathBuf,
+        /// Run only cases with index ≡ i (mod n), e.g. --shard 0/4 (cluster array jobs).
+        #[arg(long)]
+        shard: Option<String>,
+        /// Override a key of every case's scene.
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        set: Vec<String>,
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Join the directories of sweep shards into one table.
+    Merge {
+        /// Sweep directories (shards of one sweep).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        #[arg(long, default_value = "out/merged")]
+        out: PathBuf,
+        /// Write the table even if cases are missing.
+        #[arg(long)]
+        partial: bool,
+    },
+    /// Fit the mass-flux laws to a sweep table, per bed.
+    Fit {
+        /// A sweep's table.csv.
+        table: PathBuf,
+        #[arg(long, default_value = "out/fit")]
+        out: PathBuf,
+    },
+    /// Tabulate the literature mass-flux laws (CSV on standard output).
+    Models {
+        /// Friction velocities [m s-1], comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "0.2,0.3,0.4,0.5,0.6,0.7,0.8")]
+        u_star: Vec<f64>,
+        /// Impact threshold friction velocity u*,it [m s-1].
+        #[arg(long, default_value_t = 0.175)]
+        u_star_it: f64,
+        /// Mean grain diameter [m].
+        #[arg(long, default_value_t = 200e-6)]
+        diameter: f64,
+        /// Use Bagnold's constant for highly non-uniform grains (2.8 instead of 1.5).
+        #[arg(long)]
+        non_uniform: bool,
+        /// Add the Doorschot & Lehning (2002) steady-state model.
+        #[arg(long)]
+        doorschot_lehning: bool,
+    },
+    /// Run one scene at rising fidelity and tabulate wall time against error.
+    Tradeoff {
+        /// Scene file (TOML); omitted: the built-in default scene.
+        scene: Option<PathBuf>,
+        #[arg(long, default_value = "out/tradeoff")]
+        out: PathBuf,
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        set: Vec<String>,
+        /// Add LES levels (coarse, medium, fine grids; the fine one is the reference).
+        #[arg(long)]
+        les: bool,
     },
     /// Print the default scene as commented TOML (every key, unit, default, range).
     Scene {
@@ -70,7 +137,10 @@ fn cmd_run(scene_path: Option<PathBuf>, out: PathBuf, set: Vec<String>, quiet: b
     println!("model              {}", s.model);
     println!("u*                 {:.3} m s-1", s.u_star);
     println!("Q                  {:.5} ± {:.5} kg m-1 s-1", s.q, s.q_sd);
-    println!("u*,eq              {:.4} ± {:.4} m s-1", s.u_star_eq, s.u_star_eq_sd);
+    println!(
+        "u*,eq              {:.4} ± {:.4} m s-1",
+        s.u_star_eq, s.u_star_eq_sd
+    );
     println!("mass aloft         {:.4e} kg m-2", s.mass_aloft);
     match s.time_to_steady_s {
         Some(t) => println!("steady after       {t:.2} s of saltation"),
@@ -78,6 +148,132 @@ fn cmd_run(scene_path: Option<PathBuf>, out: PathBuf, set: Vec<String>, quiet: b
     }
     println!("wall time          {:.2} s", s.wall_time_s);
     println!("written            {}", out.display());
+    Ok(())
+}
+
+fn cmd_tradeoff(scene_path: Option<PathBuf>, out: PathBuf, set: Vec<String>, les: bool) -> Result<()> {
+    let scene = Scene::load(scene_path.as_deref(), &set)?;
+    let levels = saltation::tradeoff::levels(&scene, saltation::tradeoff::LevelSet { column: true, les });
+    let n = levels.len();
+    let results = saltation::tradeoff::run_levels(&scene, &levels, &mut |i, l| {
+        eprintln!("[{}/{n}] {}", i + 1, l.name);
+    })?;
+    saltation::io::write_tradeoff(&out, &results)?;
+    let reference = results.last().expect("at least one level");
+    println!("{:<38} {:>9} {:>11} {:>9} {:>9} {:>9}", "level", "wall [s]", "Q [kg/m/s]", "err Q", "err u*eq", "err q(z)");
+    for r in &results {
+        let d = saltation::tradeoff::deviation(&r.output, &reference.output);
+        let s = &r.output.summary;
+        println!(
+            "{:<38} {:>9.2} {:>11.5} {:>8.2}% {:>8.2}% {:>8.2}%",
+            r.level.name,
+            s.wall_time_s,
+            s.q,
+            100.0 * d.q,
+            100.0 * d.u_star_eq,
+            100.0 * d.q_profile
+        );
+    }
+    println!("written            {}", out.join("table.csv").display());
+    Ok(())
+}
+
+fn cmd_sweep(path: PathBuf, out: PathBuf, shard: Option<String>, set: Vec<String>, quiet: bool) -> Result<()> {
+    use saltation::sweep::{self, Sweep};
+    let text = std::fs::read_to_string(&path).with_context(|| format!("sweep file {}", path.display()))?;
+    let dir = path.parent().unwrap_or(std::path::Path::new("."));
+    let sweep = Sweep::parse(&text, &path.display().to_string(), dir, &set)?;
+    let (index, count) = match &shard {
+        Some(s) => sweep::parse_shard(s)?,
+        None => (0, 1),
+    };
+    let done = saltation::io::open_sweep_dir(&out, &sweep)?;
+    let mine: Vec<&sweep::Case> = sweep.cases.iter().filter(|c| c.index % count == index).collect();
+    let pending: Vec<&sweep::Case> = mine.iter().copied().filter(|c| !done.contains(&c.id)).collect();
+    let header = sweep.header();
+    let bar = if quiet || std::env::var_os("CI").is_some() {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(pending.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("[{elapsed_precise}] {bar:30} {pos}/{len} cases (ETA {eta}) {msg}")
+            .expect("valid template"),
+    );
+    let started = std::time::Instant::now();
+    sweep::run_parallel(&pending, &|case, result| -> Result<()> {
+        let summary = result?;
+        saltation::io::write_case(&out, &header, &case.id, &sweep::row(case, &summary))?;
+        bar.inc(1);
+        bar.set_message(case.id.clone());
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    let ids: Vec<String> = mine.iter().map(|c| c.id.clone()).collect();
+    let missing = saltation::io::write_sweep_table(&out, &header, &ids)?;
+    anyhow::ensure!(missing.is_empty(), "cases {} did not finish", missing.join(", "));
+    println!(
+        "{} cases ({} run now, {} already done) in {:.1} s; table {}",
+        mine.len(),
+        pending.len(),
+        mine.len() - pending.len(),
+        started.elapsed().as_secs_f64(),
+        out.join("table.csv").display()
+    );
+    Ok(())
+}
+
+fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {
+    let (n, missing) = saltation::io::merge_sweeps(&dirs, &out)?;
+    if !missing.is_empty() && !partial {
+        anyhow::bail!(
+            "{} case(s) missing ({}{}): run their shards, or pass --partial",
+            missing.len(),
+            missing.iter().take(5).cloned().collect::<Vec<_>>().join(", "),
+            if missing.len() > 5 { ", ..." } else { "" }
+        );
+    }
+    println!("{n} cases merged into {}", out.join("table.csv").display());
+    Ok(())
+}
+
+fn cmd_fit(table: PathBuf, out: PathBuf) -> Result<()> {
+    let t = saltation::fit::read_table(&table)?;
+    let report = saltation::fit::fit_table(&t, &table.display().to_string())?;
+    saltation::io::write_atomic(&out.join("coefficients.csv"), saltation::fit::coefficients_csv(&report).as_bytes())?;
+    saltation::io::write_atomic(&out.join("coefficients.json"), saltation::fit::coefficients_json(&report).as_bytes())?;
+    for bed in &report.beds {
+        let key: Vec<String> = bed.key.iter().map(|(k, v)| format!("{k}={v:?}")).collect();
+        println!("bed {} ({} points, u*,it = {:.4} m s-1)", key.join(" "), bed.points, bed.u_star_it_m_s);
+        for f in &bed.fits {
+            let coeffs: Vec<String> = f
+                .coefficients
+                .iter()
+                .map(|c| match c.standard_error {
+                    Some(se) => format!("{} = {:.4} ± {:.4}", c.spec.name, c.value, se),
+                    None => format!("{} = {:.4}", c.spec.name, c.value),
+                })
+                .collect();
+            println!("  {:<14} {:<44} RMSE {:.5} kg m-1 s-1", f.law.name(), coeffs.join(", "), f.fitted.rmse_kg_m_s);
+        }
+        for failure in &bed.failures {
+            println!("  {:<14} not fitted: {}", failure.law.name(), failure.reason);
+        }
+    }
+    println!("written            {}", out.join("coefficients.csv").display());
+    Ok(())
+}
+
+fn cmd_models(u_star: Vec<f64>, u_star_it: f64, diameter: f64, non_uniform: bool, with_dl: bool) -> Result<()> {
+    use saltation::models::{self, FluxConditions, MassFluxLaw};
+    let conditions = FluxConditions::new(u_star_it, diameter);
+    let mut laws = models::literature_laws(non_uniform);
+    if with_dl {
+        laws.push(Box::new(models::DoorschotLehning::default()));
+    }
+    let refs: Vec<&dyn MassFluxLaw> = laws.iter().map(|l| l.as_ref()).collect();
+    let table = models::tabulate(&refs, &u_star, &conditions)?;
+    print!("{}", table.to_csv());
     Ok(())
 }
 
@@ -90,6 +286,23 @@ fn main() -> ExitCode {
             set,
             quiet,
         } => cmd_run(scene, out, set, quiet),
+        Command::Tradeoff { scene, out, set, les } => cmd_tradeoff(scene, out, set, les),
+        Command::Sweep {
+            sweep,
+            out,
+            shard,
+            set,
+            quiet,
+        } => cmd_sweep(sweep, out, shard, set, quiet),
+        Command::Merge { dirs, out, partial } => cmd_merge(dirs, out, partial),
+        Command::Fit { table, out } => cmd_fit(table, out),
+        Command::Models {
+            u_star,
+            u_star_it,
+            diameter,
+            non_uniform,
+            doorschot_lehning,
+        } => cmd_models(u_star, u_star_it, diameter, non_uniform, doorschot_lehning),
         Command::Scene { set } => {
             if set.is_empty() {
                 print!("{}", scene::documented_default());

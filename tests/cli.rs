@@ -10,7 +10,11 @@ fn saltation() -> Command {
 
 /// Run the binary; return (exit success, stdout, stderr).
 fn run(args: &[&str]) -> (bool, String, String) {
-    let out = saltation().args(args).env("CI", "1").output().expect("binary runs");
+    let out = saltation()
+        .args(args)
+        .env("CI", "1")
+        .output()
+        .expect("binary runs");
     (
         out.status.success(),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -34,31 +38,96 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
     let p = |path: &Path| path.to_str().unwrap().to_string();
     // (extra arguments, words the one-line message must contain)
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
-        (vec!["--set".into(), "bed.mean_diameter=-1e-4".into()], vec!["bed.mean_diameter", "-1e-4", "(0, 0.01] m"]),
-        (vec!["--set".into(), "bed.mean_diameter=0".into()], vec!["bed.mean_diameter", "= 0", "(0, 0.01]"]),
-        (vec!["--set".into(), "bed.diameter_sd=-1e-5".into()], vec!["bed.diameter_sd", "-1e-5", "[0, 0.01]"]),
-        (vec!["--set".into(), "forcing.u_star=nan".into()], vec!["forcing.u_star", "NaN", "(0, 5]"]),
-        (vec!["--set".into(), "forcing.u_star=0".into()], vec!["forcing.u_star", "= 0", "(0, 5]"]),
-        (vec!["--set".into(), "forcing.u_star=-0.3".into()], vec!["forcing.u_star", "-0.3", "(0, 5]"]),
-        (vec!["--set".into(), "forcing.u_star=\"fast\"".into()], vec!["forcing.u_star", "fast", "a number"]),
-        (vec!["--set".into(), "bed.colour=1".into()], vec!["bed.colour", "mean_diameter"]),
-        (vec!["--set".into(), "wind.speed=3".into()], vec!["wind", "forcing"]),
-        (vec!["--set".into(), "u_star=0.4".into()], vec!["u_star=0.4", "section.key=value"]),
-        (vec!["--set".into(), "forcing.u_star=".into()], vec!["forcing.u_star=", "section.key=value"]),
-        (vec!["--set".into(), "run.window=500".into()], vec!["run.window", "500", "run.duration"]),
         (
-            vec!["--set".into(), "bed.diameter_sd=1e-4".into(), "--set".into(), "bed.min_diameter=3e-4".into()],
+            vec!["--set".into(), "bed.mean_diameter=-1e-4".into()],
+            vec!["bed.mean_diameter", "-1e-4", "(0, 0.01] m"],
+        ),
+        (
+            vec!["--set".into(), "bed.mean_diameter=0".into()],
+            vec!["bed.mean_diameter", "= 0", "(0, 0.01]"],
+        ),
+        (
+            vec!["--set".into(), "bed.diameter_sd=-1e-5".into()],
+            vec!["bed.diameter_sd", "-1e-5", "[0, 0.01]"],
+        ),
+        (
+            vec!["--set".into(), "forcing.u_star=nan".into()],
+            vec!["forcing.u_star", "NaN", "(0, 5]"],
+        ),
+        (
+            vec!["--set".into(), "forcing.u_star=0".into()],
+            vec!["forcing.u_star", "= 0", "(0, 5]"],
+        ),
+        (
+            vec!["--set".into(), "forcing.u_star=-0.3".into()],
+            vec!["forcing.u_star", "-0.3", "(0, 5]"],
+        ),
+        (
+            vec!["--set".into(), "forcing.u_star=\"fast\"".into()],
+            vec!["forcing.u_star", "fast", "a number"],
+        ),
+        (
+            vec!["--set".into(), "bed.colour=1".into()],
+            vec!["bed.colour", "mean_diameter"],
+        ),
+        (
+            vec!["--set".into(), "wind.speed=3".into()],
+            vec!["wind", "forcing"],
+        ),
+        (
+            vec!["--set".into(), "u_star=0.4".into()],
+            vec!["u_star=0.4", "section.key=value"],
+        ),
+        (
+            vec!["--set".into(), "forcing.u_star=".into()],
+            vec!["forcing.u_star=", "section.key=value"],
+        ),
+        (
+            vec!["--set".into(), "run.window=500".into()],
+            vec!["run.window", "500", "run.duration"],
+        ),
+        (
+            vec![
+                "--set".into(),
+                "bed.diameter_sd=1e-4".into(),
+                "--set".into(),
+                "bed.min_diameter=3e-4".into(),
+            ],
             vec!["bed.min_diameter", "3e-4", "bed.mean_diameter"],
         ),
-        (vec!["--set".into(), "flow.model=quantum".into()], vec!["flow.model", "quantum", "column"]),
-        (vec!["--set".into(), "numerics.dt=1".into()], vec!["numerics.dt", "= 1", "[1e-7, 0.1] s"]),
-        (vec!["--set".into(), "column.nz=2.5".into()], vec!["column.nz", "2.5", "an integer"]),
-        (vec!["--set".into(), "run.stop_when_steady=maybe".into()], vec!["run.stop_when_steady", "maybe", "true or false"]),
-        (vec![p(&dir.path().join("missing.toml"))], vec!["missing.toml", "No such file"]),
+        (
+            vec!["--set".into(), "flow.model=quantum".into()],
+            vec!["flow.model", "quantum", "column"],
+        ),
+        (
+            vec!["--set".into(), "numerics.dt=1".into()],
+            vec!["numerics.dt", "= 1", "[1e-7, 0.1] s"],
+        ),
+        (
+            vec!["--set".into(), "column.nz=2.5".into()],
+            vec!["column.nz", "2.5", "an integer"],
+        ),
+        (
+            vec!["--set".into(), "run.stop_when_steady=maybe".into()],
+            vec!["run.stop_when_steady", "maybe", "true or false"],
+        ),
+        (
+            vec![p(&dir.path().join("missing.toml"))],
+            vec!["missing.toml", "No such file"],
+        ),
         (vec![p(&not_toml)], vec!["not valid TOML"]),
-        (vec![p(&unknown_in_file)], vec!["bed.colour", "accepted keys"]),
-        (vec![p(&wrong_type_in_file)], vec!["forcing.u_star", "fast", "a number"]),
-        (vec![p(&bad_section_in_file)], vec!["[wind]", "accepted sections"]),
+        (
+            vec![p(&unknown_in_file)],
+            vec!["bed.colour", "accepted keys"],
+        ),
+        (
+            vec![p(&wrong_type_in_file)],
+            vec!["forcing.u_star", "fast", "a number"],
+        ),
+        (
+            vec![p(&bad_section_in_file)],
+            vec!["[wind]", "accepted sections"],
+        ),
     ];
     assert!(cases.len() >= 15);
     for (extra, words) in cases {
@@ -69,7 +138,11 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
         let lines: Vec<&str> = err.lines().collect();
         assert_eq!(lines.len(), 1, "{extra:?}: expected one line, got {err:?}");
         for w in words {
-            assert!(lines[0].contains(w), "{extra:?}: message {:?} lacks {w:?}", lines[0]);
+            assert!(
+                lines[0].contains(w),
+                "{extra:?}: message {:?} lacks {w:?}",
+                lines[0]
+            );
         }
         assert!(!err.contains("panicked"), "{extra:?} panicked");
     }
@@ -98,7 +171,11 @@ fn short_run(dir: &Path, threads: &str, extra: &[&str]) -> String {
         .env("CI", "1")
         .output()
         .unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
     out.to_str().unwrap().to_string()
 }
 
@@ -117,7 +194,12 @@ fn same_scene_and_seed_give_identical_outputs_on_one_and_two_threads() {
     let s = summary_without_wall_time(&a);
     // Enough parcels for several parallel chunks.
     assert!(s["parcels"].as_f64().unwrap() > 4096.0, "{s}");
-    for f in ["profiles.csv", "timeseries.csv", "wind_profile.csv", "scene.toml"] {
+    for f in [
+        "profiles.csv",
+        "timeseries.csv",
+        "wind_profile.csv",
+        "scene.toml",
+    ] {
         let fa = std::fs::read(Path::new(&a).join(f)).unwrap();
         let fb = std::fs::read(Path::new(&b).join(f)).unwrap();
         assert!(fa == fb, "{f} differs between 1 and 2 threads");
@@ -136,14 +218,28 @@ fn a_run_directory_holds_the_product_outputs_with_units() {
     let dir = tempfile::tempdir().unwrap();
     let a = short_run(dir.path(), "2", &[]);
     let s = summary_without_wall_time(&a);
-    for key in ["Q", "Q_sd", "u_star", "u_star_eq", "u_star_eq_sd", "mass_aloft", "steady", "model", "seed"] {
+    for key in [
+        "Q",
+        "Q_sd",
+        "u_star",
+        "u_star_eq",
+        "u_star_eq_sd",
+        "mass_aloft",
+        "steady",
+        "model",
+        "seed",
+    ] {
         assert!(s.get(key).is_some(), "summary lacks {key}");
     }
     assert_eq!(s["model"], "column");
     // The whole run's mass budget closes to round-off.
-    assert!(s["mass_budget_residual"].as_f64().unwrap().abs() < 1e-12, "{s}");
+    assert!(
+        s["mass_budget_residual"].as_f64().unwrap().abs() < 1e-12,
+        "{s}"
+    );
     let profiles = std::fs::read_to_string(Path::new(&a).join("profiles.csv")).unwrap();
-    assert!(profiles.starts_with("z_m,dz_m,concentration_kg_m3,particle_velocity_m_s,mass_flux_kg_m2_s"));
+    assert!(profiles
+        .starts_with("z_m,dz_m,concentration_kg_m3,particle_velocity_m_s,mass_flux_kg_m2_s"));
     let series = std::fs::read_to_string(Path::new(&a).join("timeseries.csv")).unwrap();
     assert!(series.starts_with("t_s,mass_aloft_kg_m2,Q_kg_m_s,u_star_s_m_s"));
     // Q equals the integral of the q profile up to H_Q (same window samples).

@@ -19,7 +19,10 @@ fn assert_log_law(flow: &ColumnFlow, u_star: f64, z0: f64) {
     for (z, u) in flow.levels().iter().zip(flow.wind()) {
         if *z < 1.0 {
             let log = u_star / KARMAN * (z / z0).ln();
-            assert!((u / log - 1.0).abs() < 0.01, "z = {z}: u = {u}, log law {log}");
+            assert!(
+                (u / log - 1.0).abs() < 0.01,
+                "z = {z}: u = {u}, log law {log}"
+            );
         }
     }
     let us = flow.mean_surface_friction_velocity();
@@ -51,7 +54,11 @@ fn steady_saltation_carries_the_imposed_stress_to_the_bed() {
     let imposed = rho * 0.4f64.powi(2);
     let air = rho * (s.u_star_eq.powi(2) + s.u_star_eq_sd.powi(2));
     let carried = air + s.grain_stress_bed;
-    assert!((carried / imposed - 1.0).abs() < 0.02, "air {air} + grains {} vs {imposed}", s.grain_stress_bed);
+    assert!(
+        (carried / imposed - 1.0).abs() < 0.02,
+        "air {air} + grains {} vs {imposed}",
+        s.grain_stress_bed
+    );
     // Grains carry most of it: the air stress at the bed is near the impact threshold.
     assert!(s.grain_stress_bed > air);
     assert!(s.mass_budget_residual.abs() < 1e-12);
@@ -62,12 +69,20 @@ fn s1_flux_rises_with_u_star_and_u_star_eq_is_near_the_reference() {
     let mut last = 0.0;
     let mut table = Vec::new();
     for u in [0.3, 0.4, 0.5, 0.6, 0.7, 0.8] {
-        let s = run(&[&format!("forcing.u_star={u}"), "run.window=3", "numerics.parcel_mass=4e-4"]);
+        let s = run(&[
+            &format!("forcing.u_star={u}"),
+            "run.window=3",
+            "numerics.parcel_mass=4e-4",
+        ]);
         assert!(s.q > last, "Q({u}) = {} not above {last}", s.q);
         last = s.q;
         table.push((u, s.q, s.u_star_eq));
         if u == 0.4 {
-            assert!((0.12..=0.25).contains(&s.u_star_eq), "u*,eq(0.4) = {}", s.u_star_eq);
+            assert!(
+                (0.12..=0.25).contains(&s.u_star_eq),
+                "u*,eq(0.4) = {}",
+                s.u_star_eq
+            );
         }
         assert!(s.u_star_eq < u);
     }
@@ -75,11 +90,24 @@ fn s1_flux_rises_with_u_star_and_u_star_eq_is_near_the_reference() {
 }
 
 fn assert_bounded(s: &Summary, u_star: f64) {
-    for (name, v) in [("Q", s.q), ("Q_sd", s.q_sd), ("u_star_eq", s.u_star_eq), ("mass_aloft", s.mass_aloft)] {
+    for (name, v) in [
+        ("Q", s.q),
+        ("Q_sd", s.q_sd),
+        ("u_star_eq", s.u_star_eq),
+        ("mass_aloft", s.mass_aloft),
+    ] {
         assert!(v.is_finite() && v >= 0.0, "{name} = {v}");
     }
-    assert!(s.u_star_eq <= u_star * (1.0 + 1e-9), "u*,eq {} above u* {u_star}", s.u_star_eq);
-    assert!(s.mass_budget_residual.abs() < 1e-12, "mass budget {}", s.mass_budget_residual);
+    assert!(
+        s.u_star_eq <= u_star * (1.0 + 1e-9),
+        "u*,eq {} above u* {u_star}",
+        s.u_star_eq
+    );
+    assert!(
+        s.mass_budget_residual.abs() < 1e-12,
+        "mass budget {}",
+        s.mass_budget_residual
+    );
 }
 
 #[test]
@@ -93,7 +121,11 @@ fn below_the_fluid_threshold_nothing_moves() {
 
 #[test]
 fn extremes_finish_finite_and_bounded() {
-    let common = ["run.window=2", "run.duration=6", "numerics.parcel_mass=1e-3"];
+    let common = [
+        "run.window=2",
+        "run.duration=6",
+        "numerics.parcel_mass=1e-3",
+    ];
     let cases: &[(&[&str], f64)] = &[
         (&["forcing.u_star=0.2"], 0.2),
         (&["forcing.u_star=1.2"], 1.2),
@@ -106,6 +138,9 @@ fn extremes_finish_finite_and_bounded() {
         o.extend_from_slice(extra);
         let s = run(&o);
         assert_bounded(&s, *u_star);
-        eprintln!("{extra:?}: Q = {:.4e}, u*,eq = {:.4}, steady = {}", s.q, s.u_star_eq, s.steady);
+        eprintln!(
+            "{extra:?}: Q = {:.4e}, u*,eq = {:.4}, steady = {}",
+            s.q, s.u_star_eq, s.steady
+        );
     }
 }

@@ -34,7 +34,17 @@ fn settle(scheme: Integrator, d: f64, dt: f64, steps: usize) -> f64 {
     let mut pos = [0.0, 0.0, 100.0];
     let mut vel = [0.0; 3];
     for _ in 0..steps {
-        advance_grain(scheme, &mut pos, &mut vel, [0.0; 3], p.stokes_rate(d), d, p.viscosity, p.gravity, dt);
+        advance_grain(
+            scheme,
+            &mut pos,
+            &mut vel,
+            [0.0; 3],
+            p.stokes_rate(d),
+            d,
+            p.viscosity,
+            p.gravity,
+            dt,
+        );
     }
     -vel[2]
 }
@@ -67,7 +77,17 @@ fn launch_into_wind(scheme: Integrator, t: f64, steps: usize) -> [f64; 3] {
     let mut vel = [0.5, 0.0, 2.0];
     let dt = t / steps as f64;
     for _ in 0..steps {
-        advance_grain(scheme, &mut pos, &mut vel, [6.0, 0.5, 0.0], p.stokes_rate(d), d, p.viscosity, p.gravity, dt);
+        advance_grain(
+            scheme,
+            &mut pos,
+            &mut vel,
+            [6.0, 0.5, 0.0],
+            p.stokes_rate(d),
+            d,
+            p.viscosity,
+            p.gravity,
+            dt,
+        );
     }
     [pos[0], pos[2], vel[0]]
 }
@@ -77,7 +97,9 @@ fn observed_order(scheme: Integrator) -> f64 {
     let reference = launch_into_wind(scheme, t, 1 << 16);
     let err = |steps: usize| {
         let s = launch_into_wind(scheme, t, steps);
-        (0..3).map(|i| (s[i] - reference[i]).abs()).fold(0.0, f64::max)
+        (0..3)
+            .map(|i| (s[i] - reference[i]).abs())
+            .fold(0.0, f64::max)
     };
     let (e1, e2) = (err(40), err(80));
     (e1 / e2).log2()
@@ -87,7 +109,10 @@ fn observed_order(scheme: Integrator) -> f64 {
 fn exponential_scheme_is_second_order_euler_first() {
     let exp_order = observed_order(Integrator::Exponential);
     let euler_order = observed_order(Integrator::Euler);
-    assert!((exp_order - 2.0).abs() < 0.2, "exponential order {exp_order}");
+    assert!(
+        (exp_order - 2.0).abs() < 0.2,
+        "exponential order {exp_order}"
+    );
     assert!((euler_order - 1.0).abs() < 0.2, "Euler order {euler_order}");
 }
 
@@ -103,7 +128,17 @@ fn exponential_stays_bounded_at_100_response_times_where_euler_blows_up() {
         let mut vel = [0.0, 0.0, 1.0];
         let mut max_speed: f64 = 0.0;
         for _ in 0..50 {
-            advance_grain(scheme, &mut pos, &mut vel, wind, p.stokes_rate(d), d, p.viscosity, p.gravity, 100.0 * tau);
+            advance_grain(
+                scheme,
+                &mut pos,
+                &mut vel,
+                wind,
+                p.stokes_rate(d),
+                d,
+                p.viscosity,
+                p.gravity,
+                100.0 * tau,
+            );
             max_speed = max_speed.max((vel[0].powi(2) + vel[2].powi(2)).sqrt());
         }
         match scheme {
@@ -113,7 +148,10 @@ fn exponential_stays_bounded_at_100_response_times_where_euler_blows_up() {
                 approx::assert_relative_eq!(vel[0], 8.0, max_relative = 1e-6);
                 approx::assert_relative_eq!(-vel[2], wt, max_relative = 1e-3);
             }
-            Integrator::Euler => assert!(!(max_speed < 1e6), "Euler stayed bounded: {max_speed}"),
+            Integrator::Euler => assert!(
+                max_speed >= 1e6 || max_speed.is_nan(),
+                "Euler stayed bounded: {max_speed}"
+            ),
         }
     }
 }
@@ -145,14 +183,24 @@ fn truncated_lognormal_moments_match_monte_carlo() {
     for k in [1.0, 2.0, 3.0] {
         let (mean, se) = monte_carlo(&bed.law, n, |d| (d * 1e4).powf(k));
         let analytic = bed.law.moment(k) * 1e4f64.powf(k);
-        assert!((mean - analytic).abs() < 3.0 * se, "<d^{k}>: MC {mean} ± {se}, analytic {analytic}");
+        assert!(
+            (mean - analytic).abs() < 3.0 * se,
+            "<d^{k}>: MC {mean} ± {se}, analytic {analytic}"
+        );
     }
     // Mass moments used by the splash law.
     let (m_mc, m_se) = monte_carlo(&bed.law, n, |d| bed.grain_mass(d));
-    assert!((m_mc - bed.mean_mass).abs() < 3.0 * m_se, "<m>: {m_mc} ± {m_se} vs {}", bed.mean_mass);
+    assert!(
+        (m_mc - bed.mean_mass).abs() < 3.0 * m_se,
+        "<m>: {m_mc} ± {m_se} vs {}",
+        bed.mean_mass
+    );
     let (m2_mc, m2_se) = monte_carlo(&bed.law, n, |d| bed.grain_mass(d).powi(2));
     let m2 = bed.mass_sd.powi(2) + bed.mean_mass.powi(2);
-    assert!((m2_mc - m2).abs() < 3.0 * m2_se, "<m²>: {m2_mc} ± {m2_se} vs {m2}");
+    assert!(
+        (m2_mc - m2).abs() < 3.0 * m2_se,
+        "<m²>: {m2_mc} ± {m2_se} vs {m2}"
+    );
     // Every draw respects the truncation.
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
     assert!((0..100_000).all(|_| bed.law.sample(&mut rng) >= 50e-6));
@@ -165,6 +213,14 @@ fn uniform_bed_and_fluid_threshold() {
     approx::assert_relative_eq!(bed.mean_mass, m, max_relative = 1e-12);
     assert_eq!(bed.mass_sd, 0.0);
     // τ_ft = A² (ρ_p − ρ_f) g ⟨d⟩ = 0.01 · 917.06 · 9.81 · 2e-4.
-    approx::assert_relative_eq!(bed.threshold_stress, 0.01 * (918.4 - 1.34) * 9.81 * 200e-6, max_relative = 1e-12);
-    approx::assert_relative_eq!(bed.threshold_u_star, (bed.threshold_stress / 1.34).sqrt(), max_relative = 1e-12);
+    approx::assert_relative_eq!(
+        bed.threshold_stress,
+        0.01 * (918.4 - 1.34) * 9.81 * 200e-6,
+        max_relative = 1e-12
+    );
+    approx::assert_relative_eq!(
+        bed.threshold_u_star,
+        (bed.threshold_stress / 1.34).sqrt(),
+        max_relative = 1e-12
+    );
 }

@@ -33,7 +33,15 @@ fn single_grain_surface(scene: &Scene, bed: &Bed) -> Surface {
 }
 
 fn flow(scene: &Scene) -> PrescribedFlow {
-    PrescribedFlow::new(Domain { lx: 6.4, ly: 6.4, lz: 6.4 }, scene.forcing.u_star, scene.bed.roughness_length)
+    PrescribedFlow::new(
+        Domain {
+            lx: 6.4,
+            ly: 6.4,
+            lz: 6.4,
+        },
+        scene.forcing.u_star,
+        scene.bed.roughness_length,
+    )
 }
 
 struct SplashTotals {
@@ -54,7 +62,13 @@ fn splash_many(scene: &Scene, speed: f64, angle: f64, n: usize) -> SplashTotals 
     let imp = impact(&bed, speed, angle);
     let mut out: Vec<Launch> = Vec::new();
     let mut tally = SurfaceTally::default();
-    let mut t = SplashTotals { energy: 0.0, energy_sq: 0.0, momentum: 0.0, momentum_sq: 0.0, grains: 0.0 };
+    let mut t = SplashTotals {
+        energy: 0.0,
+        energy_sq: 0.0,
+        momentum: 0.0,
+        momentum_sq: 0.0,
+        grains: 0.0,
+    };
     for _ in 0..n {
         out.clear();
         let rebounds_before = tally.rebounds;
@@ -86,7 +100,12 @@ fn splash_many(scene: &Scene, speed: f64, angle: f64, n: usize) -> SplashTotals 
 #[test]
 fn splash_never_exceeds_its_energy_or_momentum_budget() {
     let n = 100_000;
-    for (phi, speed, angle) in [(0.0, 3.0, 12.0), (5e-9, 3.0, 12.0), (0.0, 1.0, 40.0), (1e-10, 5.0, 8.0)] {
+    for (phi, speed, angle) in [
+        (0.0, 3.0, 12.0),
+        (5e-9, 3.0, 12.0),
+        (0.0, 1.0, 40.0),
+        (1e-10, 5.0, 8.0),
+    ] {
         let sc = scene(&[&format!("bed.cohesion_energy={phi:e}")]);
         let bed = Bed::from_scene(&sc).unwrap();
         let surface = single_grain_surface(&sc, &bed);
@@ -98,15 +117,38 @@ fn splash_never_exceeds_its_energy_or_momentum_budget() {
         let t = splash_many(&sc, speed, angle, n);
         let se_e = ((t.energy_sq - t.energy * t.energy) / n as f64).sqrt();
         let se_p = ((t.momentum_sq - t.momentum * t.momentum) / n as f64).sqrt();
-        assert!(t.energy <= available_e + 3.0 * se_e, "φ={phi}: ejected energy {} > available {available_e}", t.energy);
-        assert!(t.momentum <= available_p + 3.0 * se_p, "φ={phi}: ejected momentum {} > available {available_p}", t.momentum);
+        assert!(
+            t.energy <= available_e + 3.0 * se_e,
+            "φ={phi}: ejected energy {} > available {available_e}",
+            t.energy
+        );
+        assert!(
+            t.momentum <= available_p + 3.0 * se_p,
+            "φ={phi}: ejected momentum {} > available {available_p}",
+            t.momentum
+        );
         // The mean number ejected is the law's N = min(N_E, N_M).
-        let expected = surface.splash.expected_ejections(&imp, pr, er, &bed).count();
+        let expected = surface
+            .splash
+            .expected_ejections(&imp, pr, er, &bed)
+            .count();
         let se_n = (expected / n as f64).sqrt().max(1e-3);
-        assert!((t.grains - expected).abs() < 4.0 * se_n, "φ={phi}: mean ejecta {} vs N = {expected}", t.grains);
+        assert!(
+            (t.grains - expected).abs() < 4.0 * se_n,
+            "φ={phi}: mean ejecta {} vs N = {expected}",
+            t.grains
+        );
         // When energy limits the splash, the energy budget is spent in full.
-        if surface.splash.expected_ejections(&imp, pr, er, &bed).energy_limited() {
-            assert!((t.energy - available_e).abs() < 3.0 * se_e + 1e-3 * available_e, "φ={phi}: {} vs {available_e}", t.energy);
+        if surface
+            .splash
+            .expected_ejections(&imp, pr, er, &bed)
+            .energy_limited()
+        {
+            assert!(
+                (t.energy - available_e).abs() < 3.0 * se_e + 1e-3 * available_e,
+                "φ={phi}: {} vs {available_e}",
+                t.energy
+            );
         }
     }
 }
@@ -138,9 +180,16 @@ fn cohesion_lowers_the_splash_and_switches_the_limiting_bound() {
         last = b.count();
         // The momentum bound does not see cohesion.
         approx::assert_relative_eq!(b.momentum, loose.momentum, max_relative = 1e-14);
-        assert_eq!(b.energy_limited(), phi > phi_star, "φ = {phi:e}, φ* = {phi_star:e}");
+        assert_eq!(
+            b.energy_limited(),
+            phi > phi_star,
+            "φ = {phi:e}, φ* = {phi_star:e}"
+        );
     }
-    assert!(phi_star > 0.0 && phi_star < 1e-7, "switch inside the tested range: φ* = {phi_star:e}");
+    assert!(
+        phi_star > 0.0 && phi_star < 1e-7,
+        "switch inside the tested range: φ* = {phi_star:e}"
+    );
 }
 
 #[test]
@@ -163,19 +212,33 @@ fn rebound_probability_follows_its_law_and_every_launch_rises() {
     let surface = single_grain_surface(&sc, &bed);
     let f = flow(&sc);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
-    for speed in [0.3, 1.0, 4.0] {
-        let p = 0.9 * (1.0 - (-2.0 * speed as f64).exp());
+    for speed in [0.3f64, 1.0, 4.0] {
+        let p = 0.9 * (1.0 - (-2.0 * speed).exp());
         approx::assert_relative_eq!(surface.rebound.probability(speed), p, max_relative = 1e-14);
         let mut tally = SurfaceTally::default();
         let mut out = Vec::new();
         let n = 50_000;
         for _ in 0..n {
-            surface.process_impacts(&f, &[impact(&bed, speed, 15.0)], &bed, &mut rng, &mut out, &mut tally);
+            surface.process_impacts(
+                &f,
+                &[impact(&bed, speed, 15.0)],
+                &bed,
+                &mut rng,
+                &mut out,
+                &mut tally,
+            );
         }
         let frac = tally.rebounds as f64 / n as f64;
         let se = (p * (1.0 - p) / n as f64).sqrt();
-        assert!((frac - p).abs() < 3.0 * se, "speed {speed}: rebound fraction {frac} vs {p}");
-        assert!(out.iter().all(|l| l.velocity[2] > 0.0 && l.position[2] > 0.0), "a launched grain does not rise");
+        assert!(
+            (frac - p).abs() < 3.0 * se,
+            "speed {speed}: rebound fraction {frac} vs {p}"
+        );
+        assert!(
+            out.iter()
+                .all(|l| l.velocity[2] > 0.0 && l.position[2] > 0.0),
+            "a launched grain does not rise"
+        );
         // Launch angles are clipped to [1°, 179°].
         let min = 1f64.to_radians().sin() * 0.999;
         assert!(out.iter().all(|l| {
@@ -209,9 +272,20 @@ fn entrainment_rate_is_zero_below_threshold_and_linear_above() {
     let tau = 1.34 * 0.4 * 0.4;
     let expected_parcels = e.rate(tau) * 6.4 * 6.4 * dt * steps as f64 / surface.grains_per_parcel;
     let got = tally.entrained_parcels as f64;
-    assert!((got - expected_parcels).abs() < 4.0 * expected_parcels.sqrt(), "{got} parcels vs {expected_parcels}");
+    assert!(
+        (got - expected_parcels).abs() < 4.0 * expected_parcels.sqrt(),
+        "{got} parcels vs {expected_parcels}"
+    );
     // Below the threshold nothing is entrained.
-    let still = PrescribedFlow::new(Domain { lx: 6.4, ly: 6.4, lz: 6.4 }, 0.9 * bed.threshold_u_star, 1e-5);
+    let still = PrescribedFlow::new(
+        Domain {
+            lx: 6.4,
+            ly: 6.4,
+            lz: 6.4,
+        },
+        0.9 * bed.threshold_u_star,
+        1e-5,
+    );
     let mut t2 = SurfaceTally::default();
     for _ in 0..1000 {
         surface.entrain(&still, &bed, dt, &mut rng, &mut scratch, &mut out, &mut t2);

@@ -212,8 +212,8 @@ impl ColumnFlow {
         self.grain_stress_at_faces(&relaxed, &mut tau_p);
         self.relaxed_force = relaxed;
         let lz = self.domain.lz;
-        for k in 0..=nz {
-            tau_p[k] = self.u_star * self.u_star * (1.0 - self.faces[k] / lz) - tau_p[k];
+        for (tau, z) in tau_p.iter_mut().zip(&self.faces) {
+            *tau = self.u_star * self.u_star * (1.0 - z / lz) - *tau;
         }
         self.stress = tau_p;
         let tau_bed = self.stress[0];

@@ -230,7 +230,11 @@ pub fn advance_grain(
     let speed = (rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]).sqrt();
     let re0 = speed * d / viscosity;
     // Re^0.687 as exp(0.687 ln Re): glibc's pow is several times slower than exp and log.
-    let p0 = if re0 > 0.0 { (0.687 * re0.ln()).exp() } else { 0.0 };
+    let p0 = if re0 > 0.0 {
+        (0.687 * re0.ln()).exp()
+    } else {
+        0.0
+    };
     let k0 = stokes_rate * (1.0 + 0.15 * p0);
     match scheme {
         Integrator::Euler => {
@@ -252,10 +256,9 @@ pub fn advance_grain(
                 rel[1] * decay_half,
                 -sink0 + (rel[2] + sink0) * decay_half,
             ];
-            let speed_half = (rel_half[0] * rel_half[0]
-                + rel_half[1] * rel_half[1]
-                + rel_half[2] * rel_half[2])
-                .sqrt();
+            let speed_half =
+                (rel_half[0] * rel_half[0] + rel_half[1] * rel_half[1] + rel_half[2] * rel_half[2])
+                    .sqrt();
             // Re_half^0.687 ≈ Re0^0.687 (1 + 0.687 (Re_half/Re0 − 1)): the error is
             // second order in the (first-order) change of Re over half a step.
             let p_half = if re0 > 1e-3 {

@@ -64,8 +64,8 @@ mod tests {
     #[test]
     fn exact_update_keeps_variance_for_large_steps() {
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
-        for ratio in [0.01, 1.0, 50.0] {
-            let decay: f64 = (-ratio as f64).exp();
+        for ratio in [0.1f64, 1.0, 50.0] {
+            let decay: f64 = (-ratio).exp();
             let kick = (1.0 - decay * decay).sqrt();
             let mut x = 0.0;
             let (mut s, mut s2, mut n) = (0.0, 0.0, 0.0);

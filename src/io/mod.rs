@@ -31,9 +31,15 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> IoError + '_ {
 /// flushed to disk, then renamed over the target. A kill leaves the old file or
 /// the new one, never half of one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     fs::create_dir_all(dir).map_err(io_err(dir))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
     let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     {
         let mut f = fs::File::create(&tmp).map_err(io_err(&tmp))?;
@@ -120,7 +126,9 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
     write_atomic(&dir.join("timeseries.csv"), series.as_bytes())?;
     let wind = csv_text(
         &["z_m", "wind_before_m_s", "wind_end_m_s"],
-        out.wind_profile.iter().map(|r| r.iter().map(|x| num(*x)).collect()),
+        out.wind_profile
+            .iter()
+            .map(|r| r.iter().map(|x| num(*x)).collect()),
     );
     write_atomic(&dir.join("wind_profile.csv"), wind.as_bytes())?;
     let json = serde_json::to_string_pretty(&out.summary).map_err(|e| IoError::Format {
@@ -130,4 +138,215 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
     // summary.json last: its presence marks a complete run directory.
     write_atomic(&dir.join("summary.json"), json.as_bytes())?;
     Ok(())
+}
+
+/// Write the speed–accuracy table `table.csv` of a trade-off study: one row per
+/// level, deviations relative to the last (reference) level.
+pub fn write_tradeoff(dir: &Path, results: &[crate::tradeoff::LevelResult]) -> Result<(), IoError> {
+    fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let Some(reference) = results.last() else {
+        return Ok(());
+    };
+    let text = csv_text(
+        &[
+            "level",
+            "model",
+            "scheme",
+            "dt_s",
+            "parcel_mass_kg",
+            "turbulence",
+            "wall_time_s",
+            "Q_kg_m_s",
+            "Q_sd_kg_m_s",
+            "u_star_eq_m_s",
+            "parcels",
+            "steady",
+            "rel_err_Q",
+            "rel_err_u_star_eq",
+            "rel_err_q_profile",
+        ],
+        results.iter().map(|r| {
+            let d = crate::tradeoff::deviation(&r.output, &reference.output);
+            let s = &r.output.summary;
+            vec![
+                format!("\"{}\"", r.level.name),
+                s.model.clone(),
+                match r.scene.column.scheme {
+                    crate::scene::ColumnScheme::Transient => "transient".into(),
+                    crate::scene::ColumnScheme::QuasiSteady => "quasi-steady".into(),
+                },
+                num(r.scene.numerics.dt),
+                num(r.scene.numerics.parcel_mass),
+                s.turbulence.to_string(),
+                format!("{:.3}", s.wall_time_s),
+                num(s.q),
+                num(s.q_sd),
+                num(s.u_star_eq),
+                format!("{:.0}", s.parcels),
+                s.steady.to_string(),
+                num(d.q),
+                num(d.u_star_eq),
+                num(d.q_profile),
+            ]
+        }),
+    );
+    write_atomic(&dir.join("table.csv"), text.as_bytes())?;
+    for (i, r) in results.iter().enumerate() {
+        write_run(&dir.join(format!("level{i:02}")), &r.scene, &r.output)?;
+    }
+    Ok(())
+}
+
+/// What a sweep directory records about its sweep (`sweep.json`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct SweepManifest {
+    pub source: String,
+    pub fingerprint: String,
+    pub cases: usize,
+    pub header: Vec<String>,
+}
+
+/// Prepare `dir` for `sweep`: create it, or check that it holds the same sweep
+/// (so a rerun resumes it). Returns the ids of the cases already done.
+pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<String>, IoError> {
+    let manifest = SweepManifest {
+        source: sweep.source.clone(),
+        fingerprint: sweep.fingerprint(),
+        cases: sweep.cases.len(),
+        header: sweep.header(),
+    };
+    let path = dir.join("sweep.json");
+    if path.exists() {
+        let old = read_manifest(dir)?;
+        if old.fingerprint != manifest.fingerprint {
+            return Err(IoError::Format {
+                path: path.display().to_string(),
+                reason: format!(
+                    "this directory holds another sweep (fingerprint {} from {}, this one {}); use another --out",
+                    old.fingerprint, old.source, manifest.fingerprint
+                ),
+            });
+        }
+    } else {
+        let json = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
+        fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
+        write_atomic(&path, json.as_bytes())?;
+    }
+    fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
+    Ok(done_cases(dir)?.into_keys().collect())
+}
+
+fn read_manifest(dir: &Path) -> Result<SweepManifest, IoError> {
+    let path = dir.join("sweep.json");
+    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+    serde_json::from_str(&text).map_err(|e| IoError::Format {
+        path: path.display().to_string(),
+        reason: format!("not a sweep manifest: {e}"),
+    })
+}
+
+/// The finished cases of a sweep directory: id → row text (without header).
+fn done_cases(dir: &Path) -> Result<std::collections::BTreeMap<String, String>, IoError> {
+    let cases = dir.join("cases");
+    let mut out = std::collections::BTreeMap::new();
+    let Ok(entries) = fs::read_dir(&cases) else {
+        return Ok(out);
+    };
+    for e in entries {
+        let e = e.map_err(io_err(&cases))?;
+        let name = e.file_name().to_string_lossy().to_string();
+        // Temporary files of interrupted writes start with a dot: not done.
+        if let Some(id) = name.strip_suffix(".csv").filter(|_| !name.starts_with('.')) {
+            let text = fs::read_to_string(e.path()).map_err(io_err(&e.path()))?;
+            if let Some(row) = text.lines().nth(1) {
+                out.insert(id.to_string(), row.to_string());
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Record a finished case atomically (header and one row).
+pub fn write_case(dir: &Path, header: &[String], id: &str, row: &[String]) -> Result<(), IoError> {
+    let text = format!("{}\n{}\n", header.join(","), row.join(","));
+    write_atomic(&dir.join("cases").join(format!("{id}.csv")), text.as_bytes())
+}
+
+/// Assemble `table.csv` from the finished cases, in case order. Returns the
+/// ids of cases of `expected` that are missing.
+pub fn write_sweep_table(dir: &Path, header: &[String], expected: &[String]) -> Result<Vec<String>, IoError> {
+    let done = done_cases(dir)?;
+    let mut text = header.join(",");
+    text.push('\n');
+    let mut missing = Vec::new();
+    for id in expected {
+        match done.get(id) {
+            Some(row) => {
+                text.push_str(row);
+                text.push('\n');
+            }
+            None => missing.push(id.clone()),
+        }
+    }
+    write_atomic(&dir.join("table.csv"), text.as_bytes())?;
+    Ok(missing)
+}
+
+/// Join shard directories of one sweep into `out`. Every shard must hold the
+/// same sweep; a case found in two shards must have the same row (apart from
+/// its wall time). Returns the number of cases and the missing ones.
+pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>), IoError> {
+    let first = dirs.first().ok_or_else(|| IoError::Format {
+        path: out.display().to_string(),
+        reason: "nothing to merge: name at least one sweep directory".into(),
+    })?;
+    let manifest = read_manifest(first)?;
+    let wall = manifest.header.iter().position(|h| h == "wall_time_s");
+    let strip = |row: &str| -> Vec<String> {
+        row.split(',')
+            .enumerate()
+            .filter(|(i, _)| Some(*i) != wall)
+            .map(|(_, v)| v.to_string())
+            .collect()
+    };
+    let mut rows: std::collections::BTreeMap<String, String> = std::collections::BTreeMap::new();
+    for d in dirs {
+        let m = read_manifest(d)?;
+        if m.fingerprint != manifest.fingerprint {
+            return Err(IoError::Format {
+                path: d.join("sweep.json").display().to_string(),
+                reason: format!(
+                    "a different sweep (fingerprint {}) from {} ({})",
+                    m.fingerprint,
+                    first.display(),
+                    manifest.fingerprint
+                ),
+            });
+        }
+        for (id, row) in done_cases(d)? {
+            if let Some(prev) = rows.get(&id) {
+                if strip(prev) != strip(&row) {
+                    return Err(IoError::Format {
+                        path: d.join("cases").join(format!("{id}.csv")).display().to_string(),
+                        reason: format!("case {id} differs from the same case in another shard"),
+                    });
+                }
+                continue;
+            }
+            rows.insert(id, row);
+        }
+    }
+    let same_dir = dirs.iter().any(|d| d == out);
+    if !same_dir {
+        fs::create_dir_all(out.join("cases")).map_err(io_err(out))?;
+        let json = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
+        write_atomic(&out.join("sweep.json"), json.as_bytes())?;
+        for (id, row) in &rows {
+            write_case(out, &manifest.header, id, &[row.clone()])?;
+        }
+    }
+    let width = manifest.cases.to_string().len().max(4);
+    let expected: Vec<String> = (0..manifest.cases).map(|i| format!("c{i:0width$}")).collect();
+    let missing = write_sweep_table(out, &manifest.header, &expected)?;
+    Ok((rows.len(), missing))
 }

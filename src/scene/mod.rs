@@ -238,6 +238,18 @@ pub struct Scene {
     pub output: OutputSection,
 }
 
+/// A TOML error on one line: where it is, then what is wrong (toml prints the
+/// offending source line in between, which a one-line message leaves out).
+pub fn one_line(e: &toml::de::Error) -> String {
+    let text = e.to_string();
+    let lines: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    match (lines.first(), lines.last()) {
+        (Some(first), Some(last)) if first != last => format!("{first}: {last}"),
+        (Some(first), _) => first.to_string(),
+        _ => String::new(),
+    }
+}
+
 fn default_value(d: DefaultValue) -> Value {
     match d {
         DefaultValue::Float(x) => Value::Float(x),
@@ -294,7 +306,8 @@ fn check_value(spec: &KeySpec, v: &Value) -> Result<Value, SceneError> {
         expected: spec::describe_accept(spec),
     };
     match (spec.default, spec.accept) {
-        (DefaultValue::Float(_), Accept::Range { .. }) | (DefaultValue::Int(_), Accept::Range { .. }) => {
+        (DefaultValue::Float(_), Accept::Range { .. })
+        | (DefaultValue::Int(_), Accept::Range { .. }) => {
             let is_int_key = matches!(spec.default, DefaultValue::Int(_));
             let x = match v {
                 Value::Float(x) if !is_int_key => *x,
@@ -375,9 +388,7 @@ impl Default for Scene {
 impl Scene {
     /// Read a scene from TOML text, apply `overrides` (`section.key=value`), validate.
     pub fn from_toml_str(text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
-        let given: Table = toml::from_str(text).map_err(|e| {
-            SceneError::Syntax(e.to_string().lines().next().unwrap_or("").to_string())
-        })?;
+        let given: Table = toml::from_str(text).map_err(|e| SceneError::Syntax(one_line(&e)))?;
         let mut tree = default_tree();
         for (section, body) in &given {
             let Value::Table(body) = body else {
@@ -578,7 +589,10 @@ pub fn documented_default() -> String {
     );
     for (section, about) in SECTIONS {
         let _ = writeln!(out, "\n# {about}\n[{section}]");
-        for k in KEYS.iter().filter(|k| k.path.starts_with(&format!("{section}."))) {
+        for k in KEYS
+            .iter()
+            .filter(|k| k.path.starts_with(&format!("{section}.")))
+        {
             let key = &k.path[section.len() + 1..];
             let unit = if k.unit == "-" {
                 String::new()
@@ -634,8 +648,13 @@ mod tests {
             .with_overrides(&["bed.mean_diameter=-1".into()])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("bed.mean_diameter") && e.contains("-1") && e.contains("(0, 0.01]"), "{e}");
-        let e = Scene::from_toml_str("[bed]\nmean_diameter = nan\n", &[]).unwrap_err().to_string();
+        assert!(
+            e.contains("bed.mean_diameter") && e.contains("-1") && e.contains("(0, 0.01]"),
+            "{e}"
+        );
+        let e = Scene::from_toml_str("[bed]\nmean_diameter = nan\n", &[])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("nan"), "{e}");
     }
 }

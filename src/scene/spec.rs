@@ -80,7 +80,10 @@ pub const SECTIONS: &[(&str, &str)] = &[
     ("flow", "Which wind the grains see."),
     ("forcing", "What drives the wind."),
     ("fluid", "Properties of the air."),
-    ("bed", "The erodible snow bed (PHYSICS: bed grain sizes, thresholds, cohesion)."),
+    (
+        "bed",
+        "The erodible snow bed (PHYSICS: bed grain sizes, thresholds, cohesion).",
+    ),
     (
         "entrainment",
         "Aerodynamic entrainment: grains lifted by the wind alone.",
@@ -94,7 +97,10 @@ pub const SECTIONS: &[(&str, &str)] = &[
     ("column", "The column model's vertical grid and closure."),
     ("les", "The 3-D LES grid and closure."),
     ("numerics", "Time stepping, parcels and the random seed."),
-    ("run", "Run control: spin-up, duration, averaging, stop rule."),
+    (
+        "run",
+        "Run control: spin-up, duration, averaging, stop rule.",
+    ),
     ("output", "Statistics layers and sampling."),
 ];
 
@@ -482,7 +488,7 @@ pub const KEYS: &[KeySpec] = &[
     ),
     key!(
         "numerics.parcel_mass",
-        Float(2e-5),
+        Float(2e-4),
         "kg",
         positive(1.0),
         "target mass of one parcel: every entrained or ejected parcel carries round(parcel_mass / <m>) grains"
@@ -511,7 +517,7 @@ pub const KEYS: &[KeySpec] = &[
     ),
     key!(
         "run.window",
-        Float(10.0),
+        Float(5.0),
         "s",
         positive(1e7),
         "averaging window at the end of the run (statistics, steady-state test)"

@@ -80,7 +80,10 @@ pub struct Progress {
 }
 
 /// Run `scene` with the flow it names, reporting progress now and then.
-pub fn run_scene(scene: &Scene, progress: &mut dyn FnMut(&Progress)) -> Result<RunOutput, SimError> {
+pub fn run_scene(
+    scene: &Scene,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunOutput, SimError> {
     match resolve_model(scene) {
         FlowModel::Prescribed => {
             let flow = PrescribedFlow::new(
@@ -115,7 +118,9 @@ pub fn resolve_model(scene: &Scene) -> FlowModel {
 /// Heights at which the full wind profile is written: logarithmic from just
 /// above z₀ to the domain top.
 fn profile_heights(scene: &Scene) -> Vec<f64> {
-    let lo = (2.0 * scene.bed.roughness_length).max(1e-4).min(0.5 * scene.domain.lz);
+    let lo = (2.0 * scene.bed.roughness_length)
+        .max(1e-4)
+        .min(0.5 * scene.domain.lz);
     let hi = scene.domain.lz;
     let n = 64;
     (0..n)
@@ -171,7 +176,12 @@ pub fn run_simulation<F: Flow>(
     let window = stats.window();
     let p = &window.profiles;
     let tops: Vec<f64> = p.z.iter().zip(&p.dz).map(|(z, dz)| z + 0.5 * dz).collect();
-    let q_dz: Vec<f64> = p.mass_flux.iter().zip(&p.dz).map(|(q, dz)| q * dz).collect();
+    let q_dz: Vec<f64> = p
+        .mass_flux
+        .iter()
+        .zip(&p.dz)
+        .map(|(q, dz)| q * dz)
+        .collect();
     let mut wind_end = vec![0.0; heights.len()];
     sim.flow.mean_wind(&heights, &mut wind_end);
     let launched = sim.tally.entrained_mass.value() + sim.tally.splashed_mass.value();
@@ -195,7 +205,11 @@ pub fn run_simulation<F: Flow>(
         parcels: window.parcels,
         steps: sim.steps(),
         turbulence: sim.turbulence,
-        mass_budget_residual: if launched > 0.0 { residual / launched } else { residual },
+        mass_budget_residual: if launched > 0.0 {
+            residual / launched
+        } else {
+            residual
+        },
         model: sim.flow.model_name().to_string(),
         seed: scene.numerics.seed,
         wall_time_s: started.elapsed().as_secs_f64(),

@@ -30,7 +30,11 @@ pub enum SimError {
     #[error("grains became unstable at t = {time:.4} s: {what}")]
     UnstableGrains { time: f64, what: String },
     #[error("{count} parcels aloft at t = {time:.3} s exceed run.max_parcels = {limit}: saltation is running away (a one-way prescribed flow cannot feed back), or numerics.parcel_mass is too small")]
-    TooManyParcels { count: usize, limit: usize, time: f64 },
+    TooManyParcels {
+        count: usize,
+        limit: usize,
+        time: f64,
+    },
     #[error("{0}")]
     Unsupported(String),
 }
@@ -149,7 +153,12 @@ impl<F: Flow> Simulation<F> {
             ..self.grain_step
         };
         if self.turbulence {
-            grains::turbulence::update_fluctuations(&self.flow, &mut self.parcels, dt, &mut self.rng);
+            grains::turbulence::update_fluctuations(
+                &self.flow,
+                &mut self.parcels,
+                dt,
+                &mut self.rng,
+            );
         }
         grains::step_parcels(
             &mut self.flow,
@@ -158,7 +167,8 @@ impl<F: Flow> Simulation<F> {
             &mut self.events,
             &cfg,
         );
-        if !(self.events.max_speed <= MAX_GRAIN_SPEED) {
+        // A NaN speed fails this comparison too.
+        if self.events.max_speed.partial_cmp(&MAX_GRAIN_SPEED) != Some(std::cmp::Ordering::Less) {
             return Err(SimError::UnstableGrains {
                 time: self.time,
                 what: format!(

@@ -196,7 +196,9 @@ impl Statistics {
         let o = &scene.output;
         let layers = (o.profile_top / o.layer_thickness).round().max(1.0) as usize;
         let layer_thickness = o.profile_top / layers as f64;
-        let layer_centres: Vec<f64> = (0..layers).map(|k| (k as f64 + 0.5) * layer_thickness).collect();
+        let layer_centres: Vec<f64> = (0..layers)
+            .map(|k| (k as f64 + 0.5) * layer_thickness)
+            .collect();
         Statistics {
             sample_interval: o.sample_interval,
             block_length: scene.run.window / BLOCKS_PER_WINDOW as f64,
@@ -276,7 +278,8 @@ impl Statistics {
                 block.near_bed_momentum += m * p.u[i];
             }
         }
-        sim.flow.mean_wind(&self.layer_centres, &mut self.wind_scratch);
+        sim.flow
+            .mean_wind(&self.layer_centres, &mut self.wind_scratch);
         for (acc, w) in block.layer_wind.iter_mut().zip(&self.wind_scratch) {
             *acc += w;
         }
@@ -295,10 +298,15 @@ impl Statistics {
             grain_stress: rate(4),
             parcels: p.len(),
         };
-        let [m0, q0, u0] = *self
-            .shift
-            .get_or_insert([sample.mass_aloft, sample.q_integrated, sample.u_star_s]);
-        let (dm, dq, du) = (sample.mass_aloft - m0, sample.q_integrated - q0, sample.u_star_s - u0);
+        let [m0, q0, u0] =
+            *self
+                .shift
+                .get_or_insert([sample.mass_aloft, sample.q_integrated, sample.u_star_s]);
+        let (dm, dq, du) = (
+            sample.mass_aloft - m0,
+            sample.q_integrated - q0,
+            sample.u_star_s - u0,
+        );
         block.samples += 1.0;
         block.mass += dm;
         block.mass2 += dm * dm;

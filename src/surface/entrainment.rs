@@ -71,7 +71,10 @@ impl Entrainment {
         rng: &mut R,
     ) -> Launch {
         let diameter = bed.law.sample(rng);
-        let (mu_s, s_s) = lognormal_params(self.speed_mean_ustar * u_star_s, self.speed_sd_ustar * u_star_s);
+        let (mu_s, s_s) = lognormal_params(
+            self.speed_mean_ustar * u_star_s,
+            self.speed_sd_ustar * u_star_s,
+        );
         let z1: f64 = rng.sample(StandardNormal);
         let speed = (mu_s + s_s * z1).exp();
         let (mu_a, s_a) = lognormal_params(Self::mean_angle_deg(diameter), self.angle_sd_deg);

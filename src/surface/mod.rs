@@ -82,7 +82,9 @@ pub struct Surface {
 
 impl Surface {
     pub fn from_scene(scene: &Scene, bed: &Bed) -> Result<Surface, SceneError> {
-        let grains_per_parcel = (scene.numerics.parcel_mass / bed.mean_mass).round().max(1.0);
+        let grains_per_parcel = (scene.numerics.parcel_mass / bed.mean_mass)
+            .round()
+            .max(1.0);
         Ok(Surface {
             entrainment: Entrainment::from_scene(scene, bed),
             rebound: Rebound::from_scene(scene),
@@ -92,7 +94,13 @@ impl Surface {
         })
     }
 
-    fn record_launch(&self, l: &Launch, bed: &Bed, out: &mut Vec<Launch>, tally: &mut SurfaceTally) -> f64 {
+    fn record_launch(
+        &self,
+        l: &Launch,
+        bed: &Bed,
+        out: &mut Vec<Launch>,
+        tally: &mut SurfaceTally,
+    ) -> f64 {
         let mass = l.count * bed.grain_mass(l.diameter);
         tally.launch_momentum_x.add(mass * l.velocity[0]);
         out.push(*l);
@@ -130,17 +138,32 @@ impl Surface {
             if rng.random::<f64>() < p_rebound {
                 tally.rebounds += 1;
                 let z = 0.5 * imp.diameter;
-                let theta = Self::wind_direction(flow, imp.position[0], imp.position[1], z, impact_direction);
+                let theta = Self::wind_direction(
+                    flow,
+                    imp.position[0],
+                    imp.position[1],
+                    z,
+                    impact_direction,
+                );
                 let l = self.rebound.launch(imp, theta, self.min_angle, rng);
                 self.record_launch(&l, bed, out, tally);
             } else {
                 tally.deposited_mass.add(imp.mass());
             }
-            let per_grain = self.splash.expected_ejections(imp, p_rebound, self.rebound.energy_fraction, bed);
+            let per_grain =
+                self.splash
+                    .expected_ejections(imp, p_rebound, self.rebound.energy_fraction, bed);
             let expected_parcels = per_grain.count() * imp.count / self.grains_per_parcel;
             let k = stochastic_round(expected_parcels, rng);
             for _ in 0..k {
-                let l = self.splash.eject(imp, impact_direction, self.grains_per_parcel, self.min_angle, bed, rng);
+                let l = self.splash.eject(
+                    imp,
+                    impact_direction,
+                    self.grains_per_parcel,
+                    self.min_angle,
+                    bed,
+                    rng,
+                );
                 let m = self.record_launch(&l, bed, out, tally);
                 tally.splashed_mass.add(m);
                 tally.ejected_parcels += 1;
@@ -181,7 +204,15 @@ impl Surface {
                     let y = (j as f64 + rng.random::<f64>()) * py;
                     let z = self.entrainment.launch_height;
                     let theta = Self::wind_direction(flow, x, y, z, 0.0);
-                    let l = self.entrainment.launch([x, y, z], u_s, theta, self.grains_per_parcel, self.min_angle, bed, rng);
+                    let l = self.entrainment.launch(
+                        [x, y, z],
+                        u_s,
+                        theta,
+                        self.grains_per_parcel,
+                        self.min_angle,
+                        bed,
+                        rng,
+                    );
                     let m = self.record_launch(&l, bed, out, tally);
                     tally.entrained_mass.add(m);
                     tally.entrained_parcels += 1;

@@ -38,9 +38,20 @@ impl Rebound {
     }
 
     /// The rebounding parcel, launched at height d/2 in direction `theta`.
-    pub fn launch<R: Rng + ?Sized>(&self, imp: &Impact, theta: f64, min_angle: f64, rng: &mut R) -> Launch {
+    pub fn launch<R: Rng + ?Sized>(
+        &self,
+        imp: &Impact,
+        theta: f64,
+        min_angle: f64,
+        rng: &mut R,
+    ) -> Launch {
         let speed = self.energy_fraction.sqrt() * imp.speed();
-        let alpha = clip_launch_angle(Exp::new(1.0 / self.angle_mean).expect("mean > 0").sample(rng), min_angle);
+        let alpha = clip_launch_angle(
+            Exp::new(1.0 / self.angle_mean)
+                .expect("mean > 0")
+                .sample(rng),
+            min_angle,
+        );
         Launch {
             position: [imp.position[0], imp.position[1], 0.5 * imp.diameter],
             velocity: launch_velocity(speed, alpha, theta),

@@ -88,23 +88,36 @@ impl Splash {
     /// Streamwise (impact-direction) momentum available to ejecta per impacting
     /// grain: (1 − P_r μ_r − μ_f) m_I u_I cos α_I [kg m s⁻¹].
     pub fn available_momentum(&self, imp: &Impact, p_rebound: f64, energy_fraction: f64) -> f64 {
-        let fraction = (1.0 - p_rebound * energy_fraction.sqrt() - self.friction_momentum_fraction).max(0.0);
+        let fraction =
+            (1.0 - p_rebound * energy_fraction.sqrt() - self.friction_momentum_fraction).max(0.0);
         fraction * imp.grain_mass * imp.speed() * imp.angle().cos().max(0.0)
     }
 
     /// N_E and N_M per impacting grain.
-    pub fn expected_ejections(&self, imp: &Impact, p_rebound: f64, energy_fraction: f64, bed: &Bed) -> EjectionBounds {
+    pub fn expected_ejections(
+        &self,
+        imp: &Impact,
+        p_rebound: f64,
+        energy_fraction: f64,
+        bed: &Bed,
+    ) -> EjectionBounds {
         let u_o = self.mean_ejection_speed(imp.speed());
         if u_o <= 0.0 {
-            return EjectionBounds { energy: 0.0, momentum: 0.0 };
+            return EjectionBounds {
+                energy: 0.0,
+                momentum: 0.0,
+            };
         }
         let energy_per_grain = bed.mean_mass * 2.0 * u_o * u_o
             + self.mass_energy_correlation * bed.mass_sd * 20f64.sqrt() * u_o * u_o
             + 2.0 * bed.cohesion_energy;
-        let momentum_per_grain = bed.mean_mass * u_o * self.mean_cos_vertical * self.mean_cos_horizontal
-            + self.mass_speed_correlation * bed.mass_sd * u_o;
-        let energy = 2.0 * self.available_energy(imp, p_rebound, energy_fraction) / energy_per_grain;
-        let momentum = self.available_momentum(imp, p_rebound, energy_fraction) / momentum_per_grain;
+        let momentum_per_grain =
+            bed.mean_mass * u_o * self.mean_cos_vertical * self.mean_cos_horizontal
+                + self.mass_speed_correlation * bed.mass_sd * u_o;
+        let energy =
+            2.0 * self.available_energy(imp, p_rebound, energy_fraction) / energy_per_grain;
+        let momentum =
+            self.available_momentum(imp, p_rebound, energy_fraction) / momentum_per_grain;
         EjectionBounds {
             energy: energy.max(0.0),
             momentum: momentum.max(0.0),
@@ -123,9 +136,16 @@ impl Splash {
     ) -> Launch {
         let u_o = self.mean_ejection_speed(imp.speed());
         let speed = Exp::new(1.0 / u_o).expect("mean speed > 0").sample(rng);
-        let alpha = clip_launch_angle(Exp::new(1.0 / self.angle_mean).expect("mean > 0").sample(rng), min_angle);
+        let alpha = clip_launch_angle(
+            Exp::new(1.0 / self.angle_mean)
+                .expect("mean > 0")
+                .sample(rng),
+            min_angle,
+        );
         let theta = if self.horizontal_sd > 0.0 {
-            Normal::new(impact_direction, self.horizontal_sd).expect("sd > 0").sample(rng)
+            Normal::new(impact_direction, self.horizontal_sd)
+                .expect("sd > 0")
+                .sample(rng)
         } else {
             impact_direction
         };

@@ -1,0 +1,313 @@
+//! Reading a sweep table (`table.csv`) into validated rows.
+//!
+//! Columns used: `case` (optional string id), every *dotted* column (scene keys
+//! such as `bed.mean_diameter`: the inputs), `Q_kg_m_s`, `Q_sd_kg_m_s`
+//! (optional), `u_star_eq_m_s`, and the provenance columns `model` and `version`
+//! (optional). Every other column is ignored and never parsed.
+
+use std::fmt;
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::FitError;
+use crate::models::{DEFAULT_AIR_DENSITY, DEFAULT_GRAVITY};
+
+/// Column of the imposed friction velocity u\* [m s⁻¹].
+pub const U_STAR: &str = "forcing.u_star";
+/// Column of the integrated mass flux Q [kg m⁻¹ s⁻¹].
+pub const Q: &str = "Q_kg_m_s";
+/// Column of the standard deviation of Q [kg m⁻¹ s⁻¹].
+pub const Q_SD: &str = "Q_sd_kg_m_s";
+/// Column of the equilibrium surface friction velocity u\*,eq [m s⁻¹].
+pub const U_STAR_EQ: &str = "u_star_eq_m_s";
+/// Column of the mean grain diameter ⟨d⟩ \[m\].
+pub const DIAMETER: &str = "bed.mean_diameter";
+/// Column of the grain-diameter standard deviation σ_d \[m\].
+pub const DIAMETER_SD: &str = "bed.diameter_sd";
+/// Column of the air density ρ_f [kg m⁻³].
+pub const AIR_DENSITY: &str = "fluid.density";
+/// Column of gravity g [m s⁻²].
+pub const GRAVITY: &str = "fluid.gravity";
+
+/// The value of one input (dotted) column in one row.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum KeyValue {
+    /// A number (compared exactly).
+    Number(f64),
+    /// Anything that does not parse as a number (e.g. `auto`).
+    Text(String),
+}
+
+impl fmt::Display for KeyValue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            KeyValue::Number(x) => write!(f, "{x}"),
+            KeyValue::Text(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+/// One validated row of the table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableRow {
+    /// Line of the row in the file (the header is line 1).
+    pub line: u64,
+    /// The `case` id, when the table has one.
+    pub case: Option<String>,
+    /// Values of [`Table::key_columns`], in that order.
+    pub key: Vec<KeyValue>,
+    /// u\* [m s⁻¹] (> 0).
+    pub u_star: f64,
+    /// Q [kg m⁻¹ s⁻¹] (finite).
+    pub q: f64,
+    /// Standard deviation of Q [kg m⁻¹ s⁻¹] (≥ 0), when the table has the column
+    /// and the field is not empty.
+    pub q_sd: Option<f64>,
+    /// u\*,eq [m s⁻¹] (≥ 0).
+    pub u_star_eq: f64,
+    /// ⟨d⟩ \[m\] (> 0).
+    pub diameter: f64,
+    /// σ_d \[m\] (≥ 0; 0 when the table has no such column).
+    pub diameter_sd: f64,
+    /// ρ_f [kg m⁻³] (> 0; 1.34 when the table has no such column).
+    pub air_density: f64,
+    /// g [m s⁻²] (> 0; 9.81 when the table has no such column).
+    pub gravity: f64,
+    /// The `model` column (provenance).
+    pub model: Option<String>,
+    /// The `version` column (provenance).
+    pub version: Option<String>,
+}
+
+/// A validated sweep table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    /// Where it came from (for messages and provenance).
+    pub source: String,
+    /// The dotted input columns except `forcing.u_star`, in file order: the
+    /// distinct combinations of their values are the beds.
+    pub key_columns: Vec<String>,
+    /// Whether the table has a `Q_sd_kg_m_s` column.
+    pub has_q_sd: bool,
+    /// The rows, in file order.
+    pub rows: Vec<TableRow>,
+}
+
+/// Read and validate the sweep table at `path`.
+pub fn read_table(path: &Path) -> Result<Table, FitError> {
+    let source = path.display().to_string();
+    let text = std::fs::read(path).map_err(|e| FitError::Io {
+        path: source.clone(),
+        reason: e.to_string(),
+    })?;
+    let text = String::from_utf8(text).map_err(|e| FitError::Io {
+        path: source.clone(),
+        reason: format!("not UTF-8 text: {e}"),
+    })?;
+    parse_table(&text, &source)
+}
+
+struct Columns {
+    case: Option<usize>,
+    u_star: usize,
+    q: usize,
+    q_sd: Option<usize>,
+    u_star_eq: usize,
+    diameter: usize,
+    diameter_sd: Option<usize>,
+    air_density: Option<usize>,
+    gravity: Option<usize>,
+    model: Option<usize>,
+    version: Option<usize>,
+    keys: Vec<usize>,
+}
+
+/// Parse and validate a sweep table from CSV text; `source` names it in errors.
+pub fn parse_table(text: &str, source: &str) -> Result<Table, FitError> {
+    let path = source.to_string();
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let headers = reader.headers().map_err(|e| csv_error(&path, &e))?.clone();
+    if headers.iter().all(|h| h.is_empty()) {
+        return Err(FitError::Empty {
+            path,
+            what: "no header line".into(),
+        });
+    }
+    let names: Vec<String> = headers.iter().map(str::to_string).collect();
+    for (i, n) in names.iter().enumerate() {
+        if names[..i].contains(n) {
+            return Err(FitError::DuplicateColumn {
+                path,
+                column: n.clone(),
+            });
+        }
+    }
+    let find = |c: &str| names.iter().position(|n| n == c);
+    let need = |c: &'static str, purpose: &'static str| {
+        find(c).ok_or_else(|| FitError::MissingColumn {
+            path: path.clone(),
+            column: c.to_string(),
+            purpose,
+        })
+    };
+    let cols = Columns {
+        case: find("case"),
+        u_star: need(U_STAR, "the friction velocity u* of each run")?,
+        q: need(Q, "the mass flux Q that is fitted")?,
+        q_sd: find(Q_SD),
+        u_star_eq: need(U_STAR_EQ, "the threshold u*,it = u*,eq at u* = 0.4 m s-1")?,
+        diameter: need(DIAMETER, "the grain diameter of Bagnold's law")?,
+        diameter_sd: find(DIAMETER_SD),
+        air_density: find(AIR_DENSITY),
+        gravity: find(GRAVITY),
+        model: find("model"),
+        version: find("version"),
+        keys: names
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.contains('.') && n.as_str() != U_STAR)
+            .map(|(i, _)| i)
+            .collect(),
+    };
+    let mut rows = Vec::new();
+    for record in reader.records() {
+        let record = record.map_err(|e| csv_error(&path, &e))?;
+        let line = record.position().map_or(0, |p| p.line());
+        if record.iter().all(str::is_empty) {
+            continue; // a blank line
+        }
+        rows.push(parse_row(&record, line, &cols, &names, &path)?);
+    }
+    if rows.is_empty() {
+        return Err(FitError::Empty {
+            path,
+            what: "no data rows below the header".into(),
+        });
+    }
+    Ok(Table {
+        source: path,
+        key_columns: cols.keys.iter().map(|&i| names[i].clone()).collect(),
+        has_q_sd: cols.q_sd.is_some(),
+        rows,
+    })
+}
+
+fn csv_error(path: &str, e: &csv::Error) -> FitError {
+    let line = e.position().map_or(0, |p| p.line());
+    let reason = match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => {
+            format!("{len} field(s) where the header has {expected_len}")
+        }
+        csv::ErrorKind::Utf8 { .. } => "not UTF-8 text".to_string(),
+        _ => e.to_string(),
+    };
+    FitError::Csv {
+        path: path.to_string(),
+        line,
+        reason,
+    }
+}
+
+/// Which values a numeric column accepts.
+#[derive(Clone, Copy)]
+enum Range {
+    Finite,
+    Positive,
+    NonNegative,
+}
+
+fn number(
+    record: &csv::StringRecord,
+    i: usize,
+    range: Range,
+    line: u64,
+    names: &[String],
+    path: &str,
+) -> Result<f64, FitError> {
+    let field = record.get(i).unwrap_or("");
+    let column = names[i].clone();
+    let x: f64 = field.parse().map_err(|_| FitError::NotANumber {
+        path: path.to_string(),
+        line,
+        column: column.clone(),
+        value: field.to_string(),
+    })?;
+    if !x.is_finite() {
+        return Err(FitError::NonFinite {
+            path: path.to_string(),
+            line,
+            column,
+            value: field.to_string(),
+        });
+    }
+    let (ok, expected) = match range {
+        Range::Finite => (true, ""),
+        Range::Positive => (x > 0.0, "a value > 0"),
+        Range::NonNegative => (x >= 0.0, "a value >= 0"),
+    };
+    if ok {
+        Ok(x)
+    } else {
+        Err(FitError::OutOfRange {
+            path: path.to_string(),
+            line,
+            column,
+            value: x,
+            expected,
+        })
+    }
+}
+
+fn parse_row(
+    record: &csv::StringRecord,
+    line: u64,
+    cols: &Columns,
+    names: &[String],
+    path: &str,
+) -> Result<TableRow, FitError> {
+    let num = |i: usize, r: Range| number(record, i, r, line, names, path);
+    let opt_num = |i: Option<usize>, r: Range, default: f64| i.map_or(Ok(default), |i| num(i, r));
+    let text = |i: Option<usize>| i.and_then(|i| record.get(i)).map(str::to_string);
+    let mut key = Vec::with_capacity(cols.keys.len());
+    for &i in &cols.keys {
+        let field = record.get(i).unwrap_or("");
+        key.push(match field.parse::<f64>() {
+            Ok(x) if x.is_finite() => KeyValue::Number(x),
+            Ok(_) => {
+                return Err(FitError::NonFinite {
+                    path: path.to_string(),
+                    line,
+                    column: names[i].clone(),
+                    value: field.to_string(),
+                })
+            }
+            Err(_) => KeyValue::Text(field.to_string()),
+        });
+    }
+    Ok(TableRow {
+        line,
+        case: text(cols.case),
+        key,
+        u_star: num(cols.u_star, Range::Positive)?,
+        q: num(cols.q, Range::Finite)?,
+        // An empty Q_sd field means "not known" (the bed is then fitted unweighted).
+        q_sd: match cols.q_sd {
+            Some(i) if !record.get(i).unwrap_or("").is_empty() => Some(num(i, Range::NonNegative)?),
+            _ => None,
+        },
+        u_star_eq: num(cols.u_star_eq, Range::NonNegative)?,
+        diameter: num(cols.diameter, Range::Positive)?,
+        diameter_sd: opt_num(cols.diameter_sd, Range::NonNegative, 0.0)?,
+        air_density: opt_num(cols.air_density, Range::Positive, DEFAULT_AIR_DENSITY)?,
+        gravity: opt_num(cols.gravity, Range::Positive, DEFAULT_GRAVITY)?,
+        model: text(cols.model),
+        version: text(cols.version),
+    })
+}

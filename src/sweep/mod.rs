@@ -1,0 +1,292 @@
+//! Sweeps: tables of cases for parameterisation work.
+//!
+//! A sweep file names a base scene, fixed overrides, axes (scene keys with
+//! lists of values, combined as a cartesian product) and optionally a list of
+//! beds (groups of keys set together). Every case is an ordinary scene: its
+//! overrides are validated like `--set`, its seed is the sweep seed plus the
+//! case index, so any row can be reproduced alone with `saltation run --set …`.
+//!
+//! ```toml
+//! scene = "../scenes/s1.toml"        # optional, relative to this file
+//! set = ["run.window=5"]             # optional fixed overrides
+//! seed = 1                           # optional, default 1
+//! [axes]
+//! "forcing.u_star" = [0.3, 0.4, 0.5]
+//! [[beds]]                           # optional; each bed is a set of keys
+//! "bed.diameter_sd" = 100e-6
+//! "bed.cohesion_energy" = 1e-10
+//! ```
+
+use crate::scene::{Scene, SceneError};
+use crate::sim::{run_scene, SimError, Summary};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use thiserror::Error;
+use toml::Value;
+
+#[derive(Debug, Error)]
+pub enum SweepError {
+    #[error("sweep file {path}: {reason}")]
+    File { path: String, reason: String },
+    #[error("sweep {path}: {reason}")]
+    Invalid { path: String, reason: String },
+    #[error("sweep {path}, case {case} ({overrides}): {source}")]
+    Case {
+        path: String,
+        case: String,
+        overrides: String,
+        #[source]
+        source: SceneError,
+    },
+    #[error("case {case}: {source}")]
+    Run {
+        case: String,
+        #[source]
+        source: SimError,
+    },
+    #[error("--shard {0}: expected i/n with 0 ≤ i < n, e.g. 0/4")]
+    Shard(String),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepFile {
+    scene: Option<String>,
+    #[serde(default)]
+    set: Vec<String>,
+    seed: Option<i64>,
+    #[serde(default)]
+    axes: BTreeMap<String, Vec<Value>>,
+    #[serde(default)]
+    beds: Vec<BTreeMap<String, Value>>,
+}
+
+/// One case of a sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Case {
+    /// Stable identifier: `c` and the zero-padded index.
+    pub id: String,
+    pub index: usize,
+    /// (key, value as TOML text) that vary across the sweep, in column order.
+    pub inputs: Vec<(String, String)>,
+    pub scene: Scene,
+}
+
+/// A parsed, validated sweep.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub source: String,
+    pub cases: Vec<Case>,
+    /// The input columns of the table (dotted scene keys).
+    pub input_columns: Vec<String>,
+}
+
+/// Keys always written as inputs (the fit groups beds by them).
+const ALWAYS: &[&str] = &[
+    "forcing.u_star",
+    "bed.mean_diameter",
+    "bed.diameter_sd",
+    "bed.cohesion_energy",
+    "fluid.density",
+    "fluid.gravity",
+];
+
+fn value_text(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// Read the value of `key` from a scene as table text.
+fn scene_value(scene: &Scene, key: &str) -> String {
+    let tree = scene.to_tree();
+    let (s, k) = key.split_once('.').unwrap_or((key, ""));
+    tree.get(s)
+        .and_then(|t| t.get(k))
+        .map(|v| match v {
+            Value::Float(x) => format!("{x:e}"),
+            other => value_text(other),
+        })
+        .unwrap_or_default()
+}
+
+impl Sweep {
+    /// Parse sweep text; `base` is the scene the sweep starts from when the
+    /// file names none; `dir` resolves a relative `scene` path.
+    pub fn parse(
+        text: &str,
+        source: &str,
+        dir: &std::path::Path,
+        base_overrides: &[String],
+    ) -> Result<Sweep, SweepError> {
+        let invalid = |reason: String| SweepError::Invalid {
+            path: source.to_string(),
+            reason,
+        };
+        let file: SweepFile = toml::from_str(text).map_err(|e| invalid(crate::scene::one_line(&e)))?;
+        let base = match &file.scene {
+            Some(p) => Scene::load(Some(&dir.join(p)), &[]).map_err(|e| invalid(e.to_string()))?,
+            None => Scene::default(),
+        };
+        let mut fixed = file.set.clone();
+        fixed.extend_from_slice(base_overrides);
+        let base = base.with_overrides(&fixed).map_err(|e| invalid(e.to_string()))?;
+        for (k, values) in &file.axes {
+            if values.is_empty() {
+                return Err(invalid(format!("axis `{k}` has no values")));
+            }
+        }
+        if file.axes.is_empty() && file.beds.is_empty() {
+            return Err(invalid("no [axes] and no [[beds]]: nothing to sweep".into()));
+        }
+        // Cartesian product of beds × axes (beds vary slowest).
+        let beds: Vec<Vec<(String, Value)>> = if file.beds.is_empty() {
+            vec![Vec::new()]
+        } else {
+            file.beds.iter().map(|b| b.iter().map(|(k, v)| (k.clone(), v.clone())).collect()).collect()
+        };
+        let mut combos: Vec<Vec<(String, Value)>> = beds;
+        for (key, values) in &file.axes {
+            let mut next = Vec::with_capacity(combos.len() * values.len());
+            for c in &combos {
+                for v in values {
+                    let mut c2 = c.clone();
+                    c2.push((key.clone(), v.clone()));
+                    next.push(c2);
+                }
+            }
+            combos = next;
+        }
+        let mut input_columns: Vec<String> = ALWAYS.iter().map(|s| s.to_string()).collect();
+        for c in &combos {
+            for (k, _) in c {
+                if !input_columns.contains(k) {
+                    input_columns.push(k.clone());
+                }
+            }
+        }
+        let base_seed = file.seed.unwrap_or(base.numerics.seed);
+        let width = combos.len().to_string().len().max(4);
+        let mut cases = Vec::with_capacity(combos.len());
+        for (index, c) in combos.iter().enumerate() {
+            let mut overrides: Vec<String> = c.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            overrides.push(format!("numerics.seed={}", base_seed + index as i64));
+            let id = format!("c{index:0width$}");
+            let scene = base.with_overrides(&overrides).map_err(|e| SweepError::Case {
+                path: source.to_string(),
+                case: id.clone(),
+                overrides: overrides.join(" "),
+                source: e,
+            })?;
+            let inputs = input_columns.iter().map(|k| (k.clone(), scene_value(&scene, k))).collect();
+            cases.push(Case {
+                id,
+                index,
+                inputs,
+                scene,
+            });
+        }
+        Ok(Sweep {
+            source: source.to_string(),
+            cases,
+            input_columns,
+        })
+    }
+
+    /// The header of `table.csv`.
+    pub fn header(&self) -> Vec<String> {
+        let mut h = vec!["case".to_string()];
+        h.extend(self.input_columns.iter().cloned());
+        h.extend(OUTPUT_COLUMNS.iter().map(|s| s.to_string()));
+        h
+    }
+
+    /// A fingerprint of the sweep's cases: shards and resumed runs must agree on it.
+    pub fn fingerprint(&self) -> String {
+        let mut h: u64 = 0xcbf29ce484222325;
+        for c in &self.cases {
+            for b in c.scene.to_toml().bytes() {
+                h ^= b as u64;
+                h = h.wrapping_mul(0x100000001b3);
+            }
+        }
+        format!("{h:016x}")
+    }
+}
+
+/// Output columns of a sweep table, after the inputs.
+pub const OUTPUT_COLUMNS: &[&str] = &[
+    "Q_kg_m_s",
+    "Q_sd_kg_m_s",
+    "u_star_eq_m_s",
+    "u_star_eq_sd_m_s",
+    "mass_aloft_kg_m2",
+    "z50_m",
+    "z95_m",
+    "near_bed_speed_m_s",
+    "steady",
+    "time_to_steady_s",
+    "simulated_s",
+    "wall_time_s",
+    "model",
+    "version",
+    "seed",
+];
+
+/// The table row of a finished case.
+pub fn row(case: &Case, s: &Summary) -> Vec<String> {
+    let mut r = vec![case.id.clone()];
+    r.extend(case.inputs.iter().map(|(_, v)| v.clone()));
+    r.extend([
+        format!("{:e}", s.q),
+        format!("{:e}", s.q_sd),
+        format!("{:e}", s.u_star_eq),
+        format!("{:e}", s.u_star_eq_sd),
+        format!("{:e}", s.mass_aloft),
+        format!("{:e}", s.z50_m),
+        format!("{:e}", s.z95_m),
+        format!("{:e}", s.near_bed_speed),
+        s.steady.to_string(),
+        s.time_to_steady_s.map(|t| format!("{t:e}")).unwrap_or_default(),
+        format!("{:e}", s.simulated_s),
+        format!("{:.3}", s.wall_time_s),
+        s.model.clone(),
+        s.version.clone(),
+        s.seed.to_string(),
+    ]);
+    r
+}
+
+/// Parse `i/n`.
+pub fn parse_shard(text: &str) -> Result<(usize, usize), SweepError> {
+    let bad = || SweepError::Shard(text.to_string());
+    let (i, n) = text.split_once('/').ok_or_else(bad)?;
+    let i: usize = i.trim().parse().map_err(|_| bad())?;
+    let n: usize = n.trim().parse().map_err(|_| bad())?;
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
+
+/// Run one case.
+pub fn run_case(case: &Case) -> Result<Summary, SweepError> {
+    run_scene(&case.scene, &mut |_| {})
+        .map(|o| o.summary)
+        .map_err(|e| SweepError::Run {
+            case: case.id.clone(),
+            source: e,
+        })
+}
+
+/// Run `cases` in parallel (rayon; each case is deterministic from its own
+/// seed, so the result does not depend on scheduling). `on_done` is called
+/// from worker threads as each case finishes; an error from it stops the sweep.
+pub fn run_parallel<E: Send>(
+    cases: &[&Case],
+    on_done: &(dyn Fn(&Case, Result<Summary, SweepError>) -> Result<(), E> + Sync),
+) -> Result<(), E> {
+    use rayon::prelude::*;
+    cases.par_iter().with_max_len(1).try_for_each(|c| on_done(c, run_case(c)))
+}

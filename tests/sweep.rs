@@ -1,0 +1,142 @@
+//! Sweeps end to end: resume after SIGKILL, shards and merge, malformed files.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn saltation() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_saltation"));
+    c.env("CI", "1");
+    c
+}
+
+const SWEEP: &str = r#"
+set = ["run.window=1", "run.duration=2", "numerics.parcel_mass=2e-3", "numerics.dt=2e-3"]
+seed = 7
+[[beds]]
+"bed.mean_diameter" = 200e-6
+[[beds]]
+"bed.mean_diameter" = 300e-6
+[axes]
+"forcing.u_star" = [0.35, 0.45, 0.55]
+"#;
+
+/// The table without its wall-time column (the one thing that differs between runs).
+fn table_without_wall_time(dir: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(dir.join("table.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let wall = header.iter().position(|h| *h == "wall_time_s").unwrap();
+    std::iter::once(header.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+        .chain(lines.map(|l| l.split(',').map(|s| s.to_string()).collect()))
+        .map(|mut r: Vec<String>| {
+            r.remove(wall);
+            r
+        })
+        .collect()
+}
+
+fn sweep(file: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    saltation()
+        .arg("sweep")
+        .arg(file)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(&file, SWEEP).unwrap();
+    // Uninterrupted reference, on one thread so the killed run below can be
+    // caught between cases.
+    let full = dir.path().join("full");
+    let o = sweep(&file, &full, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let reference = table_without_wall_time(&full);
+    assert_eq!(reference.len(), 1 + 6);
+    // Start, wait for the first finished case, SIGKILL, rerun.
+    let killed = dir.path().join("killed");
+    let mut child = saltation()
+        .arg("sweep")
+        .arg(&file)
+        .arg("--out")
+        .arg(&killed)
+        .env("RAYON_NUM_THREADS", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    loop {
+        let done = std::fs::read_dir(killed.join("cases"))
+            .map(|d| d.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with('c')).count())
+            .unwrap_or(0);
+        if done >= 1 || start.elapsed() > Duration::from_secs(120) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!killed.join("table.csv").exists(), "the killed sweep should not have finished");
+    let o = sweep(&file, &killed, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(!said.contains("0 already done"), "{said}");
+    assert_eq!(table_without_wall_time(&killed), reference);
+    // Two shards, merged.
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    assert!(sweep(&file, &a, &["--shard", "0/2"]).status.success());
+    assert!(sweep(&file, &b, &["--shard", "1/2"]).status.success());
+    assert_eq!(table_without_wall_time(&a).len(), 1 + 3);
+    let merged = dir.path().join("merged");
+    // One shard alone is incomplete.
+    let o = saltation().args(["merge"]).arg(&a).arg("--out").arg(&merged).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("3 case(s) missing"));
+    let o = saltation().args(["merge"]).arg(&a).arg(&b).arg("--out").arg(&merged).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(table_without_wall_time(&merged), reference);
+    // The table is one the fit reads.
+    let fit = dir.path().join("fit");
+    let o = saltation().arg("fit").arg(merged.join("table.csv")).arg("--out").arg(&fit).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(fit.join("coefficients.csv").exists() && fit.join("coefficients.json").exists());
+}
+
+#[test]
+fn malformed_sweeps_get_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: &[(&str, &[&str])] = &[
+        ("[axes]\n\"forcing.u_star\" = []\n", &["axis `forcing.u_star` has no values"]),
+        ("[axes]\n\"forcing.speed\" = [0.4]\n", &["forcing.speed", "accepted keys"]),
+        ("[axes]\n\"forcing.u_star\" = [0.4, -1.0]\n", &["forcing.u_star", "-1", "(0, 5]"]),
+        ("colour = 3\n[axes]\n\"forcing.u_star\" = [0.4]\n", &["unknown field `colour`"]),
+        ("seed = 1\n", &["nothing to sweep"]),
+        ("[axes\n", &["sweep"]),
+        ("scene = \"absent.toml\"\n[axes]\n\"forcing.u_star\" = [0.4]\n", &["absent.toml"]),
+        ("set = [\"bed.mean_diameter=0\"]\n[axes]\n\"forcing.u_star\" = [0.4]\n", &["bed.mean_diameter", "(0, 0.01]"]),
+    ];
+    for (i, (text, words)) in cases.iter().enumerate() {
+        let f = dir.path().join(format!("s{i}.toml"));
+        std::fs::write(&f, text).unwrap();
+        let o = sweep(&f, &dir.path().join(format!("o{i}")), &[]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{text:?} accepted");
+        assert_eq!(err.lines().count(), 1, "{text:?}: {err}");
+        for w in *words {
+            assert!(err.contains(w), "{text:?}: {err} lacks {w}");
+        }
+    }
+    let o = sweep(&dir.path().join("missing.toml"), &dir.path().join("o"), &[]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("missing.toml"));
+    let f = dir.path().join("ok.toml");
+    std::fs::write(&f, "[axes]\n\"forcing.u_star\" = [0.4]\n").unwrap();
+    let o = sweep(&f, &dir.path().join("o"), &["--shard", "2/2"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--shard 2/2"));
+}

@@ -9,20 +9,24 @@
 //! - [`surface`]: entrainment, rebound, splash and their mass accounts
 //! - [`flow`]: the [`flow::Flow`] trait and a prescribed log-law flow
 //! - [`column`]: the horizontally averaged mixing-length flow
+//! - [`les`]: the pseudo-spectral large-eddy simulation
 //! - [`sim`]: the simulation loop and the run driver
 //! - [`stats`]: observers: profiles, time series, Q, u*,eq, steady state
 //! - [`io`]: atomic files and run directories
 //! - [`models`]: literature mass-flux laws and the Doorschot & Lehning model
 //! - [`fit`]: least-squares fits of those laws to sweep tables
 //! - [`sweep`]: tables of cases (cartesian sweeps, resumable, sharded)
+//! - [`extremes`]: the stability matrix at the edges of the parameter space
 //! - [`tradeoff`]: one scene at rising fidelity, cost against error
 
 pub mod bed;
 pub mod column;
+pub mod extremes;
 pub mod fit;
 pub mod flow;
 pub mod grains;
 pub mod io;
+pub mod les;
 pub mod models;
 pub mod scene;
 pub mod sim;

@@ -72,7 +72,11 @@ enum Command {
     /// Tabulate the literature mass-flux laws (CSV on standard output).
     Models {
         /// Friction velocities [m s-1], comma separated.
-        #[arg(long, value_delimiter = ',', default_value = "0.2,0.3,0.4,0.5,0.6,0.7,0.8")]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "0.2,0.3,0.4,0.5,0.6,0.7,0.8"
+        )]
         u_star: Vec<f64>,
         /// Impact threshold friction velocity u*,it [m s-1].
         #[arg(long, default_value_t = 0.175)]
@@ -96,6 +100,14 @@ enum Command {
         #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
         set: Vec<String>,
         /// Add LES levels (coarse, medium, fine grids; the fine one is the reference).
+        #[arg(long)]
+        les: bool,
+    },
+    /// Run the matrix of extreme scenes; each must end bounded or stop with a diagnosis.
+    CheckExtremes {
+        #[arg(long, default_value = "out/extremes")]
+        out: PathBuf,
+        /// Add LES cases.
         #[arg(long)]
         les: bool,
     },
@@ -151,16 +163,25 @@ fn cmd_run(scene_path: Option<PathBuf>, out: PathBuf, set: Vec<String>, quiet: b
     Ok(())
 }
 
-fn cmd_tradeoff(scene_path: Option<PathBuf>, out: PathBuf, set: Vec<String>, les: bool) -> Result<()> {
+fn cmd_tradeoff(
+    scene_path: Option<PathBuf>,
+    out: PathBuf,
+    set: Vec<String>,
+    les: bool,
+) -> Result<()> {
     let scene = Scene::load(scene_path.as_deref(), &set)?;
-    let levels = saltation::tradeoff::levels(&scene, saltation::tradeoff::LevelSet { column: true, les });
+    let levels =
+        saltation::tradeoff::levels(&scene, saltation::tradeoff::LevelSet { column: true, les });
     let n = levels.len();
     let results = saltation::tradeoff::run_levels(&scene, &levels, &mut |i, l| {
         eprintln!("[{}/{n}] {}", i + 1, l.name);
     })?;
     saltation::io::write_tradeoff(&out, &results)?;
     let reference = results.last().expect("at least one level");
-    println!("{:<38} {:>9} {:>11} {:>9} {:>9} {:>9}", "level", "wall [s]", "Q [kg/m/s]", "err Q", "err u*eq", "err q(z)");
+    println!(
+        "{:<38} {:>9} {:>11} {:>9} {:>9} {:>9}",
+        "level", "wall [s]", "Q [kg/m/s]", "err Q", "err u*eq", "err q(z)"
+    );
     for r in &results {
         let d = saltation::tradeoff::deviation(&r.output, &reference.output);
         let s = &r.output.summary;
@@ -178,9 +199,16 @@ fn cmd_tradeoff(scene_path: Option<PathBuf>, out: PathBuf, set: Vec<String>, les
     Ok(())
 }
 
-fn cmd_sweep(path: PathBuf, out: PathBuf, shard: Option<String>, set: Vec<String>, quiet: bool) -> Result<()> {
+fn cmd_sweep(
+    path: PathBuf,
+    out: PathBuf,
+    shard: Option<String>,
+    set: Vec<String>,
+    quiet: bool,
+) -> Result<()> {
     use saltation::sweep::{self, Sweep};
-    let text = std::fs::read_to_string(&path).with_context(|| format!("sweep file {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("sweep file {}", path.display()))?;
     let dir = path.parent().unwrap_or(std::path::Path::new("."));
     let sweep = Sweep::parse(&text, &path.display().to_string(), dir, &set)?;
     let (index, count) = match &shard {
@@ -188,8 +216,16 @@ fn cmd_sweep(path: PathBuf, out: PathBuf, shard: Option<String>, set: Vec<String
         None => (0, 1),
     };
     let done = saltation::io::open_sweep_dir(&out, &sweep)?;
-    let mine: Vec<&sweep::Case> = sweep.cases.iter().filter(|c| c.index % count == index).collect();
-    let pending: Vec<&sweep::Case> = mine.iter().copied().filter(|c| !done.contains(&c.id)).collect();
+    let mine: Vec<&sweep::Case> = sweep
+        .cases
+        .iter()
+        .filter(|c| c.index % count == index)
+        .collect();
+    let pending: Vec<&sweep::Case> = mine
+        .iter()
+        .copied()
+        .filter(|c| !done.contains(&c.id))
+        .collect();
     let header = sweep.header();
     let bar = if quiet || std::env::var_os("CI").is_some() {
         ProgressBar::hidden()
@@ -197,8 +233,10 @@ fn cmd_sweep(path: PathBuf, out: PathBuf, shard: Option<String>, set: Vec<String
         ProgressBar::new(pending.len() as u64)
     };
     bar.set_style(
-        ProgressStyle::with_template("[{elapsed_precise}] {bar:30} {pos}/{len} cases (ETA {eta}) {msg}")
-            .expect("valid template"),
+        ProgressStyle::with_template(
+            "[{elapsed_precise}] {bar:30} {pos}/{len} cases (ETA {eta}) {msg}",
+        )
+        .expect("valid template"),
     );
     let started = std::time::Instant::now();
     sweep::run_parallel(&pending, &|case, result| -> Result<()> {
@@ -211,7 +249,11 @@ fn cmd_sweep(path: PathBuf, out: PathBuf, shard: Option<String>, set: Vec<String
     bar.finish_and_clear();
     let ids: Vec<String> = mine.iter().map(|c| c.id.clone()).collect();
     let missing = saltation::io::write_sweep_table(&out, &header, &ids)?;
-    anyhow::ensure!(missing.is_empty(), "cases {} did not finish", missing.join(", "));
+    anyhow::ensure!(
+        missing.is_empty(),
+        "cases {} did not finish",
+        missing.join(", ")
+    );
     println!(
         "{} cases ({} run now, {} already done) in {:.1} s; table {}",
         mine.len(),
@@ -229,7 +271,12 @@ fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {
         anyhow::bail!(
             "{} case(s) missing ({}{}): run their shards, or pass --partial",
             missing.len(),
-            missing.iter().take(5).cloned().collect::<Vec<_>>().join(", "),
+            missing
+                .iter()
+                .take(5)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", "),
             if missing.len() > 5 { ", ..." } else { "" }
         );
     }
@@ -240,11 +287,22 @@ fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {
 fn cmd_fit(table: PathBuf, out: PathBuf) -> Result<()> {
     let t = saltation::fit::read_table(&table)?;
     let report = saltation::fit::fit_table(&t, &table.display().to_string())?;
-    saltation::io::write_atomic(&out.join("coefficients.csv"), saltation::fit::coefficients_csv(&report).as_bytes())?;
-    saltation::io::write_atomic(&out.join("coefficients.json"), saltation::fit::coefficients_json(&report).as_bytes())?;
+    saltation::io::write_atomic(
+        &out.join("coefficients.csv"),
+        saltation::fit::coefficients_csv(&report).as_bytes(),
+    )?;
+    saltation::io::write_atomic(
+        &out.join("coefficients.json"),
+        saltation::fit::coefficients_json(&report).as_bytes(),
+    )?;
     for bed in &report.beds {
-        let key: Vec<String> = bed.key.iter().map(|(k, v)| format!("{k}={v:?}")).collect();
-        println!("bed {} ({} points, u*,it = {:.4} m s-1)", key.join(" "), bed.points, bed.u_star_it_m_s);
+        let key: Vec<String> = bed.key.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        println!(
+            "bed {} ({} points, u*,it = {:.4} m s-1)",
+            key.join(" "),
+            bed.points,
+            bed.u_star_it_m_s
+        );
         for f in &bed.fits {
             let coeffs: Vec<String> = f
                 .coefficients
@@ -254,17 +312,35 @@ fn cmd_fit(table: PathBuf, out: PathBuf) -> Result<()> {
                     None => format!("{} = {:.4}", c.spec.name, c.value),
                 })
                 .collect();
-            println!("  {:<14} {:<44} RMSE {:.5} kg m-1 s-1", f.law.name(), coeffs.join(", "), f.fitted.rmse_kg_m_s);
+            println!(
+                "  {:<14} {:<44} RMSE {:.5} kg m-1 s-1",
+                f.law.name(),
+                coeffs.join(", "),
+                f.fitted.rmse_kg_m_s
+            );
         }
         for failure in &bed.failures {
-            println!("  {:<14} not fitted: {}", failure.law.name(), failure.reason);
+            println!(
+                "  {:<14} not fitted: {}",
+                failure.law.name(),
+                failure.reason
+            );
         }
     }
-    println!("written            {}", out.join("coefficients.csv").display());
+    println!(
+        "written            {}",
+        out.join("coefficients.csv").display()
+    );
     Ok(())
 }
 
-fn cmd_models(u_star: Vec<f64>, u_star_it: f64, diameter: f64, non_uniform: bool, with_dl: bool) -> Result<()> {
+fn cmd_models(
+    u_star: Vec<f64>,
+    u_star_it: f64,
+    diameter: f64,
+    non_uniform: bool,
+    with_dl: bool,
+) -> Result<()> {
     use saltation::models::{self, FluxConditions, MassFluxLaw};
     let conditions = FluxConditions::new(u_star_it, diameter);
     let mut laws = models::literature_laws(non_uniform);
@@ -277,6 +353,39 @@ fn cmd_models(u_star: Vec<f64>, u_star_it: f64, diameter: f64, non_uniform: bool
     Ok(())
 }
 
+fn cmd_check_extremes(out: PathBuf, les: bool) -> Result<()> {
+    use rayon::prelude::*;
+    let cases = saltation::extremes::matrix(les);
+    let verdicts: Vec<_> = cases
+        .par_iter()
+        .with_max_len(1)
+        .map(saltation::extremes::check)
+        .collect();
+    saltation::io::write_extremes(&out, &verdicts)?;
+    let failed = verdicts.iter().filter(|v| !v.pass).count();
+    for v in &verdicts {
+        let q = v
+            .summary
+            .as_ref()
+            .map(|s| format!("Q = {:.3e}, u*,eq = {:.3}", s.q, s.u_star_eq))
+            .unwrap_or_default();
+        println!(
+            "{} {:<34} {q} {}",
+            if v.pass { "pass" } else { "FAIL" },
+            v.case.name,
+            v.note
+        );
+    }
+    println!(
+        "{} of {} cases pass; table {}",
+        verdicts.len() - failed,
+        verdicts.len(),
+        out.join("table.csv").display()
+    );
+    anyhow::ensure!(failed == 0, "{failed} extreme case(s) failed");
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -286,7 +395,12 @@ fn main() -> ExitCode {
             set,
             quiet,
         } => cmd_run(scene, out, set, quiet),
-        Command::Tradeoff { scene, out, set, les } => cmd_tradeoff(scene, out, set, les),
+        Command::Tradeoff {
+            scene,
+            out,
+            set,
+            les,
+        } => cmd_tradeoff(scene, out, set, les),
         Command::Sweep {
             sweep,
             out,
@@ -296,6 +410,7 @@ fn main() -> ExitCode {
         } => cmd_sweep(sweep, out, shard, set, quiet),
         Command::Merge { dirs, out, partial } => cmd_merge(dirs, out, partial),
         Command::Fit { table, out } => cmd_fit(table, out),
+        Command::CheckExtremes { out, les } => cmd_check_extremes(out, les),
         Command::Models {
             u_star,
             u_star_it,

@@ -74,7 +74,16 @@ fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
     let start = Instant::now();
     loop {
         let done = std::fs::read_dir(killed.join("cases"))
-            .map(|d| d.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with('c')).count())
+            .map(|d| {
+                d.filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .file_name()
+                        .to_string_lossy()
+                        .starts_with('c')
+                })
+                .count()
+            })
             .unwrap_or(0);
         if done >= 1 || start.elapsed() > Duration::from_secs(120) {
             break;
@@ -83,7 +92,10 @@ fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!killed.join("table.csv").exists(), "the killed sweep should not have finished");
+    assert!(
+        !killed.join("table.csv").exists(),
+        "the killed sweep should not have finished"
+    );
     let o = sweep(&file, &killed, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let said = String::from_utf8_lossy(&o.stdout);
@@ -96,15 +108,34 @@ fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
     assert_eq!(table_without_wall_time(&a).len(), 1 + 3);
     let merged = dir.path().join("merged");
     // One shard alone is incomplete.
-    let o = saltation().args(["merge"]).arg(&a).arg("--out").arg(&merged).output().unwrap();
+    let o = saltation()
+        .args(["merge"])
+        .arg(&a)
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("3 case(s) missing"));
-    let o = saltation().args(["merge"]).arg(&a).arg(&b).arg("--out").arg(&merged).output().unwrap();
+    let o = saltation()
+        .args(["merge"])
+        .arg(&a)
+        .arg(&b)
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(table_without_wall_time(&merged), reference);
     // The table is one the fit reads.
     let fit = dir.path().join("fit");
-    let o = saltation().arg("fit").arg(merged.join("table.csv")).arg("--out").arg(&fit).output().unwrap();
+    let o = saltation()
+        .arg("fit")
+        .arg(merged.join("table.csv"))
+        .arg("--out")
+        .arg(&fit)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(fit.join("coefficients.csv").exists() && fit.join("coefficients.json").exists());
 }
@@ -113,14 +144,32 @@ fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
 fn malformed_sweeps_get_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let cases: &[(&str, &[&str])] = &[
-        ("[axes]\n\"forcing.u_star\" = []\n", &["axis `forcing.u_star` has no values"]),
-        ("[axes]\n\"forcing.speed\" = [0.4]\n", &["forcing.speed", "accepted keys"]),
-        ("[axes]\n\"forcing.u_star\" = [0.4, -1.0]\n", &["forcing.u_star", "-1", "(0, 5]"]),
-        ("colour = 3\n[axes]\n\"forcing.u_star\" = [0.4]\n", &["unknown field `colour`"]),
+        (
+            "[axes]\n\"forcing.u_star\" = []\n",
+            &["axis `forcing.u_star` has no values"],
+        ),
+        (
+            "[axes]\n\"forcing.speed\" = [0.4]\n",
+            &["forcing.speed", "accepted keys"],
+        ),
+        (
+            "[axes]\n\"forcing.u_star\" = [0.4, -1.0]\n",
+            &["forcing.u_star", "-1", "(0, 5]"],
+        ),
+        (
+            "colour = 3\n[axes]\n\"forcing.u_star\" = [0.4]\n",
+            &["unknown field `colour`"],
+        ),
         ("seed = 1\n", &["nothing to sweep"]),
         ("[axes\n", &["sweep"]),
-        ("scene = \"absent.toml\"\n[axes]\n\"forcing.u_star\" = [0.4]\n", &["absent.toml"]),
-        ("set = [\"bed.mean_diameter=0\"]\n[axes]\n\"forcing.u_star\" = [0.4]\n", &["bed.mean_diameter", "(0, 0.01]"]),
+        (
+            "scene = \"absent.toml\"\n[axes]\n\"forcing.u_star\" = [0.4]\n",
+            &["absent.toml"],
+        ),
+        (
+            "set = [\"bed.mean_diameter=0\"]\n[axes]\n\"forcing.u_star\" = [0.4]\n",
+            &["bed.mean_diameter", "(0, 0.01]"],
+        ),
     ];
     for (i, (text, words)) in cases.iter().enumerate() {
         let f = dir.path().join(format!("s{i}.toml"));

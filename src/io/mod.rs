@@ -269,12 +269,19 @@ fn done_cases(dir: &Path) -> Result<std::collections::BTreeMap<String, String>, 
 /// Record a finished case atomically (header and one row).
 pub fn write_case(dir: &Path, header: &[String], id: &str, row: &[String]) -> Result<(), IoError> {
     let text = format!("{}\n{}\n", header.join(","), row.join(","));
-    write_atomic(&dir.join("cases").join(format!("{id}.csv")), text.as_bytes())
+    write_atomic(
+        &dir.join("cases").join(format!("{id}.csv")),
+        text.as_bytes(),
+    )
 }
 
 /// Assemble `table.csv` from the finished cases, in case order. Returns the
 /// ids of cases of `expected` that are missing.
-pub fn write_sweep_table(dir: &Path, header: &[String], expected: &[String]) -> Result<Vec<String>, IoError> {
+pub fn write_sweep_table(
+    dir: &Path,
+    header: &[String],
+    expected: &[String],
+) -> Result<Vec<String>, IoError> {
     let done = done_cases(dir)?;
     let mut text = header.join(",");
     text.push('\n');
@@ -327,7 +334,11 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
             if let Some(prev) = rows.get(&id) {
                 if strip(prev) != strip(&row) {
                     return Err(IoError::Format {
-                        path: d.join("cases").join(format!("{id}.csv")).display().to_string(),
+                        path: d
+                            .join("cases")
+                            .join(format!("{id}.csv"))
+                            .display()
+                            .to_string(),
                         reason: format!("case {id} differs from the same case in another shard"),
                     });
                 }
@@ -346,7 +357,48 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
         }
     }
     let width = manifest.cases.to_string().len().max(4);
-    let expected: Vec<String> = (0..manifest.cases).map(|i| format!("c{i:0width$}")).collect();
+    let expected: Vec<String> = (0..manifest.cases)
+        .map(|i| format!("c{i:0width$}"))
+        .collect();
     let missing = write_sweep_table(out, &manifest.header, &expected)?;
     Ok((rows.len(), missing))
+}
+
+/// Write the extremes matrix summary `table.csv`.
+pub fn write_extremes(dir: &Path, verdicts: &[crate::extremes::Verdict]) -> Result<(), IoError> {
+    let quote = |s: &str| format!("\"{}\"", s.replace('"', "'"));
+    let text = csv_text(
+        &[
+            "case",
+            "expect",
+            "pass",
+            "Q_kg_m_s",
+            "u_star_m_s",
+            "u_star_eq_m_s",
+            "mass_aloft_kg_m2",
+            "steady",
+            "wall_time_s",
+            "note",
+            "overrides",
+        ],
+        verdicts.iter().map(|v| {
+            let s = v.summary.as_ref();
+            let f = |g: fn(&crate::sim::Summary) -> f64| s.map(|s| num(g(s))).unwrap_or_default();
+            vec![
+                quote(&v.case.name),
+                format!("{:?}", v.case.expect).to_lowercase(),
+                v.pass.to_string(),
+                f(|s| s.q),
+                f(|s| s.u_star),
+                f(|s| s.u_star_eq),
+                f(|s| s.mass_aloft),
+                s.map(|s| s.steady.to_string()).unwrap_or_default(),
+                s.map(|s| format!("{:.3}", s.wall_time_s))
+                    .unwrap_or_default(),
+                quote(&v.note),
+                quote(&v.case.overrides.join(" ")),
+            ]
+        }),
+    );
+    write_atomic(&dir.join("table.csv"), text.as_bytes())
 }

@@ -242,7 +242,11 @@ pub struct Scene {
 /// offending source line in between, which a one-line message leaves out).
 pub fn one_line(e: &toml::de::Error) -> String {
     let text = e.to_string();
-    let lines: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
     match (lines.first(), lines.last()) {
         (Some(first), Some(last)) if first != last => format!("{first}: {last}"),
         (Some(first), _) => first.to_string(),

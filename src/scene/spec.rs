@@ -469,7 +469,7 @@ pub const KEYS: &[KeySpec] = &[
     // numerics
     key!(
         "numerics.dt",
-        Float(1e-3),
+        Float(2e-3),
         "s",
         Accept::Range {
             min: 1e-7,
@@ -488,7 +488,7 @@ pub const KEYS: &[KeySpec] = &[
     ),
     key!(
         "numerics.parcel_mass",
-        Float(2e-4),
+        Float(4e-4),
         "kg",
         positive(1.0),
         "target mass of one parcel: every entrained or ejected parcel carries round(parcel_mass / <m>) grains"

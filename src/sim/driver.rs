@@ -6,6 +6,7 @@
 use super::{SimError, Simulation};
 use crate::column::ColumnFlow;
 use crate::flow::{Flow, PrescribedFlow};
+use crate::les::LesFlow;
 use crate::scene::{FlowModel, Scene};
 use crate::stats::{height_below, Observer, Profiles, Sample, Statistics};
 use serde::Serialize;
@@ -101,9 +102,10 @@ pub fn run_scene(
             let flow = ColumnFlow::from_scene(scene);
             run_simulation(scene, Simulation::new(scene, flow)?, progress)
         }
-        FlowModel::Les => Err(SimError::Unsupported(
-            "flow.model = \"les\" is not built yet".to_string(),
-        )),
+        FlowModel::Les => {
+            let flow = LesFlow::from_scene(scene).map_err(SimError::Setup)?;
+            run_simulation(scene, Simulation::new(scene, flow)?, progress)
+        }
     }
 }
 

@@ -35,8 +35,9 @@ pub enum SimError {
         limit: usize,
         time: f64,
     },
+    /// A flow that could not be built from the scene (the message names the key).
     #[error("{0}")]
-    Unsupported(String),
+    Setup(String),
 }
 
 /// Grain speed beyond which a step is declared unstable [m s⁻¹]: far above

@@ -124,27 +124,35 @@ impl Sweep {
             path: source.to_string(),
             reason,
         };
-        let file: SweepFile = toml::from_str(text).map_err(|e| invalid(crate::scene::one_line(&e)))?;
+        let file: SweepFile =
+            toml::from_str(text).map_err(|e| invalid(crate::scene::one_line(&e)))?;
         let base = match &file.scene {
             Some(p) => Scene::load(Some(&dir.join(p)), &[]).map_err(|e| invalid(e.to_string()))?,
             None => Scene::default(),
         };
         let mut fixed = file.set.clone();
         fixed.extend_from_slice(base_overrides);
-        let base = base.with_overrides(&fixed).map_err(|e| invalid(e.to_string()))?;
+        let base = base
+            .with_overrides(&fixed)
+            .map_err(|e| invalid(e.to_string()))?;
         for (k, values) in &file.axes {
             if values.is_empty() {
                 return Err(invalid(format!("axis `{k}` has no values")));
             }
         }
         if file.axes.is_empty() && file.beds.is_empty() {
-            return Err(invalid("no [axes] and no [[beds]]: nothing to sweep".into()));
+            return Err(invalid(
+                "no [axes] and no [[beds]]: nothing to sweep".into(),
+            ));
         }
         // Cartesian product of beds × axes (beds vary slowest).
         let beds: Vec<Vec<(String, Value)>> = if file.beds.is_empty() {
             vec![Vec::new()]
         } else {
-            file.beds.iter().map(|b| b.iter().map(|(k, v)| (k.clone(), v.clone())).collect()).collect()
+            file.beds
+                .iter()
+                .map(|b| b.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
+                .collect()
         };
         let mut combos: Vec<Vec<(String, Value)>> = beds;
         for (key, values) in &file.axes {
@@ -173,13 +181,18 @@ impl Sweep {
             let mut overrides: Vec<String> = c.iter().map(|(k, v)| format!("{k}={v}")).collect();
             overrides.push(format!("numerics.seed={}", base_seed + index as i64));
             let id = format!("c{index:0width$}");
-            let scene = base.with_overrides(&overrides).map_err(|e| SweepError::Case {
-                path: source.to_string(),
-                case: id.clone(),
-                overrides: overrides.join(" "),
-                source: e,
-            })?;
-            let inputs = input_columns.iter().map(|k| (k.clone(), scene_value(&scene, k))).collect();
+            let scene = base
+                .with_overrides(&overrides)
+                .map_err(|e| SweepError::Case {
+                    path: source.to_string(),
+                    case: id.clone(),
+                    overrides: overrides.join(" "),
+                    source: e,
+                })?;
+            let inputs = input_columns
+                .iter()
+                .map(|k| (k.clone(), scene_value(&scene, k)))
+                .collect();
             cases.push(Case {
                 id,
                 index,
@@ -248,7 +261,9 @@ pub fn row(case: &Case, s: &Summary) -> Vec<String> {
         format!("{:e}", s.z95_m),
         format!("{:e}", s.near_bed_speed),
         s.steady.to_string(),
-        s.time_to_steady_s.map(|t| format!("{t:e}")).unwrap_or_default(),
+        s.time_to_steady_s
+            .map(|t| format!("{t:e}"))
+            .unwrap_or_default(),
         format!("{:e}", s.simulated_s),
         format!("{:.3}", s.wall_time_s),
         s.model.clone(),
@@ -288,5 +303,8 @@ pub fn run_parallel<E: Send>(
     on_done: &(dyn Fn(&Case, Result<Summary, SweepError>) -> Result<(), E> + Sync),
 ) -> Result<(), E> {
     use rayon::prelude::*;
-    cases.par_iter().with_max_len(1).try_for_each(|c| on_done(c, run_case(c)))
+    cases
+        .par_iter()
+        .with_max_len(1)
+        .try_for_each(|c| on_done(c, run_case(c)))
 }

@@ -56,10 +56,22 @@ pub fn levels(scene: &Scene, set: LevelSet) -> Vec<Level> {
     let pm_set = |f: f64| format!("numerics.parcel_mass={:e}", pm * f);
     let mut out = Vec::new();
     if set.column {
-        out.push(level("column dt×4 parcels/4", &col(&[dt_set(4.0), pm_set(4.0)])));
-        out.push(level("column dt×2 parcels/2", &col(&[dt_set(2.0), pm_set(2.0)])));
-        out.push(level("column turbulence off", &col(&["flow.turbulence=off".into()])));
-        out.push(level("column turbulence on", &col(&["flow.turbulence=on".into()])));
+        out.push(level(
+            "column dt×4 parcels/4",
+            &col(&[dt_set(4.0), pm_set(4.0)]),
+        ));
+        out.push(level(
+            "column dt×2 parcels/2",
+            &col(&[dt_set(2.0), pm_set(2.0)]),
+        ));
+        out.push(level(
+            "column turbulence off",
+            &col(&["flow.turbulence=off".into()]),
+        ));
+        out.push(level(
+            "column turbulence on",
+            &col(&["flow.turbulence=on".into()]),
+        ));
         out.push(level("column (scene)", &col(&[])));
         out.push(level("column dt/2", &col(&[dt_set(0.5)])));
         out.push(level("column parcels×2", &col(&[pm_set(0.5)])));
@@ -73,7 +85,11 @@ pub fn levels(scene: &Scene, set: LevelSet) -> Vec<Level> {
         ));
     }
     if set.les {
-        for (name, nx, nz) in [("les coarse", 16, 32), ("les medium", 32, 64), ("les fine", 64, 128)] {
+        for (name, nx, nz) in [
+            ("les coarse", 16, 32),
+            ("les medium", 32, 64),
+            ("les fine", 64, 128),
+        ] {
             out.push(level(
                 name,
                 &[
@@ -85,7 +101,10 @@ pub fn levels(scene: &Scene, set: LevelSet) -> Vec<Level> {
             ));
         }
     } else if set.column {
-        out.push(level("column dt/2 parcels×2 (reference)", &col(&[dt_set(0.5), pm_set(0.5)])));
+        out.push(level(
+            "column dt/2 parcels×2 (reference)",
+            &col(&[dt_set(0.5), pm_set(0.5)]),
+        ));
     }
     out
 }
@@ -148,10 +167,12 @@ pub fn run_levels(
     let mut out = Vec::with_capacity(levels.len());
     for (i, l) in levels.iter().enumerate() {
         on_level(i, l);
-        let s = scene.with_overrides(&l.overrides).map_err(|e| TradeoffError::Scene {
-            level: l.name.clone(),
-            source: e,
-        })?;
+        let s = scene
+            .with_overrides(&l.overrides)
+            .map_err(|e| TradeoffError::Scene {
+                level: l.name.clone(),
+                source: e,
+            })?;
         let output = run_scene(&s, &mut |_| {}).map_err(|e| TradeoffError::Run {
             level: l.name.clone(),
             source: e,

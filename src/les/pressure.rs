@@ -1,0 +1,270 @@
+//! Pressure projection: per horizontal wavenumber a tridiagonal Poisson
+//! problem in z with Neumann conditions from w = 0 at the bed and the top
+//! (NUMERICS §B step 6; the fractional-step method of Chorin 1968 on the
+//! staggered grid of Harlow & Welch 1965, as in Albertson & Parlange 1999).
+//!
+//! The discrete operator is exactly D G, the divergence of the discrete
+//! gradient, so the projected field is divergence-free to round-off:
+//! with φ = a Δt p and u ← u* − G φ,
+//!   −|k|² φ_k + [(φ_{k+1} − φ_k)/dz_w[k+1] − (φ_k − φ_{k−1})/dz_w[k]] / dz_c[k]
+//!     = i kx u*_k + i ky v*_k + (w*_{k+1} − w*_k)/dz_c[k],
+//! the end terms dropped at k = 0 and k = nz − 1. The mean mode is singular
+//! (pure Neumann) and is integrated directly: its projection sets the mean w
+//! to zero and leaves the mean u and v alone. The Nyquist modes are zero.
+//!
+//! The Thomas factors are precomputed per (level, wavenumber), so a solve is
+//! two sweeps without divisions.
+
+use super::grid::Grid;
+use super::spectral::ik;
+use rayon::prelude::*;
+use rustfft::num_complex::Complex64;
+
+/// Precomputed LU factors of the per-wavenumber tridiagonal systems.
+#[derive(Debug, Clone)]
+pub struct Pressure {
+    /// Lower coefficient of row k (0 at k = 0).
+    lo: Vec<f64>,
+    /// 1 / pivot, per level and spectral index (0 for the mean and Nyquist modes).
+    inv: Vec<f64>,
+    /// Modified upper coefficient c'_k, per level and spectral index.
+    cp: Vec<f64>,
+}
+
+impl Pressure {
+    pub fn new(g: &Grid) -> Pressure {
+        let nz = g.nz;
+        let ns = g.splane();
+        let lo: Vec<f64> = (0..nz)
+            .map(|k| {
+                if k == 0 {
+                    0.0
+                } else {
+                    1.0 / (g.dz_c[k] * g.dz_w[k])
+                }
+            })
+            .collect();
+        let up: Vec<f64> = (0..nz)
+            .map(|k| {
+                if k + 1 == nz {
+                    0.0
+                } else {
+                    1.0 / (g.dz_c[k] * g.dz_w[k + 1])
+                }
+            })
+            .collect();
+        let mut inv = vec![0.0; nz * ns];
+        let mut cp = vec![0.0; nz * ns];
+        for ix in 0..g.nxh() {
+            for jy in 0..g.ny {
+                let s = ix * g.ny + jy;
+                if (ix == 0 && jy == 0) || g.is_nyquist(ix, jy) {
+                    continue;
+                }
+                let k2 = g.kx[ix] * g.kx[ix] + g.ky[jy] * g.ky[jy];
+                let mut cprev = 0.0;
+                for k in 0..nz {
+                    let diag = -lo[k] - up[k] - k2;
+                    let den = diag - lo[k] * cprev;
+                    let iv = 1.0 / den;
+                    inv[k * ns + s] = iv;
+                    let c = up[k] * iv;
+                    cp[k * ns + s] = c;
+                    cprev = c;
+                }
+            }
+        }
+        Pressure { lo, inv, cp }
+    }
+
+    /// Solve D G φ = r for every wavenumber: `phi` holds r on entry and φ on
+    /// return (the mean and Nyquist modes give φ = 0). Parallel over the
+    /// x-wavenumber columns; each column's sweeps are sequential in z, so the
+    /// result does not depend on the number of threads.
+    pub fn solve(&self, g: &Grid, phi: &mut [Complex64]) {
+        let (nz, ns, ny) = (g.nz, g.splane(), g.ny);
+        assert_eq!(phi.len(), nz * ns);
+        let base = SharedMut(phi.as_mut_ptr());
+        (0..g.nxh()).into_par_iter().for_each(|ix| {
+            let base = &base;
+            // SAFETY: the task for column `ix` touches only the `ny` values
+            // at offsets k·ns + ix·ny (k = 0..nz) of `phi`, which no other task
+            // touches, and `phi` is borrowed mutably for the whole call. Within
+            // the task no two live slices overlap (planes k and k ± 1 differ).
+            let seg = |k: usize| unsafe {
+                std::slice::from_raw_parts_mut(base.0.add(k * ns + ix * ny), ny)
+            };
+            let col = |k: usize| k * ns + ix * ny..k * ns + (ix + 1) * ny;
+            // forward sweep: d_k = (r_k − lo_k d_{k−1}) / pivot_k
+            for (d, &iv) in seg(0).iter_mut().zip(&self.inv[col(0)]) {
+                *d *= iv;
+            }
+            for k in 1..nz {
+                let lo = self.lo[k];
+                let (dk, dp) = (seg(k), seg(k - 1));
+                for ((d, &iv), p) in dk.iter_mut().zip(&self.inv[col(k)]).zip(dp.iter()) {
+                    *d = (*d - p * lo) * iv;
+                }
+            }
+            // back substitution: φ_k = d_k − c'_k φ_{k+1}
+            for k in (0..nz - 1).rev() {
+                let (pk, pn) = (seg(k), seg(k + 1));
+                for ((p, &c), n) in pk.iter_mut().zip(&self.cp[col(k)]).zip(pn.iter()) {
+                    *p -= n * c;
+                }
+            }
+        });
+    }
+
+    /// Make (u, v, w) divergence-free in place; `phi` is scratch of the same
+    /// size (on return it holds φ = a Δt p).
+    pub fn project(
+        &self,
+        g: &Grid,
+        u: &mut [Complex64],
+        v: &mut [Complex64],
+        w: &mut [Complex64],
+        phi: &mut [Complex64],
+    ) {
+        let (nz, ns, ny, nxh) = (g.nz, g.splane(), g.ny, g.nxh());
+        {
+            let (u, v, w) = (&*u, &*v, &*w);
+            phi.par_chunks_mut(ns).enumerate().for_each(|(k, rk)| {
+                let inv_dz = 1.0 / g.dz_c[k];
+                let uk = &u[k * ns..(k + 1) * ns];
+                let vk = &v[k * ns..(k + 1) * ns];
+                let wk = &w[k * ns..(k + 1) * ns];
+                let zero = [Complex64::new(0.0, 0.0)];
+                for ix in 0..nxh {
+                    let kx = g.kx[ix];
+                    for jy in 0..ny {
+                        let s = ix * ny + jy;
+                        let wup = if k + 1 < nz {
+                            w[(k + 1) * ns + s]
+                        } else {
+                            zero[0]
+                        };
+                        rk[s] = ik(kx, uk[s]) + ik(g.ky[jy], vk[s]) + (wup - wk[s]) * inv_dz;
+                    }
+                }
+            });
+        }
+        self.solve(g, phi);
+        // projection u ← u* − G φ
+        let phi = &*phi;
+        (
+            u.par_chunks_mut(ns),
+            v.par_chunks_mut(ns),
+            w.par_chunks_mut(ns),
+        )
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(k, (uk, vk, wk))| {
+                let pk = &phi[k * ns..(k + 1) * ns];
+                for ix in 0..nxh {
+                    let kx = g.kx[ix];
+                    for jy in 0..ny {
+                        let s = ix * ny + jy;
+                        uk[s] -= ik(kx, pk[s]);
+                        vk[s] -= ik(g.ky[jy], pk[s]);
+                    }
+                }
+                let zero = Complex64::new(0.0, 0.0);
+                if k == 0 {
+                    wk.fill(zero);
+                    return;
+                }
+                let inv_dz = 1.0 / g.dz_w[k];
+                let pl = &phi[(k - 1) * ns..k * ns];
+                for s in 0..ns {
+                    wk[s] -= (pk[s] - pl[s]) * inv_dz;
+                }
+                // the mean mode: impermeable walls and continuity give ⟨w⟩ = 0
+                wk[0] = zero;
+            });
+    }
+}
+
+/// A raw pointer shared by the column tasks of [`Pressure::solve`].
+struct SharedMut(*mut Complex64);
+// SAFETY: the tasks that share it write disjoint elements (see `solve`).
+unsafe impl Sync for SharedMut {}
+
+/// Relative max-norm divergence of a spectral field: max |D u| over
+/// max |∂u_i/∂x_i| terms (so a constant factor in u does not change it).
+pub fn relative_divergence(g: &Grid, u: &[Complex64], v: &[Complex64], w: &[Complex64]) -> f64 {
+    let nz = g.nz;
+    let ns = g.splane();
+    let ny = g.ny;
+    let mut num: f64 = 0.0;
+    let mut den: f64 = 0.0;
+    for k in 0..nz {
+        let inv_dz = 1.0 / g.dz_c[k];
+        for ix in 0..g.nxh() {
+            for jy in 0..ny {
+                let s = ix * ny + jy;
+                let wup = if k + 1 < nz {
+                    w[(k + 1) * ns + s]
+                } else {
+                    Complex64::new(0.0, 0.0)
+                };
+                let a = ik(g.kx[ix], u[k * ns + s]);
+                let b = ik(g.ky[jy], v[k * ns + s]);
+                let c = (wup - w[k * ns + s]) * inv_dz;
+                num = num.max((a + b + c).norm());
+                den = den.max(a.norm()).max(b.norm()).max(c.norm());
+            }
+        }
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn projection_of_random_field_is_divergence_free() {
+        let g = Grid::new(8, 6, 10, 1.0, 0.7, 1.3, 2.5);
+        let ns = g.splane();
+        let mut st = 12345u64;
+        let mut rnd = move || {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let mut f = |zero_w: bool| {
+            let mut a = vec![Complex64::new(0.0, 0.0); g.nz * ns];
+            for k in 0..g.nz {
+                for ix in 0..g.nxh() {
+                    for jy in 0..g.ny {
+                        if g.is_nyquist(ix, jy) || (zero_w && k == 0) {
+                            continue;
+                        }
+                        let c = if ix == 0 && jy > g.ny / 2 {
+                            Complex64::new(0.0, 0.0)
+                        } else {
+                            Complex64::new(rnd(), rnd())
+                        };
+                        a[k * ns + ix * g.ny + jy] = c;
+                    }
+                }
+            }
+            a
+        };
+        let mut u = f(false);
+        let mut v = f(false);
+        let mut w = f(true);
+        let mut phi = vec![Complex64::new(0.0, 0.0); g.nz * ns];
+        assert!(relative_divergence(&g, &u, &v, &w) > 0.1);
+        let p = Pressure::new(&g);
+        p.project(&g, &mut u, &mut v, &mut w, &mut phi);
+        let d = relative_divergence(&g, &u, &v, &w);
+        assert!(d < 1e-12, "divergence {d}");
+    }
+}

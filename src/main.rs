@@ -35,6 +35,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Continue from OUT/checkpoint.bin (written when run.checkpoint_interval > 0).
+        #[arg(long)]
+        resume: bool,
     },
     /// Run a sweep (a table of cases) in parallel; rerun the same command to resume.
     Sweep {
@@ -131,8 +134,23 @@ fn progress_bar(quiet: bool, duration: f64) -> ProgressBar {
     bar
 }
 
-fn cmd_run(scene_path: Option<PathBuf>, out: PathBuf, set: Vec<String>, quiet: bool) -> Result<()> {
+fn cmd_run(
+    scene_path: Option<PathBuf>,
+    out: PathBuf,
+    set: Vec<String>,
+    quiet: bool,
+    resume: bool,
+) -> Result<()> {
     let scene = Scene::load(scene_path.as_deref(), &set)?;
+    let checkpoint_path = out.join("checkpoint.bin");
+    let resume_bytes = if resume {
+        Some(
+            std::fs::read(&checkpoint_path)
+                .with_context(|| format!("--resume: {}", checkpoint_path.display()))?,
+        )
+    } else {
+        None
+    };
     let bar = progress_bar(quiet, scene.run.duration);
     let mut on_progress = |p: &Progress| {
         bar.set_position((p.time.max(0.0) * 1000.0) as u64);
@@ -141,7 +159,21 @@ fn cmd_run(scene_path: Option<PathBuf>, out: PathBuf, set: Vec<String>, quiet: b
             p.time, p.parcels, p.u_star_s
         ));
     };
-    let output = sim::run_scene(&scene, &mut on_progress)?;
+    let mut write_checkpoint = |bytes: &[u8]| {
+        saltation::io::write_atomic(&checkpoint_path, bytes).map_err(|e| e.to_string())
+    };
+    let checkpoints = (scene.run.checkpoint_interval > 0.0 || resume_bytes.is_some()).then(|| {
+        sim::Checkpointing {
+            interval: if scene.run.checkpoint_interval > 0.0 {
+                scene.run.checkpoint_interval
+            } else {
+                f64::INFINITY
+            },
+            resume: resume_bytes,
+            sink: &mut write_checkpoint,
+        }
+    });
+    let output = sim::run_scene_with_checkpoints(&scene, &mut on_progress, checkpoints)?;
     bar.finish_and_clear();
     saltation::io::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;
@@ -394,7 +426,8 @@ fn main() -> ExitCode {
             out,
             set,
             quiet,
-        } => cmd_run(scene, out, set, quiet),
+            resume,
+        } => cmd_run(scene, out, set, quiet, resume),
         Command::Tradeoff {
             scene,
             out,

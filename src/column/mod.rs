@@ -29,7 +29,7 @@
 //! acts on a horizontally averaged flow (the mean spanwise and vertical
 //! velocities are zero by symmetry and continuity).
 
-use crate::flow::{BedPatches, Domain, Flow, FlowError, KARMAN};
+use crate::flow::{put_f64s, take_f64s, BedPatches, Domain, Flow, FlowError, KARMAN};
 use crate::scene::{ColumnScheme, Scene};
 
 /// A horizontally averaged mixing-length flow.
@@ -451,6 +451,41 @@ impl Flow for ColumnFlow {
 
     fn model_name(&self) -> &'static str {
         "column"
+    }
+
+    fn save_state(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        for field in [
+            &self.u,
+            &self.stress,
+            &self.pending_force,
+            &self.relaxed_force,
+        ] {
+            put_f64s(&mut out, field);
+        }
+        put_f64s(
+            &mut out,
+            &[
+                self.pending_other[0],
+                self.pending_other[1],
+                self.u_star_s,
+                self.time,
+            ],
+        );
+        out
+    }
+
+    fn restore_state(&mut self, mut bytes: &[u8]) -> Result<(), String> {
+        let nz = self.u.len();
+        self.u = take_f64s(&mut bytes, Some(nz))?;
+        self.stress = take_f64s(&mut bytes, Some(nz + 1))?;
+        self.pending_force = take_f64s(&mut bytes, Some(nz))?;
+        self.relaxed_force = take_f64s(&mut bytes, Some(nz))?;
+        let s = take_f64s(&mut bytes, Some(4))?;
+        self.pending_other = [s[0], s[1]];
+        self.u_star_s = s[2];
+        self.time = s[3];
+        Ok(())
     }
 }
 

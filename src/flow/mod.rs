@@ -106,6 +106,48 @@ pub trait Flow: Sync {
 
     /// Short name written into summaries (`prescribed`, `column`, `les`).
     fn model_name(&self) -> &'static str;
+
+    /// Everything about the flow that affects its future, as bytes (checkpoints).
+    fn save_state(&self) -> Vec<u8>;
+
+    /// Restore what [`Flow::save_state`] wrote; the flow then continues bit for bit.
+    fn restore_state(&mut self, bytes: &[u8]) -> Result<(), String>;
+}
+
+/// Append little-endian f64s (checkpoint helper).
+pub fn put_f64s(out: &mut Vec<u8>, xs: &[f64]) {
+    out.extend_from_slice(&(xs.len() as u64).to_le_bytes());
+    for x in xs {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+/// Read what [`put_f64s`] wrote, advancing `bytes`; `expected` checks the length.
+pub fn take_f64s(bytes: &mut &[u8], expected: Option<usize>) -> Result<Vec<f64>, String> {
+    let take = |bytes: &mut &[u8], n: usize| -> Result<Vec<u8>, String> {
+        if bytes.len() < n {
+            return Err("checkpoint truncated".into());
+        }
+        let (head, tail) = bytes.split_at(n);
+        *bytes = tail;
+        Ok(head.to_vec())
+    };
+    let len = u64::from_le_bytes(take(bytes, 8)?.try_into().expect("8 bytes")) as usize;
+    if let Some(e) = expected {
+        if e != len {
+            return Err(format!(
+                "checkpoint holds {len} values where this flow has {e}"
+            ));
+        }
+    }
+    let raw = take(
+        bytes,
+        len.checked_mul(8).ok_or("checkpoint length overflows")?,
+    )?;
+    Ok(raw
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect())
 }
 
 /// Law of the wall: u(z) = (u*/κ) ln(z/z₀) above z₀, zero below.
@@ -207,5 +249,17 @@ impl Flow for PrescribedFlow {
 
     fn model_name(&self) -> &'static str {
         "prescribed"
+    }
+
+    fn save_state(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        put_f64s(&mut out, &self.pending_force);
+        out
+    }
+
+    fn restore_state(&mut self, mut bytes: &[u8]) -> Result<(), String> {
+        let f = take_f64s(&mut bytes, Some(3))?;
+        self.pending_force = [f[0], f[1], f[2]];
+        Ok(())
     }
 }

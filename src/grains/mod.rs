@@ -101,7 +101,7 @@ impl Impact {
 }
 
 /// The parcels aloft, struct of arrays.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Parcels {
     pub x: Vec<f64>,
     pub y: Vec<f64>,

@@ -1146,4 +1146,12 @@ impl Flow for LesFlow {
     fn model_name(&self) -> &'static str {
         "les"
     }
+
+    fn save_state(&self) -> Vec<u8> {
+        LesFlow::save_state(self)
+    }
+
+    fn restore_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        LesFlow::restore_state(self, bytes)
+    }
 }

@@ -206,6 +206,7 @@ pub struct RunSection {
     pub window: f64,
     pub stop_when_steady: bool,
     pub steady_tolerance: f64,
+    pub checkpoint_interval: f64,
     pub max_parcels: i64,
 }
 

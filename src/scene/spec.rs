@@ -537,6 +537,13 @@ pub const KEYS: &[KeySpec] = &[
         "steady: the two halves of the window agree in mean mass aloft, Q and u*,s to this fraction of the later mean (plus 3 standard errors from the block-to-block noise)"
     ),
     key!(
+        "run.checkpoint_interval",
+        Float(0.0),
+        "s",
+        closed(0.0, 1e7),
+        "simulated time between checkpoints (checkpoint.bin in the run directory; resume with --resume); 0: none"
+    ),
+    key!(
         "run.max_parcels",
         Int(2_000_000),
         "-",

@@ -3,7 +3,7 @@
 //! The scene's model choice is matched once here; the hot loop is monomorphised
 //! for the chosen flow.
 
-use super::{SimError, Simulation};
+use super::{SimError, SimState, Simulation};
 use crate::column::ColumnFlow;
 use crate::flow::{Flow, PrescribedFlow};
 use crate::les::LesFlow;
@@ -80,10 +80,29 @@ pub struct Progress {
     pub u_star_s: f64,
 }
 
+/// Checkpoints of a long run: every `interval` seconds of simulated time the
+/// driver hands the bytes of a complete checkpoint to `sink` (which writes them
+/// atomically); `resume` continues a run from such bytes, and it then ends
+/// exactly as the uninterrupted run would have.
+pub struct Checkpointing<'a> {
+    pub interval: f64,
+    pub resume: Option<Vec<u8>>,
+    pub sink: &'a mut dyn FnMut(&[u8]) -> Result<(), String>,
+}
+
 /// Run `scene` with the flow it names, reporting progress now and then.
 pub fn run_scene(
     scene: &Scene,
     progress: &mut dyn FnMut(&Progress),
+) -> Result<RunOutput, SimError> {
+    run_scene_with_checkpoints(scene, progress, None)
+}
+
+/// [`run_scene`], writing and optionally resuming from checkpoints.
+pub fn run_scene_with_checkpoints(
+    scene: &Scene,
+    progress: &mut dyn FnMut(&Progress),
+    checkpoints: Option<Checkpointing>,
 ) -> Result<RunOutput, SimError> {
     match resolve_model(scene) {
         FlowModel::Prescribed => {
@@ -96,15 +115,15 @@ pub fn run_scene(
                 scene.forcing.u_star,
                 scene.bed.roughness_length,
             );
-            run_simulation(scene, Simulation::new(scene, flow)?, progress)
+            run_simulation(scene, Simulation::new(scene, flow)?, progress, checkpoints)
         }
         FlowModel::Column | FlowModel::Auto => {
             let flow = ColumnFlow::from_scene(scene);
-            run_simulation(scene, Simulation::new(scene, flow)?, progress)
+            run_simulation(scene, Simulation::new(scene, flow)?, progress, checkpoints)
         }
         FlowModel::Les => {
             let flow = LesFlow::from_scene(scene).map_err(SimError::Setup)?;
-            run_simulation(scene, Simulation::new(scene, flow)?, progress)
+            run_simulation(scene, Simulation::new(scene, flow)?, progress, checkpoints)
         }
     }
 }
@@ -130,14 +149,77 @@ fn profile_heights(scene: &Scene) -> Vec<f64> {
         .collect()
 }
 
+/// What the driver itself must remember across a checkpoint.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct DriverState {
+    /// The scene as TOML: a checkpoint resumes only the run it came from.
+    scene: String,
+    eroding: bool,
+    initial_mass: f64,
+    wind_before: Vec<f64>,
+    stats: Statistics,
+    sim: SimState,
+    next_checkpoint: f64,
+}
+
+const CHECKPOINT_MAGIC: &[u8; 8] = b"SALTCKP1";
+
+fn encode_checkpoint<F: Flow>(state: &DriverState, flow: &F) -> Vec<u8> {
+    let json = serde_json::to_vec(state).expect("driver state serialises");
+    let mut out = Vec::with_capacity(16 + json.len());
+    out.extend_from_slice(CHECKPOINT_MAGIC);
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(&json);
+    out.extend_from_slice(&flow.save_state());
+    out
+}
+
+fn decode_checkpoint(bytes: &[u8]) -> Result<(DriverState, &[u8]), SimError> {
+    let bad = |why: &str| SimError::Checkpoint(why.to_string());
+    if bytes.len() < 16 || &bytes[..8] != CHECKPOINT_MAGIC {
+        return Err(bad("not a saltation checkpoint"));
+    }
+    let len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
+    let json = bytes
+        .get(16..16 + len)
+        .ok_or_else(|| bad("checkpoint truncated"))?;
+    let state: DriverState = serde_json::from_slice(json)
+        .map_err(|e| SimError::Checkpoint(format!("unreadable: {e}")))?;
+    Ok((state, &bytes[16 + len..]))
+}
+
 /// Drive a built simulation through spin-up and erosion to its statistics.
 pub fn run_simulation<F: Flow>(
     scene: &Scene,
     mut sim: Simulation<F>,
     progress: &mut dyn FnMut(&Progress),
+    mut checkpoints: Option<Checkpointing>,
 ) -> Result<RunOutput, SimError> {
     let started = Instant::now();
     let mut stats = Statistics::new(scene);
+    let heights = profile_heights(scene);
+    let mut wind_before = vec![0.0; heights.len()];
+    let mut initial_mass = 0.0;
+    let mut eroding = false;
+    let interval = checkpoints.as_ref().map_or(f64::INFINITY, |c| c.interval);
+    let mut next_checkpoint = interval;
+    if let Some(bytes) = checkpoints.as_mut().and_then(|c| c.resume.take()) {
+        let (state, flow_bytes) = decode_checkpoint(&bytes)?;
+        if state.scene != scene.to_toml() {
+            return Err(SimError::Checkpoint(
+                "the checkpoint belongs to another scene (scene.toml differs); run without --resume or with the original scene".into(),
+            ));
+        }
+        sim.flow
+            .restore_state(flow_bytes)
+            .map_err(SimError::Checkpoint)?;
+        sim.restore(state.sim);
+        stats = state.stats;
+        wind_before = state.wind_before;
+        initial_mass = state.initial_mass;
+        eroding = state.eroding;
+        next_checkpoint = state.next_checkpoint;
+    }
     let report_every = (scene.run.duration / 200.0).max(scene.output.sample_interval);
     let mut next_report = -scene.run.spinup;
     let mut report = |sim: &Simulation<F>, next: &mut f64, force: bool| {
@@ -153,19 +235,59 @@ pub fn run_simulation<F: Flow>(
             *next = t + report_every;
         }
     };
-    while sim.time() + 0.5 * sim.next_dt() < scene.run.spinup {
-        sim.step()?;
-        report(&sim, &mut next_report, false);
+    let mut save = |sim: &Simulation<F>,
+                    stats: &Statistics,
+                    eroding: bool,
+                    initial_mass: f64,
+                    wind_before: &[f64],
+                    next: &mut f64|
+     -> Result<(), SimError> {
+        if let Some(c) = checkpoints.as_mut() {
+            if sim.time() + 0.5 * sim.last_dt() >= *next {
+                *next += c.interval;
+                let state = DriverState {
+                    scene: scene.to_toml(),
+                    eroding,
+                    initial_mass,
+                    wind_before: wind_before.to_vec(),
+                    stats: stats.clone(),
+                    sim: sim.state(),
+                    next_checkpoint: *next,
+                };
+                (c.sink)(&encode_checkpoint(&state, &sim.flow)).map_err(SimError::Checkpoint)?;
+            }
+        }
+        Ok(())
+    };
+    if !eroding {
+        while sim.time() + 0.5 * sim.next_dt() < scene.run.spinup {
+            sim.step()?;
+            report(&sim, &mut next_report, false);
+            save(
+                &sim,
+                &stats,
+                false,
+                initial_mass,
+                &wind_before,
+                &mut next_checkpoint,
+            )?;
+        }
+        sim.flow.mean_wind(&heights, &mut wind_before);
+        stats.record_wind_before(&sim.flow);
+        initial_mass = sim.parcels.total_mass();
     }
-    let heights = profile_heights(scene);
-    let mut wind_before = vec![0.0; heights.len()];
-    sim.flow.mean_wind(&heights, &mut wind_before);
-    stats.record_wind_before(&sim.flow);
-    let initial_mass = sim.parcels.total_mass();
     loop {
         sim.step()?;
         stats.observe(&sim);
         report(&sim, &mut next_report, false);
+        save(
+            &sim,
+            &stats,
+            true,
+            initial_mass,
+            &wind_before,
+            &mut next_checkpoint,
+        )?;
         let t = sim.time_since_erosion();
         if t + 0.5 * sim.last_dt() >= scene.run.duration {
             break;

@@ -18,7 +18,7 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use thiserror::Error;
 
-pub use driver::{run_scene, RunOutput, Summary};
+pub use driver::{run_scene, run_scene_with_checkpoints, Checkpointing, RunOutput, Summary};
 
 /// Why a run stopped before its end.
 #[derive(Debug, Error)]
@@ -38,6 +38,8 @@ pub enum SimError {
     /// A flow that could not be built from the scene (the message names the key).
     #[error("{0}")]
     Setup(String),
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
 }
 
 /// Grain speed beyond which a step is declared unstable [m s⁻¹]: far above
@@ -231,6 +233,45 @@ impl<F: Flow> Simulation<F> {
             - t.deposited_mass.value()
             - self.exited_mass.value();
         (self.parcels.total_mass() - initial_mass) - sources
+    }
+}
+
+/// The grain-side state of a simulation (parcels, accounts, generator, clock):
+/// with the flow's own state, everything a checkpoint must hold.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct SimState {
+    pub parcels: Parcels,
+    pub tally: SurfaceTally,
+    pub exited_mass: CompensatedSum,
+    pub rng: Xoshiro256PlusPlus,
+    pub time: f64,
+    pub last_dt: f64,
+    pub steps: u64,
+}
+
+impl<F: Flow> Simulation<F> {
+    /// A copy of the grain-side state.
+    pub fn state(&self) -> SimState {
+        SimState {
+            parcels: self.parcels.clone(),
+            tally: self.tally.clone(),
+            exited_mass: self.exited_mass,
+            rng: self.rng.clone(),
+            time: self.time,
+            last_dt: self.last_dt,
+            steps: self.steps,
+        }
+    }
+
+    /// Continue from a saved grain-side state.
+    pub fn restore(&mut self, s: SimState) {
+        self.parcels = s.parcels;
+        self.tally = s.tally;
+        self.exited_mass = s.exited_mass;
+        self.rng = s.rng;
+        self.time = s.time;
+        self.last_dt = s.last_dt;
+        self.steps = s.steps;
     }
 }
 

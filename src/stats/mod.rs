@@ -10,10 +10,10 @@
 
 use crate::flow::Flow;
 use crate::sim::Simulation;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Neumaier's compensated sum: budgets close to round-off over millions of terms.
-#[derive(Debug, Default, Clone, Copy, PartialEq)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CompensatedSum {
     sum: f64,
     compensation: f64,
@@ -43,7 +43,7 @@ pub trait Observer<F: Flow> {
 }
 
 /// One sample of the time series.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
     /// Time since the bed became erodible [s] (negative during spin-up).
     pub time: f64,
@@ -64,7 +64,7 @@ pub struct Sample {
 }
 
 /// Sums over one block of samples.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 struct Block {
     samples: f64,
     mass: f64,
@@ -155,7 +155,7 @@ const RING: usize = BLOCKS_PER_WINDOW + 1;
 
 /// The statistics observer: samples the run on a fixed interval, keeps the
 /// time series, and averages over the last window in blocks.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Statistics {
     sample_interval: f64,
     block_length: f64,

@@ -53,7 +53,7 @@ pub fn lognormal_params(mean: f64, sd: f64) -> (f64, f64) {
 
 /// Running accounts of what the surface exchanged with the air [kg] and
 /// [kg m s⁻¹], compensated sums so budgets close to round-off.
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SurfaceTally {
     pub entrained_mass: CompensatedSum,
     pub splashed_mass: CompensatedSum,

@@ -12,6 +12,7 @@
 //! - [`les`]: the pseudo-spectral large-eddy simulation
 //! - [`sim`]: the simulation loop and the run driver
 //! - [`stats`]: observers: profiles, time series, Q, u*,eq, steady state
+//! - [`report`]: the validation report (plots and documents) from written outputs
 //! - [`io`]: atomic files and run directories
 //! - [`models`]: literature mass-flux laws and the Doorschot & Lehning model
 //! - [`fit`]: least-squares fits of those laws to sweep tables
@@ -28,6 +29,7 @@ pub mod grains;
 pub mod io;
 pub mod les;
 pub mod models;
+pub mod report;
 pub mod scene;
 pub mod sim;
 pub mod stats;

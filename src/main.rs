@@ -94,6 +94,14 @@ enum Command {
         #[arg(long)]
         doorschot_lehning: bool,
     },
+    /// Build the validation report (HTML + Markdown + SVG plots) from run and sweep directories.
+    Report {
+        /// Run directories (with summary.json) and sweep directories (with table.csv).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        #[arg(long, default_value = "out/report")]
+        out: PathBuf,
+    },
     /// Run one scene at rising fidelity and tabulate wall time against error.
     Tradeoff {
         /// Scene file (TOML); omitted: the built-in default scene.
@@ -162,8 +170,9 @@ fn cmd_run(
     let mut write_checkpoint = |bytes: &[u8]| {
         saltation::io::write_atomic(&checkpoint_path, bytes).map_err(|e| e.to_string())
     };
-    let checkpoints = (scene.run.checkpoint_interval > 0.0 || resume_bytes.is_some()).then(|| {
-        sim::Checkpointing {
+    let wanted = scene.run.checkpoint_interval > 0.0 || resume_bytes.is_some();
+    let checkpoints = if wanted {
+        Some(sim::Checkpointing {
             interval: if scene.run.checkpoint_interval > 0.0 {
                 scene.run.checkpoint_interval
             } else {
@@ -171,8 +180,10 @@ fn cmd_run(
             },
             resume: resume_bytes,
             sink: &mut write_checkpoint,
-        }
-    });
+        })
+    } else {
+        None
+    };
     let output = sim::run_scene_with_checkpoints(&scene, &mut on_progress, checkpoints)?;
     bar.finish_and_clear();
     saltation::io::write_run(&out, &scene, &output)
@@ -418,6 +429,42 @@ fn cmd_check_extremes(out: PathBuf, les: bool) -> Result<()> {
     Ok(())
 }
 
+fn cmd_report(dirs: Vec<PathBuf>, out: PathBuf) -> Result<()> {
+    let mut runs = Vec::new();
+    let mut sweeps = Vec::new();
+    for d in &dirs {
+        if d.join("summary.json").exists() {
+            runs.push(saltation::io::read_run(d)?);
+        } else if d.join("table.csv").exists() && !d.join("level00").exists() {
+            sweeps.push(saltation::io::read_sweep(d)?);
+        } else if d.join("level00").exists() {
+            // A trade-off study: its levels are run directories.
+            let mut k = 0;
+            while d.join(format!("level{k:02}")).exists() {
+                runs.push(saltation::io::read_run(&d.join(format!("level{k:02}")))?);
+                k += 1;
+            }
+        } else {
+            anyhow::bail!(
+                "{}: neither a run directory (summary.json) nor a sweep (table.csv)",
+                d.display()
+            );
+        }
+    }
+    let report = saltation::report::build(&runs, &sweeps);
+    saltation::io::write_report(&out, &report)?;
+    for c in saltation::report::reference_checks(&runs, &sweeps) {
+        let verdict = match c.reproduced {
+            Some(true) => "reproduced    ",
+            Some(false) => "NOT reproduced",
+            None => "not tested    ",
+        };
+        println!("{verdict} {}: {}", c.claim, c.measured);
+    }
+    println!("written            {}", out.join("index.html").display());
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -443,6 +490,7 @@ fn main() -> ExitCode {
         } => cmd_sweep(sweep, out, shard, set, quiet),
         Command::Merge { dirs, out, partial } => cmd_merge(dirs, out, partial),
         Command::Fit { table, out } => cmd_fit(table, out),
+        Command::Report { dirs, out } => cmd_report(dirs, out),
         Command::CheckExtremes { out, les } => cmd_check_extremes(out, les),
         Command::Models {
             u_star,

@@ -353,7 +353,7 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
         let json = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
         write_atomic(&out.join("sweep.json"), json.as_bytes())?;
         for (id, row) in &rows {
-            write_case(out, &manifest.header, id, &[row.clone()])?;
+            write_case(out, &manifest.header, id, std::slice::from_ref(row))?;
         }
     }
     let width = manifest.cases.to_string().len().max(4);
@@ -401,4 +401,113 @@ pub fn write_extremes(dir: &Path, verdicts: &[crate::extremes::Verdict]) -> Resu
         }),
     );
     write_atomic(&dir.join("table.csv"), text.as_bytes())
+}
+
+/// Read a CSV file as (header, rows of text).
+pub fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>), IoError> {
+    let mut reader = csv::Reader::from_path(path).map_err(|e| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let header = reader
+        .headers()
+        .map_err(|e| IoError::Format {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let mut rows = Vec::new();
+    for (i, r) in reader.records().enumerate() {
+        let r = r.map_err(|e| IoError::Format {
+            path: path.display().to_string(),
+            reason: format!("row {}: {e}", i + 2),
+        })?;
+        rows.push(r.iter().map(str::to_string).collect());
+    }
+    Ok((header, rows))
+}
+
+/// Read a numeric CSV whose header must start with `expect`.
+fn read_numeric(path: &Path, expect: &[&str]) -> Result<Vec<Vec<f64>>, IoError> {
+    let (header, rows) = read_csv(path)?;
+    if header.len() < expect.len() || header.iter().zip(expect).any(|(h, e)| h != e) {
+        return Err(IoError::Format {
+            path: path.display().to_string(),
+            reason: format!("expected columns {}", expect.join(",")),
+        });
+    }
+    rows.iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r.iter()
+                .map(|v| {
+                    v.parse::<f64>().map_err(|_| IoError::Format {
+                        path: path.display().to_string(),
+                        reason: format!("row {}: `{v}` is not a number", i + 2),
+                    })
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Read a run directory written by [`write_run`].
+pub fn read_run(dir: &Path) -> Result<crate::report::RunData, IoError> {
+    let summary_path = dir.join("summary.json");
+    let text = fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
+    let summary = serde_json::from_str(&text).map_err(|e| IoError::Format {
+        path: summary_path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let scene_path = dir.join("scene.toml");
+    let scene_text = fs::read_to_string(&scene_path).map_err(io_err(&scene_path))?;
+    let scene =
+        crate::scene::Scene::from_toml_str(&scene_text, &[]).map_err(|e| IoError::Format {
+            path: scene_path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    Ok(crate::report::RunData {
+        name: dir.display().to_string(),
+        scene,
+        summary,
+        profiles: read_numeric(
+            &dir.join("profiles.csv"),
+            &["z_m", "dz_m", "concentration_kg_m3"],
+        )?,
+        series: read_numeric(
+            &dir.join("timeseries.csv"),
+            &["t_s", "mass_aloft_kg_m2", "Q_kg_m_s"],
+        )?,
+    })
+}
+
+/// Read a sweep (or merged, or shipped) directory's `table.csv`.
+pub fn read_sweep(dir: &Path) -> Result<crate::report::SweepData, IoError> {
+    let path = dir.join("table.csv");
+    let table = crate::fit::read_table(&path).map_err(|e| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let (header, rows) = read_csv(&path)?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "sweep".into());
+    Ok(crate::report::SweepData {
+        name,
+        table,
+        header,
+        rows,
+    })
+}
+
+/// Write `index.html`, `report.md` and `plots/*.svg`.
+pub fn write_report(dir: &Path, report: &crate::report::Report) -> Result<(), IoError> {
+    for (file, svg) in &report.plots {
+        write_atomic(&dir.join("plots").join(file), svg.as_bytes())?;
+    }
+    write_atomic(&dir.join("report.md"), report.markdown.as_bytes())?;
+    write_atomic(&dir.join("index.html"), report.html.as_bytes())
 }

@@ -13,7 +13,7 @@ use serde::Serialize;
 use std::time::Instant;
 
 /// What a run reports (written as `summary.json`). SI units; names as in the product.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct Summary {
     /// Integrated mass flux up to H_Q, window mean [kg m⁻¹ s⁻¹].
     #[serde(rename = "Q")]

@@ -36,13 +36,13 @@ pub enum SweepError {
         case: String,
         overrides: String,
         #[source]
-        source: SceneError,
+        source: Box<SceneError>,
     },
     #[error("case {case}: {source}")]
     Run {
         case: String,
         #[source]
-        source: SimError,
+        source: Box<SimError>,
     },
     #[error("--shard {0}: expected i/n with 0 ≤ i < n, e.g. 0/4")]
     Shard(String),
@@ -187,7 +187,7 @@ impl Sweep {
                     path: source.to_string(),
                     case: id.clone(),
                     overrides: overrides.join(" "),
-                    source: e,
+                    source: Box::new(e),
                 })?;
             let inputs = input_columns
                 .iter()
@@ -291,17 +291,17 @@ pub fn run_case(case: &Case) -> Result<Summary, SweepError> {
         .map(|o| o.summary)
         .map_err(|e| SweepError::Run {
             case: case.id.clone(),
-            source: e,
+            source: Box::new(e),
         })
 }
 
 /// Run `cases` in parallel (rayon; each case is deterministic from its own
 /// seed, so the result does not depend on scheduling). `on_done` is called
 /// from worker threads as each case finishes; an error from it stops the sweep.
-pub fn run_parallel<E: Send>(
-    cases: &[&Case],
-    on_done: &(dyn Fn(&Case, Result<Summary, SweepError>) -> Result<(), E> + Sync),
-) -> Result<(), E> {
+/// What [`run_parallel`] calls as each case finishes.
+pub type OnCaseDone<'a, E> = dyn Fn(&Case, Result<Summary, SweepError>) -> Result<(), E> + Sync + 'a;
+
+pub fn run_parallel<E: Send>(cases: &[&Case], on_done: &OnCaseDone<'_, E>) -> Result<(), E> {
     use rayon::prelude::*;
     cases
         .par_iter()

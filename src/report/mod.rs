@@ -1,0 +1,915 @@
+//! The validation report: built from written outputs (run directories and
+//! sweep tables), never by simulating. Plots are SVG (plotters; the browser
+//! renders their text, so no font files are needed); the document is
+//! self-contained HTML with the SVGs inline, plus a Markdown twin.
+//!
+//! It checks the reference study's known results (PHYSICS §7) against what the
+//! outputs show and marks each reproduced or not, with the numbers.
+
+use crate::fit::{self, FitLaw, Table};
+use crate::scene::Scene;
+use crate::sim::Summary;
+use plotters::prelude::*;
+use std::fmt::Write as _;
+
+/// A run directory as the report reads it.
+#[derive(Debug, Clone)]
+pub struct RunData {
+    pub name: String,
+    pub scene: Scene,
+    pub summary: Summary,
+    /// profiles.csv rows: z, dz, c, ⟨u_p⟩, q, wind before, wind during.
+    pub profiles: Vec<Vec<f64>>,
+    /// timeseries.csv rows: t, mass aloft, Q, u*,s, entrainment, splash, deposition, exit, grain stress, parcels.
+    pub series: Vec<Vec<f64>>,
+}
+
+/// A sweep table as the report reads it.
+#[derive(Debug, Clone)]
+pub struct SweepData {
+    pub name: String,
+    pub table: Table,
+    /// The raw CSV (header, rows) for columns the fit does not read.
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+/// The report: the documents and the plots they show.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub html: String,
+    pub markdown: String,
+    /// (file name, SVG text).
+    pub plots: Vec<(String, String)>,
+}
+
+/// One known result of the reference study and what the outputs say.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Check {
+    pub claim: &'static str,
+    pub reference: String,
+    pub measured: String,
+    /// None: the outputs given cannot test it.
+    pub reproduced: Option<bool>,
+}
+
+const COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+/// A named line of (x, y) points; dashed lines are drawn thinner.
+struct Line {
+    label: String,
+    points: Vec<(f64, f64)>,
+    dashed: bool,
+    markers: bool,
+}
+
+fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return if log { (1e-3, 1.0) } else { (0.0, 1.0) };
+    }
+    if log {
+        (lo / 1.3, hi * 1.3)
+    } else if hi > lo {
+        let pad = 0.05 * (hi - lo);
+        (lo - pad, hi + pad)
+    } else {
+        (lo - 0.5 * lo.abs().max(1e-9), hi + 0.5 * hi.abs().max(1e-9))
+    }
+}
+
+/// A line chart as SVG text. Plot errors (none expected for finite data) give
+/// an SVG that says so rather than aborting the report.
+fn chart(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    lines: &[Line],
+    log_x: bool,
+    log_y: bool,
+    marks: &[(f64, f64, String)],
+) -> String {
+    let mut svg = String::new();
+    let result = (|| -> Result<(), Box<dyn std::error::Error + '_>> {
+        let root = SVGBackend::with_string(&mut svg, (720, 440)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (x0, x1) = range(
+            lines.iter().flat_map(|l| l.points.iter().map(|p| p.0)),
+            log_x,
+        );
+        let (y0, y1) = range(
+            lines.iter().flat_map(|l| l.points.iter().map(|p| p.1)),
+            log_y,
+        );
+        let mut builder = ChartBuilder::on(&root);
+        builder
+            .caption(title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(64);
+        macro_rules! draw {
+            ($chart:expr) => {{
+                let mut c = $chart;
+                c.configure_mesh()
+                    .x_desc(x_label)
+                    .y_desc(y_label)
+                    .light_line_style(WHITE.mix(0.0))
+                    .draw()?;
+                for (i, l) in lines.iter().enumerate() {
+                    let colour = COLOURS[i % COLOURS.len()];
+                    let style =
+                        ShapeStyle::from(&colour).stroke_width(if l.dashed { 1 } else { 2 });
+                    let pts: Vec<(f64, f64)> = l
+                        .points
+                        .iter()
+                        .copied()
+                        .filter(|(x, y)| {
+                            x.is_finite()
+                                && y.is_finite()
+                                && (!log_x || *x > 0.0)
+                                && (!log_y || *y > 0.0)
+                        })
+                        .collect();
+                    if l.markers {
+                        c.draw_series(pts.iter().map(|p| Circle::new(*p, 3, colour.filled())))?;
+                    }
+                    c.draw_series(LineSeries::new(pts, style))?
+                        .label(l.label.clone())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
+                }
+                for (x, y, text) in marks {
+                    c.draw_series(std::iter::once(Cross::new(
+                        (*x, *y),
+                        7,
+                        BLACK.stroke_width(2),
+                    )))?;
+                    c.draw_series(std::iter::once(Text::new(
+                        text.clone(),
+                        (*x, *y),
+                        ("sans-serif", 13),
+                    )))?;
+                }
+                c.configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .draw()?;
+            }};
+        }
+        match (log_x, log_y) {
+            (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1)?),
+            (true, false) => draw!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?),
+            (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?),
+            (true, true) => {
+                draw!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?)
+            }
+        }
+        root.present()?;
+        Ok(())
+    })();
+    match result {
+        Ok(()) => svg,
+        Err(e) => format!("<svg xmlns='http://www.w3.org/2000/svg' width='720' height='60'><text x='10' y='30'>{title}: {e}</text></svg>"),
+    }
+}
+
+fn col(rows: &[Vec<f64>], i: usize) -> Vec<f64> {
+    rows.iter()
+        .map(|r| r.get(i).copied().unwrap_or(f64::NAN))
+        .collect()
+}
+
+fn run_label(r: &RunData) -> String {
+    format!("{} u*={:.2}", r.summary.model, r.summary.u_star)
+}
+
+fn bed_label(s: &Scene) -> String {
+    format!(
+        "d={:.0}um sd={:.0}um phi={:e}",
+        s.bed.mean_diameter * 1e6,
+        s.bed.diameter_sd * 1e6,
+        s.bed.cohesion_energy
+    )
+}
+
+/// Is this the S1 bed (⟨d⟩ = 200 µm, uniform, loose)?
+fn is_s1(d: f64, sd: f64, phi: f64) -> bool {
+    (d - 200e-6).abs() < 1e-9 && sd == 0.0 && phi == 0.0
+}
+
+/// Heights where two wind profiles on the same heights cross (sign changes of
+/// their difference, linearly interpolated), ignoring the lowest 0.5 mm.
+fn crossings(z: &[f64], a: &[f64], b: &[f64]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for k in 1..z.len() {
+        let (d0, d1) = (a[k - 1] - b[k - 1], a[k] - b[k]);
+        if z[k - 1] > 5e-4 && d0 * d1 < 0.0 {
+            out.push(z[k - 1] + (z[k] - z[k - 1]) * d0 / (d0 - d1));
+        }
+    }
+    out
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    Some(v[v.len() / 2])
+}
+
+/// The S1 points (u*, Q, u*,eq, near-bed speed) from runs and sweeps.
+fn s1_points(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(f64, f64, f64, f64, String)> {
+    let mut pts = Vec::new();
+    for r in runs {
+        let b = &r.scene.bed;
+        if is_s1(b.mean_diameter, b.diameter_sd, b.cohesion_energy) {
+            let s = &r.summary;
+            pts.push((
+                s.u_star,
+                s.q,
+                s.u_star_eq,
+                s.near_bed_speed,
+                s.model.clone(),
+            ));
+        }
+    }
+    for sw in sweeps {
+        let idx = |name: &str| sw.header.iter().position(|h| h == name);
+        let (Some(u), Some(q), Some(ue)) =
+            (idx("forcing.u_star"), idx("Q_kg_m_s"), idx("u_star_eq_m_s"))
+        else {
+            continue;
+        };
+        let num = |row: &[String], i: Option<usize>, default: f64| {
+            i.and_then(|i| row.get(i))
+                .and_then(|v| v.parse::<f64>().ok())
+                .unwrap_or(default)
+        };
+        for row in &sw.rows {
+            let d = num(row, idx("bed.mean_diameter"), 200e-6);
+            let sd = num(row, idx("bed.diameter_sd"), 0.0);
+            let phi = num(row, idx("bed.cohesion_energy"), 0.0);
+            if is_s1(d, sd, phi) {
+                let model = idx("model")
+                    .and_then(|i| row.get(i))
+                    .cloned()
+                    .unwrap_or_default();
+                pts.push((
+                    num(row, Some(u), f64::NAN),
+                    num(row, Some(q), f64::NAN),
+                    num(row, Some(ue), f64::NAN),
+                    num(row, idx("near_bed_speed_m_s"), f64::NAN),
+                    model,
+                ));
+            }
+        }
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    pts
+}
+
+/// The reference study's known results against the outputs.
+pub fn reference_checks(runs: &[RunData], sweeps: &[SweepData]) -> Vec<Check> {
+    let mut checks = Vec::new();
+    let s1 = s1_points(runs, sweeps);
+    let at_04: Vec<f64> = s1
+        .iter()
+        .filter(|p| (p.0 - 0.4).abs() < 1e-9)
+        .map(|p| p.2)
+        .collect();
+    checks.push(match at_04.first() {
+        Some(&v) => Check {
+            claim: "u*,eq at u* = 0.4 m/s (S1) is about 0.175 m/s",
+            reference: "0.175 m/s".into(),
+            measured: format!("{v:.3} m/s ({:+.0} %)", 100.0 * (v / 0.175 - 1.0)),
+            reproduced: Some((v / 0.175 - 1.0).abs() <= 0.15),
+        },
+        None => Check {
+            claim: "u*,eq at u* = 0.4 m/s (S1) is about 0.175 m/s",
+            reference: "0.175 m/s".into(),
+            measured: "no S1 output at u* = 0.4".into(),
+            reproduced: None,
+        },
+    });
+    let claim = "u*,eq falls slightly as u* rises (S1)";
+    checks.push(if s1.len() >= 3 {
+        let first = s1.first().expect("points");
+        let last = s1.last().expect("points");
+        let fall = (first.2 - last.2) / first.2;
+        Check {
+            claim,
+            reference: "slight fall".into(),
+            measured: format!(
+                "{:.3} → {:.3} m/s from u* = {:.2} to {:.2} ({:.0} % fall)",
+                first.2,
+                last.2,
+                first.0,
+                last.0,
+                100.0 * fall
+            ),
+            reproduced: Some(fall > 0.0 && fall < 0.25),
+        }
+    } else {
+        Check {
+            claim,
+            reference: "slight fall".into(),
+            measured: "fewer than 3 S1 points".into(),
+            reproduced: None,
+        }
+    });
+    let claim = "near the bed (< 1 cm) the mean grain speed hardly changes with u* (S1)";
+    let speeds: Vec<f64> = s1
+        .iter()
+        .map(|p| p.3)
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    checks.push(if speeds.len() >= 3 {
+        let (lo, hi) = speeds
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(*v), b.max(*v)));
+        let spread = (hi - lo) / (0.5 * (hi + lo));
+        Check {
+            claim,
+            reference: "nearly constant".into(),
+            measured: format!("{lo:.2} to {hi:.2} m/s ({:.0} % spread)", 100.0 * spread),
+            reproduced: Some(spread < 0.2),
+        }
+    } else {
+        Check {
+            claim,
+            reference: "nearly constant".into(),
+            measured: "fewer than 3 S1 points".into(),
+            reproduced: None,
+        }
+    });
+    // Focus point from run directories of the S1 bed at different u* (same model).
+    let claim =
+        "saltation wind profiles for different u* cross at a focus point about 7 mm above the bed";
+    let s1_runs: Vec<&RunData> = runs
+        .iter()
+        .filter(|r| {
+            is_s1(
+                r.scene.bed.mean_diameter,
+                r.scene.bed.diameter_sd,
+                r.scene.bed.cohesion_energy,
+            ) && r.summary.q > 0.0
+        })
+        .collect();
+    let mut cross = Vec::new();
+    for (i, a) in s1_runs.iter().enumerate() {
+        for b in &s1_runs[i + 1..] {
+            if a.summary.model == b.summary.model
+                && (a.summary.u_star - b.summary.u_star).abs() > 1e-9
+            {
+                let z = col(&a.profiles, 0);
+                cross.extend(crossings(&z, &col(&a.profiles, 6), &col(&b.profiles, 6)));
+            }
+        }
+    }
+    checks.push(match median(cross) {
+        Some(z) => Check {
+            claim,
+            reference: "≈ 7 mm".into(),
+            measured: format!("{:.1} mm (median crossing)", z * 1e3),
+            reproduced: Some((3e-3..=15e-3).contains(&z)),
+        },
+        None => Check {
+            claim,
+            reference: "≈ 7 mm".into(),
+            measured: "no crossing (needs ≥ 2 S1 runs at different u*)".into(),
+            reproduced: None,
+        },
+    });
+    // Profile shape and surface fluxes from the first saltating run.
+    if let Some(r) = runs.iter().find(|r| r.summary.q > 0.0) {
+        let z = col(&r.profiles, 0);
+        let q = col(&r.profiles, 4);
+        let qmax = q.iter().cloned().fold(0.0, f64::max);
+        let top = z
+            .iter()
+            .zip(&q)
+            .filter(|(_, v)| **v >= 1e-3 * qmax)
+            .map(|(z, _)| *z)
+            .fold(0.0, f64::max);
+        // Exponential decay: R² of ln q against z above the maximum.
+        let kmax = q.iter().position(|v| *v == qmax).unwrap_or(0);
+        let pts: Vec<(f64, f64)> = z
+            .iter()
+            .zip(&q)
+            .skip(kmax)
+            .filter(|(_, v)| **v > 1e-3 * qmax)
+            .map(|(z, v)| (*z, v.ln()))
+            .collect();
+        let r2 = r_squared(&pts);
+        checks.push(Check {
+            claim: "q decays roughly exponentially with height; grains rise to about 14 cm",
+            reference: "exponential; ≈ 14 cm".into(),
+            measured: format!(
+                "R² of ln q(z) = {r2:.3}; q ≥ 1e-3 q_max up to {:.1} cm ({})",
+                top * 100.0,
+                run_label(r)
+            ),
+            reproduced: Some(r2 > 0.9 && (0.07..=0.28).contains(&top)),
+        });
+        let window = r.scene.run.window;
+        let t_end = r.series.last().map(|s| s[0]).unwrap_or(0.0);
+        let last: Vec<&Vec<f64>> = r.series.iter().filter(|s| s[0] >= t_end - window).collect();
+        let mean = |i: usize| last.iter().map(|s| s[i]).sum::<f64>() / last.len().max(1) as f64;
+        let (ent, spl, dep) = (mean(4), mean(5), mean(6));
+        let balance = (spl - dep).abs() / dep.max(f64::MIN_POSITIVE);
+        checks.push(Check {
+            claim: "at steady state splash and deposition balance; aerodynamic entrainment is about an order of magnitude below",
+            reference: "splash ≈ deposition; entrainment ≈ 0.1 × splash".into(),
+            measured: format!("splash {spl:.3e}, deposition {dep:.3e}, entrainment {ent:.3e} kg m-2 s-1 ({})", run_label(r)),
+            reproduced: Some(balance < 0.25 && (0.02..=0.5).contains(&(ent / spl.max(f64::MIN_POSITIVE)))),
+        });
+    }
+    // Quadratic against cubic from sweep fits of the S1 bed.
+    let claim =
+        "Q(u*) fits a u*² + b slightly better than a u*³ + b (S1; RMSE 0.0036 against 0.0043)";
+    let mut power = None;
+    for sw in sweeps {
+        if let Ok(report) = fit::fit_table(&sw.table, &sw.name) {
+            for bed in &report.beds {
+                if is_s1(
+                    bed.diameter_m,
+                    bed.diameter_sd_m,
+                    key_number(bed, "bed.cohesion_energy"),
+                ) {
+                    if let Some(p) = &bed.power_comparison {
+                        power = Some((p.quadratic.rmse_kg_m_s, p.cubic.rmse_kg_m_s));
+                    }
+                }
+            }
+        }
+    }
+    checks.push(match power {
+        Some((q2, q3)) => Check {
+            claim,
+            reference: "quadratic 0.0036, cubic 0.0043 kg/m/s".into(),
+            measured: format!("quadratic {q2:.4}, cubic {q3:.4} kg/m/s"),
+            reproduced: Some(q2 < q3),
+        },
+        None => Check {
+            claim,
+            reference: "quadratic 0.0036, cubic 0.0043 kg/m/s".into(),
+            measured: "no S1 sweep table".into(),
+            reproduced: None,
+        },
+    });
+    checks
+}
+
+fn key_number(bed: &fit::BedFit, key: &str) -> f64 {
+    bed.key
+        .iter()
+        .find(|(k, _)| k == key)
+        .and_then(|(_, v)| v.to_string().parse().ok())
+        .unwrap_or(0.0)
+}
+
+fn r_squared(pts: &[(f64, f64)]) -> f64 {
+    let n = pts.len() as f64;
+    if n < 3.0 {
+        return 0.0;
+    }
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let syy: f64 = pts.iter().map(|p| (p.1 - my).powi(2)).sum();
+    if sxx == 0.0 || syy == 0.0 {
+        0.0
+    } else {
+        sxy * sxy / (sxx * syy)
+    }
+}
+
+fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)> {
+    let mut out: Vec<(String, String, String)> = Vec::new();
+    let mut push = |file: &str, caption: &str, svg: String| {
+        out.push((file.to_string(), caption.to_string(), svg))
+    };
+    if !runs.is_empty() {
+        // Wind profiles before and during saltation, focus point marked.
+        let mut lines = Vec::new();
+        for r in runs {
+            let z = col(&r.profiles, 0);
+            lines.push(Line {
+                label: format!("{} during", run_label(r)),
+                points: col(&r.profiles, 6)
+                    .into_iter()
+                    .zip(z.iter().copied())
+                    .collect(),
+                dashed: false,
+                markers: false,
+            });
+            lines.push(Line {
+                label: format!("{} before", run_label(r)),
+                points: col(&r.profiles, 5)
+                    .into_iter()
+                    .zip(z.iter().copied())
+                    .collect(),
+                dashed: true,
+                markers: false,
+            });
+        }
+        let mut marks = Vec::new();
+        let mut cross = Vec::new();
+        for (i, a) in runs.iter().enumerate() {
+            for b in &runs[i + 1..] {
+                if a.summary.model == b.summary.model {
+                    let z = col(&a.profiles, 0);
+                    for zc in crossings(&z, &col(&a.profiles, 6), &col(&b.profiles, 6)) {
+                        let k = z.iter().position(|v| *v >= zc).unwrap_or(0);
+                        cross.push((col(&a.profiles, 6)[k], zc));
+                    }
+                }
+            }
+        }
+        if let Some(&(u, z)) = cross.get(cross.len() / 2) {
+            marks.push((u, z, format!("  focus {:.1} mm", z * 1e3)));
+        }
+        push("wind_profiles.svg", "Horizontally averaged wind before erosion (thin) and during saltation (thick); the cross marks where saltation profiles of different u* meet.", chart("Wind profiles", "u [m/s]", "z [m]", &lines, false, true, &marks));
+        for (file, caption, title, x, i, logx) in [
+            (
+                "mass_flux_profiles.svg",
+                "Streamwise mass flux q(z) over the averaging window.",
+                "Mass flux",
+                "q [kg/m2/s]",
+                4usize,
+                true,
+            ),
+            (
+                "concentration_profiles.svg",
+                "Grain concentration c(z).",
+                "Concentration",
+                "c [kg/m3]",
+                2,
+                true,
+            ),
+            (
+                "particle_velocity_profiles.svg",
+                "Mass-weighted mean streamwise grain velocity.",
+                "Grain velocity",
+                "<u_p> [m/s]",
+                3,
+                false,
+            ),
+        ] {
+            let lines: Vec<Line> = runs
+                .iter()
+                .map(|r| Line {
+                    label: run_label(r),
+                    points: col(&r.profiles, i)
+                        .into_iter()
+                        .zip(col(&r.profiles, 0))
+                        .filter(|(v, _)| !logx || *v > 0.0)
+                        .collect(),
+                    dashed: false,
+                    markers: false,
+                })
+                .collect();
+            push(
+                file,
+                caption,
+                chart(title, x, "z [m]", &lines, logx, false, &[]),
+            );
+        }
+        let lines: Vec<Line> = runs
+            .iter()
+            .map(|r| Line {
+                label: run_label(r),
+                points: col(&r.series, 0)
+                    .into_iter()
+                    .zip(col(&r.series, 3))
+                    .collect(),
+                dashed: false,
+                markers: false,
+            })
+            .collect();
+        push(
+            "surface_friction_velocity.svg",
+            "Bed-averaged surface friction velocity u*,s(t).",
+            chart(
+                "Surface friction velocity",
+                "t [s]",
+                "u*,s [m/s]",
+                &lines,
+                false,
+                false,
+                &[],
+            ),
+        );
+        let lines: Vec<Line> = runs
+            .iter()
+            .map(|r| Line {
+                label: run_label(r),
+                points: col(&r.series, 0)
+                    .into_iter()
+                    .zip(col(&r.series, 1))
+                    .collect(),
+                dashed: false,
+                markers: false,
+            })
+            .collect();
+        push(
+            "mass_aloft.svg",
+            "Mass of grains aloft per unit bed area.",
+            chart(
+                "Mass aloft",
+                "t [s]",
+                "M [kg/m2]",
+                &lines,
+                false,
+                false,
+                &[],
+            ),
+        );
+        let r = &runs[0];
+        let t = col(&r.series, 0);
+        let lines: Vec<Line> = [("entrainment", 4usize), ("splash", 5), ("deposition", 6)]
+            .iter()
+            .map(|(name, i)| Line {
+                label: name.to_string(),
+                points: t.iter().copied().zip(col(&r.series, *i)).collect(),
+                dashed: false,
+                markers: false,
+            })
+            .collect();
+        push(
+            "vertical_fluxes.svg",
+            &format!(
+                "Vertical mass fluxes of {} (sampled averages).",
+                run_label(r)
+            ),
+            chart(
+                "Vertical mass fluxes",
+                "t [s]",
+                "flux [kg/m2/s]",
+                &lines,
+                false,
+                false,
+                &[],
+            ),
+        );
+    }
+    // Q(u*) and u*,eq(u*) per bed from sweeps, with fitted and literature laws.
+    for sw in sweeps {
+        let Ok(report) = fit::fit_table(&sw.table, &sw.name) else {
+            continue;
+        };
+        let mut q_lines = Vec::new();
+        let mut ue_lines = Vec::new();
+        for (b, bed) in report.beds.iter().enumerate() {
+            let rows: Vec<&fit::TableRow> = sw
+                .table
+                .rows
+                .iter()
+                .filter(|r| r.key == bed.key.iter().map(|(_, v)| v.clone()).collect::<Vec<_>>())
+                .collect();
+            let label = format!(
+                "bed {b}: d={:.0}um sd={:.0}um phi={:e}",
+                bed.diameter_m * 1e6,
+                bed.diameter_sd_m * 1e6,
+                key_number(bed, "bed.cohesion_energy")
+            );
+            q_lines.push(Line {
+                label: label.clone(),
+                points: rows.iter().map(|r| (r.u_star, r.q)).collect(),
+                dashed: false,
+                markers: true,
+            });
+            ue_lines.push(Line {
+                label,
+                points: rows.iter().map(|r| (r.u_star, r.u_star_eq)).collect(),
+                dashed: false,
+                markers: true,
+            });
+            if b == 0 {
+                let cond = crate::models::FluxConditions {
+                    u_star_it: bed.u_star_it_m_s,
+                    diameter: bed.diameter_m,
+                    air_density: bed.air_density_kg_m3,
+                    gravity: bed.gravity_m_s2,
+                };
+                let us: Vec<f64> = (0..=40).map(|k| 0.2 + 0.7 * k as f64 / 40.0).collect();
+                for f in bed
+                    .fits
+                    .iter()
+                    .filter(|f| matches!(f.law, FitLaw::Bagnold | FitLaw::Duran))
+                {
+                    let p: Vec<f64> = f.coefficients.iter().map(|c| c.value).collect();
+                    q_lines.push(Line {
+                        label: format!("{} fitted (bed 0)", f.law.name()),
+                        points: us
+                            .iter()
+                            .map(|u| (*u, f.law.value(&p, *u, &cond)))
+                            .collect(),
+                        dashed: true,
+                        markers: false,
+                    });
+                }
+                for law in crate::models::literature_laws(bed.diameter_sd_m > 0.0) {
+                    q_lines.push(Line {
+                        label: format!("{} literature", law.name()),
+                        points: us.iter().map(|u| (*u, law.flux(*u, &cond))).collect(),
+                        dashed: true,
+                        markers: false,
+                    });
+                }
+            }
+        }
+        push(&format!("{}_flux.svg", sw.name), &format!("Q(u*) per bed from {}, with the fitted Bagnold and Durán laws and the literature laws (bed 0).", sw.name), chart("Integrated mass flux", "u* [m/s]", "Q [kg/m/s]", &q_lines, false, false, &[]));
+        push(
+            &format!("{}_u_star_eq.svg", sw.name),
+            &format!(
+                "Equilibrium surface friction velocity per bed from {}.",
+                sw.name
+            ),
+            chart(
+                "Equilibrium surface friction velocity",
+                "u* [m/s]",
+                "u*,eq [m/s]",
+                &ue_lines,
+                false,
+                false,
+                &[],
+            ),
+        );
+    }
+    out
+}
+
+/// Pairs of runs of the same bed and u* on different models: LES against column.
+fn model_comparison(runs: &[RunData]) -> Vec<(usize, usize)> {
+    let mut pairs = Vec::new();
+    for (i, a) in runs.iter().enumerate() {
+        for (j, b) in runs.iter().enumerate() {
+            if a.summary.model == "les"
+                && b.summary.model == "column"
+                && (a.summary.u_star - b.summary.u_star).abs() < 1e-9
+                && bed_label(&a.scene) == bed_label(&b.scene)
+            {
+                pairs.push((i, j));
+            }
+        }
+    }
+    pairs
+}
+
+fn rel(a: f64, b: f64) -> String {
+    if b == 0.0 {
+        "–".into()
+    } else {
+        format!("{:+.1} %", 100.0 * (a / b - 1.0))
+    }
+}
+
+/// Build the report from what was read.
+pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
+    let checks = reference_checks(runs, sweeps);
+    let figs = plots(runs, sweeps);
+    let mut md = String::new();
+    let _ = writeln!(md, "# Saltation validation report\n");
+    let _ = writeln!(
+        md,
+        "Built from {} run(s) and {} sweep table(s); nothing was simulated to make it.\n",
+        runs.len(),
+        sweeps.len()
+    );
+    if !runs.is_empty() {
+        let _ = writeln!(md, "## Runs\n\n| run | model | bed | u* [m/s] | Q [kg/m/s] | u*,eq [m/s] | mass aloft [kg/m2] | steady | wall [s] |\n|---|---|---|---|---|---|---|---|---|");
+        for r in runs {
+            let s = &r.summary;
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {:.2} | {:.5} ± {:.5} | {:.4} | {:.3e} | {} | {:.1} |",
+                r.name,
+                s.model,
+                bed_label(&r.scene),
+                s.u_star,
+                s.q,
+                s.q_sd,
+                s.u_star_eq,
+                s.mass_aloft,
+                s.steady,
+                s.wall_time_s
+            );
+        }
+        let _ = writeln!(md);
+    }
+    let pairs = model_comparison(runs);
+    if !pairs.is_empty() {
+        let _ = writeln!(md, "## LES against column\n\n| u* | bed | Q LES | Q column | ΔQ | u*,eq LES | u*,eq column | Δu*,eq | z95 LES | z95 column |\n|---|---|---|---|---|---|---|---|---|---|");
+        for (i, j) in &pairs {
+            let (a, b) = (&runs[*i].summary, &runs[*j].summary);
+            let _ = writeln!(
+                md,
+                "| {:.2} | {} | {:.5} | {:.5} | {} | {:.4} | {:.4} | {} | {:.3} | {:.3} |",
+                a.u_star,
+                bed_label(&runs[*i].scene),
+                a.q,
+                b.q,
+                rel(a.q, b.q),
+                a.u_star_eq,
+                b.u_star_eq,
+                rel(a.u_star_eq, b.u_star_eq),
+                a.z95_m,
+                b.z95_m
+            );
+        }
+        let _ = writeln!(md, "\n(Δ: LES relative to column.)\n");
+    }
+    let _ = writeln!(md, "## The reference study's known results\n\n| result | reference | measured | reproduced |\n|---|---|---|---|");
+    for c in &checks {
+        let verdict = match c.reproduced {
+            Some(true) => "yes",
+            Some(false) => "**no**",
+            None => "not tested",
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} |",
+            c.claim, c.reference, c.measured, verdict
+        );
+    }
+    let _ = writeln!(md, "\n## Plots\n");
+    for (file, caption, _) in &figs {
+        let _ = writeln!(md, "![{caption}](plots/{file})\n\n{caption}\n");
+    }
+    // HTML: the same content, SVGs inline, a minimal table renderer.
+    let mut html = String::from("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Saltation validation report</title>\n<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}table{border-collapse:collapse;margin:1em 0;font-size:14px}td,th{border:1px solid #bbb;padding:3px 8px}th{background:#eee}figure{margin:1.5em 0}figcaption{font-size:14px;color:#444}.no{color:#b00;font-weight:bold}.yes{color:#070}</style></head><body>\n");
+    for block in md.split("\n\n") {
+        let b = block.trim();
+        if b.starts_with("![") {
+            continue;
+        } else if let Some(h) = b.strip_prefix("## ") {
+            let _ = writeln!(html, "<h2>{}</h2>", escape(h));
+        } else if let Some(h) = b.strip_prefix("# ") {
+            let _ = writeln!(html, "<h1>{}</h1>", escape(h));
+        } else if b.starts_with('|') {
+            html.push_str("<table>\n");
+            for (k, line) in b.lines().enumerate() {
+                if k == 1 {
+                    continue;
+                }
+                let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+                let tag = if k == 0 { "th" } else { "td" };
+                html.push_str("<tr>");
+                for c in cells {
+                    let class = match c {
+                        "yes" => " class=\"yes\"",
+                        "**no**" => " class=\"no\"",
+                        _ => "",
+                    };
+                    let _ = write!(
+                        html,
+                        "<{tag}{class}>{}</{tag}>",
+                        escape(c.trim_matches('*'))
+                    );
+                }
+                html.push_str("</tr>\n");
+            }
+            html.push_str("</table>\n");
+        } else if !b.is_empty() && !figs.iter().any(|(_, cap, _)| b == cap) {
+            let _ = writeln!(html, "<p>{}</p>", escape(b));
+        }
+    }
+    for (file, caption, svg) in &figs {
+        let _ = writeln!(
+            html,
+            "<figure id=\"{}\">{}<figcaption>{}</figcaption></figure>",
+            file.trim_end_matches(".svg"),
+            svg,
+            escape(caption)
+        );
+    }
+    html.push_str("</body></html>\n");
+    Report {
+        html,
+        markdown: md,
+        plots: figs.into_iter().map(|(f, _, s)| (f, s)).collect(),
+    }
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}

@@ -1,0 +1,55 @@
+//! The validation report is built from written outputs alone and shows every plot.
+
+use std::process::Command;
+
+fn saltation(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_saltation")).args(args).env("CI", "1").output().unwrap()
+}
+
+#[test]
+fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |s: &str| dir.path().join(s).display().to_string();
+    let short = ["--set", "run.window=2", "--set", "numerics.parcel_mass=1e-3"];
+    for u in ["0.4", "0.6"] {
+        let mut args = vec!["run", "--quiet", "--out"];
+        let out = d(&format!("run{u}"));
+        args.push(&out);
+        let set = format!("forcing.u_star={u}");
+        args.extend_from_slice(&["--set", &set]);
+        args.extend_from_slice(&short);
+        let o = saltation(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let sweep = dir.path().join("s.toml");
+    std::fs::write(
+        &sweep,
+        "set = [\"run.window=1\", \"numerics.parcel_mass=1e-3\"]\n[axes]\n\"forcing.u_star\" = [0.3, 0.4, 0.5, 0.6]\n",
+    )
+    .unwrap();
+    let sw = d("sweep");
+    assert!(saltation(&["sweep", sweep.to_str().unwrap(), "--out", &sw]).status.success());
+    let rep = d("report");
+    let o = saltation(&["report", &d("run0.4"), &d("run0.6"), &sw, "--out", &rep]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("focus point"), "{stdout}");
+    let html = std::fs::read_to_string(dir.path().join("report/index.html")).unwrap();
+    let svgs = html.matches("<svg").count();
+    assert!(svgs >= 9, "{svgs} plots in the HTML");
+    assert!(!html.contains("NaN"), "a plot holds NaN");
+    for id in ["wind_profiles", "mass_flux_profiles", "surface_friction_velocity", "vertical_fluxes", "sweep_flux", "sweep_u_star_eq"] {
+        assert!(html.contains(&format!("id=\"{id}\"")), "missing plot {id}");
+    }
+    assert!(html.contains("reference study"));
+    let md = std::fs::read_to_string(dir.path().join("report/report.md")).unwrap();
+    assert!(md.contains("| u*,eq at u* = 0.4 m/s (S1) is about 0.175 m/s |"));
+    for line in md.lines().filter(|l| l.starts_with("![")) {
+        let file = line.split("](").nth(1).unwrap().trim_end_matches(')');
+        assert!(dir.path().join("report").join(file).exists(), "{file}");
+    }
+    // Something that is neither a run nor a sweep is refused clearly.
+    let o = saltation(&["report", dir.path().to_str().unwrap(), "--out", &rep]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("neither a run directory"));
+}

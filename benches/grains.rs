@@ -1,5 +1,5 @@
-//! Grain step on the prescribed flow: drag, integration, impact test, force
-//! hand-off, in ns per parcel-step. Run on one core:
+//! Grain step on the prescribed flow and inside the LES: drag, integration,
+//! impact test, force hand-off, in ns per parcel-step. Run on one core:
 //! `RAYON_NUM_THREADS=1 cargo bench --bench grains`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
@@ -67,6 +67,28 @@ fn bench_step(c: &mut Criterion) {
             )
         });
     }
+    group.finish();
+    // The same step inside the LES (trilinear sampling, 8-node force spreading).
+    let scene = saltation::scene::Scene::default()
+        .with_overrides(&["flow.model=les".to_string()])
+        .expect("LES scene");
+    let mut les = saltation::les::LesFlow::from_scene(&scene).expect("LES flow");
+    let cfg = GrainStep {
+        scheme: Integrator::Exponential,
+        drag,
+        dt: 1e-3,
+    };
+    let mut scratch = StepScratch::default();
+    let mut events = StepEvents::default();
+    let mut group = c.benchmark_group("grain_step_les");
+    group.throughput(Throughput::Elements(PARCELS as u64));
+    group.bench_function("exponential_32x32x64", |b| {
+        b.iter_batched_ref(
+            || initial.clone(),
+            |p| step_parcels(&mut les, p, &mut scratch, &mut events, &cfg),
+            BatchSize::LargeInput,
+        )
+    });
     group.finish();
 }
 

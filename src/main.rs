@@ -118,9 +118,6 @@ enum Command {
     CheckExtremes {
         #[arg(long, default_value = "out/extremes")]
         out: PathBuf,
-        /// Add LES cases.
-        #[arg(long)]
-        les: bool,
     },
     /// Print the default scene as commented TOML (every key, unit, default, range).
     Scene {
@@ -396,9 +393,9 @@ fn cmd_models(
     Ok(())
 }
 
-fn cmd_check_extremes(out: PathBuf, les: bool) -> Result<()> {
+fn cmd_check_extremes(out: PathBuf) -> Result<()> {
     use rayon::prelude::*;
-    let cases = saltation::extremes::matrix(les);
+    let cases = saltation::extremes::matrix();
     let verdicts: Vec<_> = cases
         .par_iter()
         .with_max_len(1)
@@ -491,7 +488,7 @@ fn main() -> ExitCode {
         Command::Merge { dirs, out, partial } => cmd_merge(dirs, out, partial),
         Command::Fit { table, out } => cmd_fit(table, out),
         Command::Report { dirs, out } => cmd_report(dirs, out),
-        Command::CheckExtremes { out, les } => cmd_check_extremes(out, les),
+        Command::CheckExtremes { out } => cmd_check_extremes(out),
         Command::Models {
             u_star,
             u_star_it,

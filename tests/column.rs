@@ -144,3 +144,25 @@ fn extremes_finish_finite_and_bounded() {
         );
     }
 }
+
+#[test]
+fn auto_picks_the_les_only_for_grains_held_in_suspension() {
+    use saltation::scene::FlowModel;
+    use saltation::sim::driver::resolve_model;
+    // 200 µm grains settle at ~0.8 m/s: Rouse number ≈ 5 at u* = 0.4.
+    assert_eq!(
+        resolve_model(&scene(&["flow.model=auto"])),
+        FlowModel::Column
+    );
+    // 30 µm grains settle at ~0.07 m/s < κ u* = 0.16.
+    let fine = scene(&[
+        "flow.model=auto",
+        "bed.mean_diameter=30e-6",
+        "bed.min_diameter=10e-6",
+    ]);
+    assert_eq!(resolve_model(&fine), FlowModel::Les);
+    assert_eq!(
+        resolve_model(&scene(&["flow.model=column", "bed.mean_diameter=30e-6"])),
+        FlowModel::Column
+    );
+}

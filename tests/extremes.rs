@@ -17,8 +17,9 @@ fn representative_extremes_end_bounded_or_with_a_diagnosis() {
         "coarse grid nz=16",
         "transient u*=1.2",
         "shallow domain lz=0.5",
+        "les coarse 16x16x24",
     ];
-    let all = matrix(false);
+    let all = matrix();
     assert!(all.len() >= 30, "the matrix has {} cases", all.len());
     let mut diagnosed = 0;
     for name in subset {

@@ -3,14 +3,23 @@
 use std::process::Command;
 
 fn saltation(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_saltation")).args(args).env("CI", "1").output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_saltation"))
+        .args(args)
+        .env("CI", "1")
+        .output()
+        .unwrap()
 }
 
 #[test]
 fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
     let dir = tempfile::tempdir().unwrap();
     let d = |s: &str| dir.path().join(s).display().to_string();
-    let short = ["--set", "run.window=2", "--set", "numerics.parcel_mass=1e-3"];
+    let short = [
+        "--set",
+        "run.window=2",
+        "--set",
+        "numerics.parcel_mass=1e-3",
+    ];
     for u in ["0.4", "0.6"] {
         let mut args = vec!["run", "--quiet", "--out"];
         let out = d(&format!("run{u}"));
@@ -28,7 +37,9 @@ fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
     )
     .unwrap();
     let sw = d("sweep");
-    assert!(saltation(&["sweep", sweep.to_str().unwrap(), "--out", &sw]).status.success());
+    assert!(saltation(&["sweep", sweep.to_str().unwrap(), "--out", &sw])
+        .status
+        .success());
     let rep = d("report");
     let o = saltation(&["report", &d("run0.4"), &d("run0.6"), &sw, "--out", &rep]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -38,7 +49,14 @@ fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
     let svgs = html.matches("<svg").count();
     assert!(svgs >= 9, "{svgs} plots in the HTML");
     assert!(!html.contains("NaN"), "a plot holds NaN");
-    for id in ["wind_profiles", "mass_flux_profiles", "surface_friction_velocity", "vertical_fluxes", "sweep_flux", "sweep_u_star_eq"] {
+    for id in [
+        "wind_profiles",
+        "mass_flux_profiles",
+        "surface_friction_velocity",
+        "vertical_fluxes",
+        "sweep_flux",
+        "sweep_u_star_eq",
+    ] {
         assert!(html.contains(&format!("id=\"{id}\"")), "missing plot {id}");
     }
     assert!(html.contains("reference study"));

@@ -59,6 +59,9 @@ pub struct ColumnFlow {
     pending_other: [f64; 2],
     /// Quasi-steady scheme: time-relaxed grain drag per cell [N].
     relaxed_force: Vec<f64>,
+    /// Grain drag conductance per cell, pending and of the last step [kg s⁻¹].
+    pending_conductance: Vec<f64>,
+    last_conductance: Vec<f64>,
     /// Surface friction velocity [m s⁻¹].
     u_star_s: f64,
     time: f64,
@@ -136,6 +139,8 @@ impl ColumnFlow {
             pending_force: vec![0.0; nz],
             pending_other: [0.0; 2],
             relaxed_force: vec![0.0; nz],
+            pending_conductance: vec![0.0; nz],
+            last_conductance: vec![0.0; nz],
             u_star_s: scene.forcing.u_star,
             time: 0.0,
             lower: vec![0.0; nz],
@@ -418,8 +423,28 @@ impl Flow for ColumnFlow {
         [s.value(), self.pending_other[0], self.pending_other[1]]
     }
 
+    fn add_particle_conductance(&mut self, z: &[f64], conductance: &[f64]) {
+        for (zi, g) in z.iter().zip(conductance) {
+            let k = self.bracket(*zi).unwrap_or_default();
+            self.pending_conductance[k] += g;
+        }
+    }
+
+    /// Transient scheme: the grains' forces enter explicitly, so a step must
+    /// not let them push a cell's air past the grains: dt ≤ ½ ρ_f A Δz / Σ n m/τ_p
+    /// per cell (from the last step's grains). The quasi-steady scheme relaxes
+    /// the forces and has no such limit.
     fn max_stable_dt(&self) -> f64 {
-        f64::INFINITY
+        if self.scheme == ColumnScheme::QuasiSteady {
+            return f64::INFINITY;
+        }
+        let area = self.domain.bed_area();
+        self.last_conductance
+            .iter()
+            .zip(&self.thickness)
+            .filter(|(g, _)| **g > 0.0)
+            .map(|(g, dz)| 0.5 * self.density * area * dz / g)
+            .fold(f64::INFINITY, f64::min)
     }
 
     fn step(&mut self, dt: f64) -> Result<(), FlowError> {
@@ -436,6 +461,8 @@ impl Flow for ColumnFlow {
         }
         self.pending_force.fill(0.0);
         self.pending_other = [0.0; 2];
+        std::mem::swap(&mut self.last_conductance, &mut self.pending_conductance);
+        self.pending_conductance.fill(0.0);
         self.time += dt;
         if let Some(k) = self.u.iter().position(|x| !x.is_finite()) {
             return Err(FlowError::Unstable {
@@ -460,6 +487,8 @@ impl Flow for ColumnFlow {
             &self.stress,
             &self.pending_force,
             &self.relaxed_force,
+            &self.pending_conductance,
+            &self.last_conductance,
         ] {
             put_f64s(&mut out, field);
         }
@@ -481,6 +510,8 @@ impl Flow for ColumnFlow {
         self.stress = take_f64s(&mut bytes, Some(nz + 1))?;
         self.pending_force = take_f64s(&mut bytes, Some(nz))?;
         self.relaxed_force = take_f64s(&mut bytes, Some(nz))?;
+        self.pending_conductance = take_f64s(&mut bytes, Some(nz))?;
+        self.last_conductance = take_f64s(&mut bytes, Some(nz))?;
         let s = take_f64s(&mut bytes, Some(4))?;
         self.pending_other = [s[0], s[1]];
         self.u_star_s = s[2];

@@ -43,8 +43,8 @@ fn case(name: &str, extra: &[&str], expect: Expect) -> ExtremeCase {
     }
 }
 
-/// The full matrix (column model; LES cases are added when `les` is true).
-pub fn matrix(les: bool) -> Vec<ExtremeCase> {
+/// The full matrix: column cases, then LES cases on coarse and fine grids.
+pub fn matrix() -> Vec<ExtremeCase> {
     use Expect::*;
     let mut m = vec![
         case(
@@ -210,7 +210,7 @@ pub fn matrix(les: bool) -> Vec<ExtremeCase> {
             Bounded,
         ),
     ];
-    if les {
+    {
         m.push(case(
             "les coarse 16x16x24",
             &[

@@ -95,6 +95,12 @@ pub trait Flow: Sync {
         fz: &[f64],
     );
 
+    /// The grains' drag conductances n m / τ_p [kg s⁻¹] at heights `z`, handed
+    /// with their forces: a flow that couples explicitly can bound its next step
+    /// by them (the air of a cell must not be pushed past the grains in one
+    /// step). The default ignores them.
+    fn add_particle_conductance(&mut self, _z: &[f64], _conductance: &[f64]) {}
+
     /// Total force [N] the grains exert on the air now (sum of the pending sources).
     fn particle_force_total(&self) -> [f64; 3];
 

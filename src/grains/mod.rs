@@ -190,11 +190,18 @@ pub struct StepScratch {
     pub force_x: Vec<f64>,
     pub force_y: Vec<f64>,
     pub force_z: Vec<f64>,
+    /// Drag conductance n m / τ_p of each parcel [kg s⁻¹].
+    pub conductance: Vec<f64>,
 }
 
 impl StepScratch {
     fn resize(&mut self, n: usize) {
-        for a in [&mut self.force_x, &mut self.force_y, &mut self.force_z] {
+        for a in [
+            &mut self.force_x,
+            &mut self.force_y,
+            &mut self.force_z,
+            &mut self.conductance,
+        ] {
             a.resize(n, 0.0);
         }
     }
@@ -202,7 +209,7 @@ impl StepScratch {
 
 /// Advance one grain's velocity and position by `dt` in a fluid velocity frozen
 /// over the step. Returns the drag velocity change (the drag impulse per unit
-/// grain mass).
+/// grain mass) and the relaxation rate 1/τ_p the step used.
 ///
 /// - `Euler`: forward Euler, x¹ = x⁰ + dt u⁰, u¹ = u⁰ + dt (a_drag − g e_z); unstable
 ///   for dt > 2 τ_p (PHYSICS §2, the seed's scheme).
@@ -225,7 +232,7 @@ pub fn advance_grain(
     viscosity: f64,
     gravity: f64,
     dt: f64,
-) -> [f64; 3] {
+) -> ([f64; 3], f64) {
     let rel = [vel[0] - fluid[0], vel[1] - fluid[1], vel[2] - fluid[2]];
     let speed = (rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]).sqrt();
     let re0 = speed * d / viscosity;
@@ -245,7 +252,7 @@ pub fn advance_grain(
             vel[0] += dv[0];
             vel[1] += dv[1];
             vel[2] += dv[2] - gravity * dt;
-            dv
+            (dv, k0)
         }
         Integrator::Exponential => {
             // Predictor: relative velocity after half a step at the start rate.
@@ -283,7 +290,7 @@ pub fn advance_grain(
             }
             // The drag part of the velocity change: total change plus gravity's.
             dv[2] += gravity * dt;
-            dv
+            (dv, k)
         }
     }
 }
@@ -351,6 +358,7 @@ pub fn step_parcels<F: Flow>(
         scratch.force_x.par_chunks_mut(CHUNK),
         scratch.force_y.par_chunks_mut(CHUNK),
         scratch.force_z.par_chunks_mut(CHUNK),
+        scratch.conductance.par_chunks_mut(CHUNK),
     )
         .into_par_iter();
     let inputs = (
@@ -364,7 +372,7 @@ pub fn step_parcels<F: Flow>(
     )
         .into_par_iter();
     state.zip(force).zip(inputs).for_each(
-        |(((x, y, z, u, v, w), (fx, fy, fz)), (tu, tv, tw, rate, d, count, mass))| {
+        |(((x, y, z, u, v, w), (fx, fy, fz, conductance)), (tu, tv, tw, rate, d, count, mass))| {
             // Sample the air for this chunk while it is in cache.
             let len = x.len();
             let (mut uf, mut vf, mut wf) = ([0.0; CHUNK], [0.0; CHUNK], [0.0; CHUNK]);
@@ -375,7 +383,7 @@ pub fn step_parcels<F: Flow>(
                 let mut pos = start_pos;
                 let mut vel = start_vel;
                 let fluid = [uf[i] + tu[i], vf[i] + tv[i], wf[i] + tw[i]];
-                let dv = advance_grain(
+                let (dv, rate_used) = advance_grain(
                     scheme,
                     &mut pos,
                     &mut vel,
@@ -388,6 +396,7 @@ pub fn step_parcels<F: Flow>(
                 );
                 // Reaction on the air: minus the drag impulse over the step.
                 let m = count[i] * mass[i] / dt;
+                conductance[i] = count[i] * mass[i] * rate_used;
                 fx[i] = -m * dv[0];
                 fy[i] = -m * dv[1];
                 fz[i] = -m * dv[2];
@@ -424,6 +433,7 @@ pub fn step_parcels<F: Flow>(
         &scratch.force_y[..n],
         &scratch.force_z[..n],
     );
+    flow.add_particle_conductance(&parcels.z, &scratch.conductance[..n]);
     let mut max_speed2: f64 = 0.0;
     for i in 0..n {
         let speed2 = parcels.u[i].powi(2) + parcels.v[i].powi(2) + parcels.w[i].powi(2);

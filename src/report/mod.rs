@@ -70,6 +70,8 @@ struct Line {
     points: Vec<(f64, f64)>,
     dashed: bool,
     markers: bool,
+    /// Colour index (default: the line's position).
+    colour: Option<usize>,
 }
 
 fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
@@ -129,7 +131,7 @@ fn chart(
                     .light_line_style(WHITE.mix(0.0))
                     .draw()?;
                 for (i, l) in lines.iter().enumerate() {
-                    let colour = COLOURS[i % COLOURS.len()];
+                    let colour = COLOURS[l.colour.unwrap_or(i) % COLOURS.len()];
                     let style =
                         ShapeStyle::from(&colour).stroke_width(if l.dashed { 1 } else { 2 });
                     let pts: Vec<(f64, f64)> = l
@@ -508,7 +510,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
     if !runs.is_empty() {
         // Wind profiles before and during saltation, focus point marked.
         let mut lines = Vec::new();
-        for r in runs {
+        for (i, r) in runs.iter().enumerate() {
             let z = col(&r.profiles, 0);
             lines.push(Line {
                 label: format!("{} during", run_label(r)),
@@ -518,6 +520,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                     .collect(),
                 dashed: false,
                 markers: false,
+                colour: Some(i),
             });
             lines.push(Line {
                 label: format!("{} before", run_label(r)),
@@ -527,6 +530,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                     .collect(),
                 dashed: true,
                 markers: false,
+                colour: Some(i),
             });
         }
         let mut marks = Vec::new();
@@ -542,6 +546,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                 }
             }
         }
+        cross.sort_by(|a, b| a.1.total_cmp(&b.1));
         if let Some(&(u, z)) = cross.get(cross.len() / 2) {
             marks.push((u, z, format!("  focus {:.1} mm", z * 1e3)));
         }
@@ -583,6 +588,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                         .collect(),
                     dashed: false,
                     markers: false,
+                    colour: None,
                 })
                 .collect();
             push(
@@ -601,6 +607,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                     .collect(),
                 dashed: false,
                 markers: false,
+                colour: None,
             })
             .collect();
         push(
@@ -626,6 +633,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                     .collect(),
                 dashed: false,
                 markers: false,
+                colour: None,
             })
             .collect();
         push(
@@ -650,6 +658,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                 points: t.iter().copied().zip(col(&r.series, *i)).collect(),
                 dashed: false,
                 markers: false,
+                colour: None,
             })
             .collect();
         push(
@@ -694,12 +703,14 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                 points: rows.iter().map(|r| (r.u_star, r.q)).collect(),
                 dashed: false,
                 markers: true,
+                colour: None,
             });
             ue_lines.push(Line {
                 label,
                 points: rows.iter().map(|r| (r.u_star, r.u_star_eq)).collect(),
                 dashed: false,
                 markers: true,
+                colour: None,
             });
             if b == 0 {
                 let cond = crate::models::FluxConditions {
@@ -723,6 +734,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                             .collect(),
                         dashed: true,
                         markers: false,
+                        colour: None,
                     });
                 }
                 for law in crate::models::literature_laws(bed.diameter_sd_m > 0.0) {
@@ -731,6 +743,7 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                         points: us.iter().map(|u| (*u, law.flux(*u, &cond))).collect(),
                         dashed: true,
                         markers: false,
+                        colour: None,
                     });
                 }
             }

@@ -660,6 +660,6 @@ mod tests {
         let e = Scene::from_toml_str("[bed]\nmean_diameter = nan\n", &[])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("nan"), "{e}");
+        assert!(e.contains("NaN") && e.contains("bed.mean_diameter"), "{e}");
     }
 }

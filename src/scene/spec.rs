@@ -112,7 +112,7 @@ pub const KEYS: &[KeySpec] = &[
         Str("column"),
         "-",
         Choice(&["prescribed", "column", "les", "auto"]),
-        "prescribed: fixed log-law wind, one-way (tests); column: horizontally averaged mixing-length wind; les: 3-D large-eddy simulation; auto: column unless the scene needs the LES"
+        "prescribed: fixed log-law wind, one-way (tests); column: horizontally averaged mixing-length wind; les: 3-D large-eddy simulation; auto: column, unless mean grains are carried in suspension (Rouse number w_s/(kappa u*) < 1), then les"
     ),
     key!(
         "flow.turbulence",

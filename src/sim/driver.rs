@@ -128,10 +128,26 @@ pub fn run_scene_with_checkpoints(
     }
 }
 
-/// The model `auto` stands for (see ARCHITECTURE.md, "model only what a scene requires").
+/// The model `auto` stands for ("model only what a scene requires"): the
+/// column model, unless the scene's grains are light enough to be carried in
+/// suspension — Rouse number w_s/(κ u*) below 1 for a mean grain — which only
+/// the LES resolves (the column's stochastic turbulence is a model of it).
 pub fn resolve_model(scene: &Scene) -> FlowModel {
     match scene.flow.model {
-        FlowModel::Auto => FlowModel::Column,
+        FlowModel::Auto => {
+            let drag = crate::grains::DragParams {
+                fluid_density: scene.fluid.density,
+                viscosity: scene.fluid.kinematic_viscosity,
+                grain_density: scene.bed.grain_density,
+                gravity: scene.fluid.gravity,
+            };
+            let settling = crate::grains::terminal_velocity(&drag, scene.bed.mean_diameter);
+            if settling < crate::flow::KARMAN * scene.forcing.u_star {
+                FlowModel::Les
+            } else {
+                FlowModel::Column
+            }
+        }
         m => m,
     }
 }

@@ -172,10 +172,14 @@ impl<F: Flow> Simulation<F> {
         );
         // A NaN speed fails this comparison too.
         if self.events.max_speed.partial_cmp(&MAX_GRAIN_SPEED) != Some(std::cmp::Ordering::Less) {
+            let hint = match self.grain_step.scheme {
+                crate::scene::Integrator::Euler => "forward Euler needs dt below about twice the grain response time: use numerics.integrator = \"exponential\" or a smaller numerics.dt",
+                crate::scene::Integrator::Exponential => "the grain integrator is stable for any step, so the two-way coupling with the air went unstable: use a smaller numerics.dt",
+            };
             return Err(SimError::UnstableGrains {
                 time: self.time,
                 what: format!(
-                    "a grain reached speed {:.3e} m s-1 with numerics.dt = {dt:.3e} s and integrator {:?}; forward Euler needs dt below about twice the grain response time: use numerics.integrator = \"exponential\" or a smaller numerics.dt",
+                    "a grain reached speed {:.3e} m s-1 with numerics.dt = {dt:.3e} s and integrator {:?}; {hint}",
                     self.events.max_speed, self.grain_step.scheme
                 ),
             });

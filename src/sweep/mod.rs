@@ -299,7 +299,8 @@ pub fn run_case(case: &Case) -> Result<Summary, SweepError> {
 /// seed, so the result does not depend on scheduling). `on_done` is called
 /// from worker threads as each case finishes; an error from it stops the sweep.
 /// What [`run_parallel`] calls as each case finishes.
-pub type OnCaseDone<'a, E> = dyn Fn(&Case, Result<Summary, SweepError>) -> Result<(), E> + Sync + 'a;
+pub type OnCaseDone<'a, E> =
+    dyn Fn(&Case, Result<Summary, SweepError>) -> Result<(), E> + Sync + 'a;
 
 pub fn run_parallel<E: Send>(cases: &[&Case], on_done: &OnCaseDone<'_, E>) -> Result<(), E> {
     use rayon::prelude::*;

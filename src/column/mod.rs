@@ -423,6 +423,10 @@ impl Flow for ColumnFlow {
         [s.value(), self.pending_other[0], self.pending_other[1]]
     }
 
+    fn uses_conductance(&self) -> bool {
+        self.scheme == ColumnScheme::Transient
+    }
+
     fn add_particle_conductance(&mut self, z: &[f64], conductance: &[f64]) {
         for (zi, g) in z.iter().zip(conductance) {
             let k = self.bracket(*zi).unwrap_or_default();

@@ -210,48 +210,41 @@ pub fn matrix() -> Vec<ExtremeCase> {
             Bounded,
         ),
     ];
-    {
-        m.push(case(
-            "les coarse 16x16x24",
-            &[
-                "flow.model=les",
-                "les.nx=16",
-                "les.ny=16",
-                "les.nz=24",
-                "run.duration=1",
-                "run.window=0.5",
-            ],
-            Bounded,
-        ));
-        m.push(case(
-            "les fine dt 32x32x48",
-            &[
-                "flow.model=les",
-                "les.nx=32",
-                "les.ny=32",
-                "les.nz=48",
-                "run.duration=0.5",
-                "run.window=0.25",
-                "numerics.dt=2e-4",
-                "output.sample_interval=0.01",
-            ],
-            Bounded,
-        ));
-        m.push(case(
-            "les u*=1.0",
-            &[
-                "flow.model=les",
-                "les.nx=16",
-                "les.ny=16",
-                "les.nz=24",
-                "run.duration=1",
-                "run.window=0.5",
-                "forcing.u_star=1.0",
-                "numerics.parcel_mass=4e-3",
-            ],
-            Bounded,
-        ));
-    }
+    // LES cases: short runs on coarse grids (a fine-step one on a finer grid).
+    let les = |extra: &[&'static str]| -> Vec<&'static str> {
+        let mut o = vec!["flow.model=les", "run.duration=1", "run.window=0.5"];
+        o.extend_from_slice(extra);
+        o
+    };
+    m.push(case(
+        "les coarse 16x16x24",
+        &les(&["les.nx=16", "les.ny=16", "les.nz=24"]),
+        Bounded,
+    ));
+    m.push(case(
+        "les fine dt 32x32x48",
+        &les(&[
+            "les.nx=32",
+            "les.ny=32",
+            "les.nz=48",
+            "run.duration=0.5",
+            "run.window=0.25",
+            "numerics.dt=2e-4",
+            "output.sample_interval=0.01",
+        ]),
+        Bounded,
+    ));
+    m.push(case(
+        "les u*=1.0",
+        &les(&[
+            "les.nx=16",
+            "les.ny=16",
+            "les.nz=24",
+            "forcing.u_star=1.0",
+            "numerics.parcel_mass=4e-3",
+        ]),
+        Bounded,
+    ));
     m
 }
 

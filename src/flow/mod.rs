@@ -101,6 +101,12 @@ pub trait Flow: Sync {
     /// step). The default ignores them.
     fn add_particle_conductance(&mut self, _z: &[f64], _conductance: &[f64]) {}
 
+    /// Whether [`Flow::add_particle_conductance`] is used (the grain step skips
+    /// computing conductances otherwise).
+    fn uses_conductance(&self) -> bool {
+        false
+    }
+
     /// Total force [N] the grains exert on the air now (sum of the pending sources).
     fn particle_force_total(&self) -> [f64; 3];
 

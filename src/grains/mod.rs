@@ -344,6 +344,7 @@ pub fn step_parcels<F: Flow>(
     scratch.resize(n);
     let domain = flow.domain();
     let flow_ref: &F = flow;
+    let want_conductance = flow.uses_conductance();
     let GrainStep { scheme, drag, dt } = *cfg;
     let state = (
         parcels.x.par_chunks_mut(CHUNK),
@@ -396,7 +397,9 @@ pub fn step_parcels<F: Flow>(
                 );
                 // Reaction on the air: minus the drag impulse over the step.
                 let m = count[i] * mass[i] / dt;
-                conductance[i] = count[i] * mass[i] * rate_used;
+                if want_conductance {
+                    conductance[i] = count[i] * mass[i] * rate_used;
+                }
                 fx[i] = -m * dv[0];
                 fy[i] = -m * dv[1];
                 fz[i] = -m * dv[2];
@@ -433,7 +436,9 @@ pub fn step_parcels<F: Flow>(
         &scratch.force_y[..n],
         &scratch.force_z[..n],
     );
-    flow.add_particle_conductance(&parcels.z, &scratch.conductance[..n]);
+    if want_conductance {
+        flow.add_particle_conductance(&parcels.z, &scratch.conductance[..n]);
+    }
     let mut max_speed2: f64 = 0.0;
     for i in 0..n {
         let speed2 = parcels.u[i].powi(2) + parcels.v[i].powi(2) + parcels.w[i].powi(2);

@@ -597,58 +597,41 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                 chart(title, x, "z [m]", &lines, logx, false, &[]),
             );
         }
-        let lines: Vec<Line> = runs
-            .iter()
-            .map(|r| Line {
-                label: run_label(r),
-                points: col(&r.series, 0)
-                    .into_iter()
-                    .zip(col(&r.series, 3))
-                    .collect(),
-                dashed: false,
-                markers: false,
-                colour: None,
-            })
-            .collect();
-        push(
-            "surface_friction_velocity.svg",
-            "Bed-averaged surface friction velocity u*,s(t).",
-            chart(
+        for (file, caption, title, y_label, i) in [
+            (
+                "surface_friction_velocity.svg",
+                "Bed-averaged surface friction velocity u*,s(t).",
                 "Surface friction velocity",
-                "t [s]",
                 "u*,s [m/s]",
-                &lines,
-                false,
-                false,
-                &[],
+                3usize,
             ),
-        );
-        let lines: Vec<Line> = runs
-            .iter()
-            .map(|r| Line {
-                label: run_label(r),
-                points: col(&r.series, 0)
-                    .into_iter()
-                    .zip(col(&r.series, 1))
-                    .collect(),
-                dashed: false,
-                markers: false,
-                colour: None,
-            })
-            .collect();
-        push(
-            "mass_aloft.svg",
-            "Mass of grains aloft per unit bed area.",
-            chart(
+            (
+                "mass_aloft.svg",
+                "Mass of grains aloft per unit bed area.",
                 "Mass aloft",
-                "t [s]",
                 "M [kg/m2]",
-                &lines,
-                false,
-                false,
-                &[],
+                1,
             ),
-        );
+        ] {
+            let lines: Vec<Line> = runs
+                .iter()
+                .map(|r| Line {
+                    label: run_label(r),
+                    points: col(&r.series, 0)
+                        .into_iter()
+                        .zip(col(&r.series, i))
+                        .collect(),
+                    dashed: false,
+                    markers: false,
+                    colour: None,
+                })
+                .collect();
+            push(
+                file,
+                caption,
+                chart(title, "t [s]", y_label, &lines, false, false, &[]),
+            );
+        }
         let r = &runs[0];
         let t = col(&r.series, 0);
         let lines: Vec<Line> = [("entrainment", 4usize), ("splash", 5), ("deposition", 6)]

@@ -9,6 +9,22 @@ use saltation::sim::{self, driver::Progress};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// println! that ignores a closed pipe (`saltation fit ... | head`) instead of panicking.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+/// print! that ignores a closed pipe.
+macro_rules! say_raw {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
 #[derive(Parser)]
 #[command(
     name = "saltation",
@@ -186,20 +202,21 @@ fn cmd_run(
     saltation::io::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;
     let s = &output.summary;
-    println!("model              {}", s.model);
-    println!("u*                 {:.3} m s-1", s.u_star);
-    println!("Q                  {:.5} ± {:.5} kg m-1 s-1", s.q, s.q_sd);
-    println!(
+    say!("model              {}", s.model);
+    say!("u*                 {:.3} m s-1", s.u_star);
+    say!("Q                  {:.5} ± {:.5} kg m-1 s-1", s.q, s.q_sd);
+    say!(
         "u*,eq              {:.4} ± {:.4} m s-1",
-        s.u_star_eq, s.u_star_eq_sd
+        s.u_star_eq,
+        s.u_star_eq_sd
     );
-    println!("mass aloft         {:.4e} kg m-2", s.mass_aloft);
+    say!("mass aloft         {:.4e} kg m-2", s.mass_aloft);
     match s.time_to_steady_s {
-        Some(t) => println!("steady after       {t:.2} s of saltation"),
-        None => println!("steady             no (ran {:.2} s)", s.simulated_s),
+        Some(t) => say!("steady after       {t:.2} s of saltation"),
+        None => say!("steady             no (ran {:.2} s)", s.simulated_s),
     }
-    println!("wall time          {:.2} s", s.wall_time_s);
-    println!("written            {}", out.display());
+    say!("wall time          {:.2} s", s.wall_time_s);
+    say!("written            {}", out.display());
     Ok(())
 }
 
@@ -218,14 +235,19 @@ fn cmd_tradeoff(
     })?;
     saltation::io::write_tradeoff(&out, &results)?;
     let reference = results.last().expect("at least one level");
-    println!(
+    say!(
         "{:<38} {:>9} {:>11} {:>9} {:>9} {:>9}",
-        "level", "wall [s]", "Q [kg/m/s]", "err Q", "err u*eq", "err q(z)"
+        "level",
+        "wall [s]",
+        "Q [kg/m/s]",
+        "err Q",
+        "err u*eq",
+        "err q(z)"
     );
     for r in &results {
         let d = saltation::tradeoff::deviation(&r.output, &reference.output);
         let s = &r.output.summary;
-        println!(
+        say!(
             "{:<38} {:>9.2} {:>11.5} {:>8.2}% {:>8.2}% {:>8.2}%",
             r.level.name,
             s.wall_time_s,
@@ -235,7 +257,7 @@ fn cmd_tradeoff(
             100.0 * d.q_profile
         );
     }
-    println!("written            {}", out.join("table.csv").display());
+    say!("written            {}", out.join("table.csv").display());
     Ok(())
 }
 
@@ -294,7 +316,7 @@ fn cmd_sweep(
         "cases {} did not finish",
         missing.join(", ")
     );
-    println!(
+    say!(
         "{} cases ({} run now, {} already done) in {:.1} s; table {}",
         mine.len(),
         pending.len(),
@@ -320,7 +342,7 @@ fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {
             if missing.len() > 5 { ", ..." } else { "" }
         );
     }
-    println!("{n} cases merged into {}", out.join("table.csv").display());
+    say!("{n} cases merged into {}", out.join("table.csv").display());
     Ok(())
 }
 
@@ -337,7 +359,7 @@ fn cmd_fit(table: PathBuf, out: PathBuf) -> Result<()> {
     )?;
     for bed in &report.beds {
         let key: Vec<String> = bed.key.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        println!(
+        say!(
             "bed {} ({} points, u*,it = {:.4} m s-1)",
             key.join(" "),
             bed.points,
@@ -352,7 +374,7 @@ fn cmd_fit(table: PathBuf, out: PathBuf) -> Result<()> {
                     None => format!("{} = {:.4}", c.spec.name, c.value),
                 })
                 .collect();
-            println!(
+            say!(
                 "  {:<14} {:<44} RMSE {:.5} kg m-1 s-1",
                 f.law.name(),
                 coeffs.join(", "),
@@ -360,14 +382,14 @@ fn cmd_fit(table: PathBuf, out: PathBuf) -> Result<()> {
             );
         }
         for failure in &bed.failures {
-            println!(
+            say!(
                 "  {:<14} not fitted: {}",
                 failure.law.name(),
                 failure.reason
             );
         }
     }
-    println!(
+    say!(
         "written            {}",
         out.join("coefficients.csv").display()
     );
@@ -389,7 +411,7 @@ fn cmd_models(
     }
     let refs: Vec<&dyn MassFluxLaw> = laws.iter().map(|l| l.as_ref()).collect();
     let table = models::tabulate(&refs, &u_star, &conditions)?;
-    print!("{}", table.to_csv());
+    say_raw!("{}", table.to_csv());
     Ok(())
 }
 
@@ -409,14 +431,14 @@ fn cmd_check_extremes(out: PathBuf) -> Result<()> {
             .as_ref()
             .map(|s| format!("Q = {:.3e}, u*,eq = {:.3}", s.q, s.u_star_eq))
             .unwrap_or_default();
-        println!(
+        say!(
             "{} {:<34} {q} {}",
             if v.pass { "pass" } else { "FAIL" },
             v.case.name,
             v.note
         );
     }
-    println!(
+    say!(
         "{} of {} cases pass; table {}",
         verdicts.len() - failed,
         verdicts.len(),
@@ -456,9 +478,9 @@ fn cmd_report(dirs: Vec<PathBuf>, out: PathBuf) -> Result<()> {
             Some(false) => "NOT reproduced",
             None => "not tested    ",
         };
-        println!("{verdict} {}: {}", c.claim, c.measured);
+        say!("{verdict} {}: {}", c.claim, c.measured);
     }
-    println!("written            {}", out.join("index.html").display());
+    say!("written            {}", out.join("index.html").display());
     Ok(())
 }
 
@@ -498,12 +520,12 @@ fn main() -> ExitCode {
         } => cmd_models(u_star, u_star_it, diameter, non_uniform, doorschot_lehning),
         Command::Scene { set } => {
             if set.is_empty() {
-                print!("{}", scene::documented_default());
+                say_raw!("{}", scene::documented_default());
                 Ok(())
             } else {
                 Scene::default()
                     .with_overrides(&set)
-                    .map(|s| print!("{}", s.to_toml()))
+                    .map(|s| say_raw!("{}", s.to_toml()))
                     .map_err(Into::into)
             }
         }

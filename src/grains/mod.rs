@@ -28,6 +28,16 @@ pub struct DragParams {
 }
 
 impl DragParams {
+    /// The air and grain properties of a scene.
+    pub fn from_scene(scene: &crate::scene::Scene) -> DragParams {
+        DragParams {
+            fluid_density: scene.fluid.density,
+            viscosity: scene.fluid.kinematic_viscosity,
+            grain_density: scene.bed.grain_density,
+            gravity: scene.fluid.gravity,
+        }
+    }
+
     /// Stokes relaxation rate 18 ρ_f ν_f / (ρ_p d²) [s⁻¹] (1/τ_p in the Stokes limit).
     #[inline]
     pub fn stokes_rate(&self, d: f64) -> f64 {

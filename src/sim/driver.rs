@@ -135,12 +135,7 @@ pub fn run_scene_with_checkpoints(
 pub fn resolve_model(scene: &Scene) -> FlowModel {
     match scene.flow.model {
         FlowModel::Auto => {
-            let drag = crate::grains::DragParams {
-                fluid_density: scene.fluid.density,
-                viscosity: scene.fluid.kinematic_viscosity,
-                grain_density: scene.bed.grain_density,
-                gravity: scene.fluid.gravity,
-            };
+            let drag = crate::grains::DragParams::from_scene(scene);
             let settling = crate::grains::terminal_velocity(&drag, scene.bed.mean_diameter);
             if settling < crate::flow::KARMAN * scene.forcing.u_star {
                 FlowModel::Les

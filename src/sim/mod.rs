@@ -76,12 +76,7 @@ impl<F: Flow> Simulation<F> {
     pub fn new(scene: &Scene, flow: F) -> Result<Simulation<F>, SimError> {
         let bed = Bed::from_scene(scene)?;
         let surface = Surface::from_scene(scene, &bed)?;
-        let drag = DragParams {
-            fluid_density: scene.fluid.density,
-            viscosity: scene.fluid.kinematic_viscosity,
-            grain_density: scene.bed.grain_density,
-            gravity: scene.fluid.gravity,
-        };
+        let drag = DragParams::from_scene(scene);
         let turbulence = match scene.flow.turbulence {
             Switch::On => true,
             Switch::Off => false,

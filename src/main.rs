@@ -173,11 +173,13 @@ fn cmd_run(
         None
     };
     let bar = progress_bar(quiet, scene.run.duration);
+    let started = std::time::Instant::now();
     let mut on_progress = |p: &Progress| {
         bar.set_position((p.time.max(0.0) * 1000.0) as u64);
+        let steps_per_s = p.steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
         bar.set_message(format!(
-            "t = {:.2} s, {} parcels, u*s = {:.3} m/s",
-            p.time, p.parcels, p.u_star_s
+            "t = {:.2} s, {:.0} steps/s, {} parcels, u*s = {:.3} m/s",
+            p.time, steps_per_s, p.parcels, p.u_star_s
         ));
     };
     let mut write_checkpoint = |bytes: &[u8]| {

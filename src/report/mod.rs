@@ -286,77 +286,95 @@ fn s1_points(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(f64, f64, f64, f64,
 /// The reference study's known results against the outputs.
 pub fn reference_checks(runs: &[RunData], sweeps: &[SweepData]) -> Vec<Check> {
     let mut checks = Vec::new();
-    let s1 = s1_points(runs, sweeps);
-    let at_04: Vec<f64> = s1
-        .iter()
-        .filter(|p| (p.0 - 0.4).abs() < 1e-9)
-        .map(|p| p.2)
-        .collect();
-    checks.push(match at_04.first() {
-        Some(&v) => Check {
-            claim: "u*,eq at u* = 0.4 m/s (S1) is about 0.175 m/s",
-            reference: "0.175 m/s".into(),
-            measured: format!("{v:.3} m/s ({:+.0} %)", 100.0 * (v / 0.175 - 1.0)),
-            reproduced: Some((v / 0.175 - 1.0).abs() <= 0.15),
-        },
-        None => Check {
-            claim: "u*,eq at u* = 0.4 m/s (S1) is about 0.175 m/s",
-            reference: "0.175 m/s".into(),
-            measured: "no S1 output at u* = 0.4".into(),
-            reproduced: None,
-        },
-    });
-    let claim = "u*,eq falls slightly as u* rises (S1)";
-    checks.push(if s1.len() >= 3 {
-        let first = s1.first().expect("points");
-        let last = s1.last().expect("points");
-        let fall = (first.2 - last.2) / first.2;
-        Check {
-            claim,
-            reference: "slight fall".into(),
-            measured: format!(
-                "{:.3} → {:.3} m/s from u* = {:.2} to {:.2} ({:.0} % fall)",
-                first.2,
-                last.2,
-                first.0,
-                last.0,
-                100.0 * fall
-            ),
-            reproduced: Some(fall > 0.0 && fall < 0.25),
-        }
-    } else {
-        Check {
-            claim,
-            reference: "slight fall".into(),
-            measured: "fewer than 3 S1 points".into(),
-            reproduced: None,
-        }
-    });
-    let claim = "near the bed (< 1 cm) the mean grain speed hardly changes with u* (S1)";
-    let speeds: Vec<f64> = s1
-        .iter()
-        .map(|p| p.3)
-        .filter(|v| v.is_finite() && *v > 0.0)
-        .collect();
-    checks.push(if speeds.len() >= 3 {
-        let (lo, hi) = speeds
+    let s1_all = s1_points(runs, sweeps);
+    // The S1 trends are judged per model: LES and column points are not mixed.
+    let mut models: Vec<String> = s1_all.iter().map(|p| p.4.clone()).collect();
+    models.sort();
+    models.dedup();
+    if models.is_empty() {
+        models.push(String::new());
+    }
+    for model in &models {
+        let s1: Vec<_> = s1_all.iter().filter(|p| &p.4 == model).cloned().collect();
+        let tag = if model.is_empty() {
+            String::new()
+        } else {
+            format!("{model}: ")
+        };
+        let at_04: Vec<f64> = s1
             .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(*v), b.max(*v)));
-        let spread = (hi - lo) / (0.5 * (hi + lo));
-        Check {
-            claim,
-            reference: "nearly constant".into(),
-            measured: format!("{lo:.2} to {hi:.2} m/s ({:.0} % spread)", 100.0 * spread),
-            reproduced: Some(spread < 0.2),
-        }
-    } else {
-        Check {
-            claim,
-            reference: "nearly constant".into(),
-            measured: "fewer than 3 S1 points".into(),
-            reproduced: None,
-        }
-    });
+            .filter(|p| (p.0 - 0.4).abs() < 1e-9)
+            .map(|p| p.2)
+            .collect();
+        checks.push(match at_04.first() {
+            Some(&v) => Check {
+                claim: "u*,eq at u* = 0.4 m/s (S1) is about 0.175 m/s",
+                reference: "0.175 m/s".into(),
+                measured: format!("{tag}{v:.3} m/s ({:+.0} %)", 100.0 * (v / 0.175 - 1.0)),
+                reproduced: Some((v / 0.175 - 1.0).abs() <= 0.15),
+            },
+            None => Check {
+                claim: "u*,eq at u* = 0.4 m/s (S1) is about 0.175 m/s",
+                reference: "0.175 m/s".into(),
+                measured: format!("{tag}no S1 output at u* = 0.4"),
+                reproduced: None,
+            },
+        });
+        let claim = "u*,eq falls slightly as u* rises (S1)";
+        checks.push(if s1.len() >= 3 {
+            let first = s1.first().expect("points");
+            let last = s1.last().expect("points");
+            let fall = (first.2 - last.2) / first.2;
+            Check {
+                claim,
+                reference: "slight fall".into(),
+                measured: format!(
+                    "{tag}{:.3} → {:.3} m/s from u* = {:.2} to {:.2} ({:.0} % fall)",
+                    first.2,
+                    last.2,
+                    first.0,
+                    last.0,
+                    100.0 * fall
+                ),
+                reproduced: Some(fall > 0.0 && fall < 0.25),
+            }
+        } else {
+            Check {
+                claim,
+                reference: "slight fall".into(),
+                measured: format!("{tag}fewer than 3 S1 points"),
+                reproduced: None,
+            }
+        });
+        let claim = "near the bed (< 1 cm) the mean grain speed hardly changes with u* (S1)";
+        let speeds: Vec<f64> = s1
+            .iter()
+            .map(|p| p.3)
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .collect();
+        checks.push(if speeds.len() >= 3 {
+            let (lo, hi) = speeds
+                .iter()
+                .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(*v), b.max(*v)));
+            let spread = (hi - lo) / (0.5 * (hi + lo));
+            Check {
+                claim,
+                reference: "nearly constant".into(),
+                measured: format!(
+                    "{tag}{lo:.2} to {hi:.2} m/s ({:.0} % spread)",
+                    100.0 * spread
+                ),
+                reproduced: Some(spread < 0.2),
+            }
+        } else {
+            Check {
+                claim,
+                reference: "nearly constant".into(),
+                measured: format!("{tag}fewer than 3 S1 points"),
+                reproduced: None,
+            }
+        });
+    }
     // Focus point from run directories of the S1 bed at different u* (same model).
     let claim =
         "saltation wind profiles for different u* cross at a focus point about 7 mm above the bed";

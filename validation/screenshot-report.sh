@@ -7,6 +7,6 @@ html=$(realpath "$1")
 png=${2:-$(dirname "$html")/screenshot.png}
 chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
   --disable-background-networking --disable-component-update --disable-sync \
-  --user-data-dir="$(mktemp -d)" --hide-scrollbars --window-size=1200,9000 \
+  --user-data-dir="$(mktemp -d)" --hide-scrollbars --window-size=1200,7000 \
   --screenshot="$png" "file://$html" 2>/dev/null
 echo "$png"

@@ -599,10 +599,13 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                 .iter()
                 .map(|r| Line {
                     label: run_label(r),
+                    // Only layers that hold grains: elsewhere ⟨u_p⟩ is undefined.
                     points: col(&r.profiles, i)
                         .into_iter()
                         .zip(col(&r.profiles, 0))
-                        .filter(|(v, _)| !logx || *v > 0.0)
+                        .zip(col(&r.profiles, 2))
+                        .filter(|((v, _), c)| *c > 0.0 && (!logx || *v > 0.0))
+                        .map(|(p, _)| p)
                         .collect(),
                     dashed: false,
                     markers: false,
@@ -895,7 +898,11 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
                     let _ = write!(
                         html,
                         "<{tag}{class}>{}</{tag}>",
-                        escape(c.trim_matches('*'))
+                        escape(
+                            c.strip_prefix("**")
+                                .and_then(|x| x.strip_suffix("**"))
+                                .unwrap_or(c)
+                        )
                     );
                 }
                 html.push_str("</tr>\n");

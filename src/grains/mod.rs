@@ -230,7 +230,7 @@ impl StepScratch {
 ///   predictor, Re^0.687 there from a first-order expansion about the start
 ///   (exact to the order that matters), which makes the scheme second order in
 ///   time for a frozen fluid velocity; it is stable and bounded for any dt/τ_p.
-#[inline]
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn advance_grain(
     scheme: Integrator,

@@ -556,6 +556,13 @@ impl LesFlow {
     /// Strain, |S| and stresses of the present state (no coefficient update):
     /// fills the stress statistics.
     fn evaluate_stresses(&mut self) {
+        self.strain_of_present_state();
+        self.sgs_stresses();
+        self.collect_stats();
+    }
+
+    /// Strain rate S_ij and |S| of the present velocity (wall model at z₁).
+    fn strain_of_present_state(&mut self) {
         let g = &self.grid;
         sgs::strain_rate(
             g,
@@ -568,6 +575,11 @@ impl LesFlow {
             &mut self.strain,
         );
         sgs::strain_magnitude(g, &self.strain, &mut self.sabs);
+    }
+
+    /// Sub-grid stresses τ_ij from the present strain and coefficients.
+    fn sgs_stresses(&mut self) {
+        let g = &self.grid;
         self.sgs.stresses(
             g,
             &self.spec,
@@ -579,7 +591,6 @@ impl LesFlow {
             &mut self.tau,
             &mut self.stats,
         );
-        self.collect_stats();
     }
 
     fn collect_stats(&mut self) {
@@ -629,18 +640,8 @@ impl LesFlow {
     fn right_hand_side(&mut self) {
         self.advection();
         let t0 = Instant::now();
+        self.strain_of_present_state();
         let g = &self.grid;
-        sgs::strain_rate(
-            g,
-            &self.spec,
-            &self.pool,
-            &self.u,
-            &self.v,
-            &self.w,
-            &self.wall,
-            &mut self.strain,
-        );
-        sgs::strain_magnitude(g, &self.strain, &mut self.sabs);
         if self.sgs.due(self.steps) {
             let t1 = Instant::now();
             self.sgs.update_lasd(
@@ -656,17 +657,8 @@ impl LesFlow {
                 self.times.lasd_update += t1.elapsed().as_secs_f64();
             }
         }
-        self.sgs.stresses(
-            g,
-            &self.spec,
-            &self.pool,
-            &self.strain,
-            &self.sabs,
-            &self.wall,
-            [&self.up, &self.vp, &self.wp],
-            &mut self.tau,
-            &mut self.stats,
-        );
+        self.sgs_stresses();
+        let g = &self.grid;
         sgs::subtract_divergence(
             g,
             &self.tau,

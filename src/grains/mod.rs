@@ -45,18 +45,31 @@ impl DragParams {
     }
 }
 
+/// Exponent of the Schiller–Naumann correction.
+const NAUMANN_EXPONENT: f64 = 0.687;
+
+/// Re^0.687, as exp(0.687 ln Re): glibc's pow is several times slower than
+/// exp and log, and this sits in the hot loop of every grain step.
+#[inline(always)]
+fn naumann_power(reynolds: f64) -> f64 {
+    if reynolds > 0.0 {
+        (NAUMANN_EXPONENT * reynolds.ln()).exp()
+    } else {
+        0.0
+    }
+}
+
 /// Schiller–Naumann drag coefficient C_D = 24/Re (1 + 0.15 Re^0.687).
 #[inline]
 pub fn drag_coefficient(reynolds: f64) -> f64 {
-    24.0 / reynolds * (1.0 + 0.15 * reynolds.powf(0.687))
+    24.0 / reynolds * (1.0 + 0.15 * naumann_power(reynolds))
 }
 
 /// Relaxation rate 1/τ_p = (3/4)(ρ_f/ρ_p)(C_D/d) U_r, written as the Stokes rate
 /// times the Schiller–Naumann correction (finite as U_r → 0).
 #[inline]
 pub fn relaxation_rate(stokes_rate: f64, relative_speed: f64, d: f64, viscosity: f64) -> f64 {
-    let re = relative_speed * d / viscosity;
-    stokes_rate * (1.0 + 0.15 * re.powf(0.687))
+    stokes_rate * (1.0 + 0.15 * naumann_power(relative_speed * d / viscosity))
 }
 
 /// Terminal settling speed [m s⁻¹] of a grain of diameter `d` in still air
@@ -246,12 +259,7 @@ pub fn advance_grain(
     let rel = [vel[0] - fluid[0], vel[1] - fluid[1], vel[2] - fluid[2]];
     let speed = (rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]).sqrt();
     let re0 = speed * d / viscosity;
-    // Re^0.687 as exp(0.687 ln Re): glibc's pow is several times slower than exp and log.
-    let p0 = if re0 > 0.0 {
-        (0.687 * re0.ln()).exp()
-    } else {
-        0.0
-    };
+    let p0 = naumann_power(re0);
     let k0 = stokes_rate * (1.0 + 0.15 * p0);
     match scheme {
         Integrator::Euler => {
@@ -279,9 +287,9 @@ pub fn advance_grain(
             // Re_half^0.687 ≈ Re0^0.687 (1 + 0.687 (Re_half/Re0 − 1)): the error is
             // second order in the (first-order) change of Re over half a step.
             let p_half = if re0 > 1e-3 {
-                (p0 * (1.0 + 0.687 * (speed_half / speed - 1.0))).max(0.0)
+                (p0 * (1.0 + NAUMANN_EXPONENT * (speed_half / speed - 1.0))).max(0.0)
             } else {
-                (speed_half * d / viscosity).powf(0.687)
+                naumann_power(speed_half * d / viscosity)
             };
             let k = stokes_rate * (1.0 + 0.15 * p_half);
             let decay = (-k * dt).exp();

@@ -193,6 +193,19 @@ fn col(rows: &[Vec<f64>], i: usize) -> Vec<f64> {
         .collect()
 }
 
+/// One solid line per run, its points picked from the run's outputs.
+fn per_run_lines(runs: &[RunData], points: impl Fn(&RunData) -> Vec<(f64, f64)>) -> Vec<Line> {
+    runs.iter()
+        .map(|r| Line {
+            label: run_label(r),
+            points: points(r),
+            dashed: false,
+            markers: false,
+            colour: None,
+        })
+        .collect()
+}
+
 fn run_label(r: &RunData) -> String {
     format!("{} u*={:.2}", r.summary.model, r.summary.u_star)
 }
@@ -595,23 +608,16 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                 false,
             ),
         ] {
-            let lines: Vec<Line> = runs
-                .iter()
-                .map(|r| Line {
-                    label: run_label(r),
-                    // Only layers that hold grains: elsewhere ⟨u_p⟩ is undefined.
-                    points: col(&r.profiles, i)
-                        .into_iter()
-                        .zip(col(&r.profiles, 0))
-                        .zip(col(&r.profiles, 2))
-                        .filter(|((v, _), c)| *c > 0.0 && (!logx || *v > 0.0))
-                        .map(|(p, _)| p)
-                        .collect(),
-                    dashed: false,
-                    markers: false,
-                    colour: None,
-                })
-                .collect();
+            // Only layers that hold grains: elsewhere ⟨u_p⟩ is undefined.
+            let lines = per_run_lines(runs, |r| {
+                col(&r.profiles, i)
+                    .into_iter()
+                    .zip(col(&r.profiles, 0))
+                    .zip(col(&r.profiles, 2))
+                    .filter(|((v, _), c)| *c > 0.0 && (!logx || *v > 0.0))
+                    .map(|(p, _)| p)
+                    .collect()
+            });
             push(
                 file,
                 caption,
@@ -634,19 +640,12 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
                 1,
             ),
         ] {
-            let lines: Vec<Line> = runs
-                .iter()
-                .map(|r| Line {
-                    label: run_label(r),
-                    points: col(&r.series, 0)
-                        .into_iter()
-                        .zip(col(&r.series, i))
-                        .collect(),
-                    dashed: false,
-                    markers: false,
-                    colour: None,
-                })
-                .collect();
+            let lines = per_run_lines(runs, |r| {
+                col(&r.series, 0)
+                    .into_iter()
+                    .zip(col(&r.series, i))
+                    .collect()
+            });
             push(
                 file,
                 caption,

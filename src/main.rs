@@ -135,6 +135,17 @@ enum Command {
         #[arg(long, default_value = "out/extremes")]
         out: PathBuf,
     },
+    /// Build the particle-free turbulent LES field (precursor) of a scene's grid
+    /// and write it; `les.precursor = "auto"` finds it in the cache, or name the file.
+    Precursor {
+        /// Scene file (TOML); omitted: the built-in default scene with flow.model = les.
+        scene: Option<PathBuf>,
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        set: Vec<String>,
+        /// Precursor file to write; omitted: the user cache, where `auto` looks.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Print the default scene as commented TOML (every key, unit, default, range).
     Scene {
         /// Override keys before printing.
@@ -172,6 +183,7 @@ fn cmd_run(
     } else {
         None
     };
+    prepare_precursor(&scene, quiet)?;
     let bar = progress_bar(quiet, scene.run.duration);
     let started = std::time::Instant::now();
     let mut on_progress = |p: &Progress| {
@@ -219,6 +231,83 @@ fn cmd_run(
     }
     say!("wall time          {:.2} s", s.wall_time_s);
     say!("written            {}", out.display());
+    Ok(())
+}
+
+/// Load (or build and cache) the LES precursor a scene asks for, saying so
+/// when it must be built: that takes minutes, once per grid.
+fn prepare_precursor(scene: &Scene, quiet: bool) -> Result<()> {
+    // Shown only once a build starts (the bar is hidden until then).
+    let bar = progress_bar(quiet, scene.les.precursor_time);
+    let shown = std::cell::Cell::new(false);
+    saltation::io::precursor::prepare(
+        scene,
+        &mut |msg| {
+            eprintln!("{msg}");
+            shown.set(true);
+        },
+        &mut |t| {
+            if shown.get() {
+                bar.set_position((t * 1000.0) as u64);
+                bar.set_message(format!("precursor t = {t:.0} s"));
+            }
+        },
+    )?;
+    bar.finish_and_clear();
+    Ok(())
+}
+
+fn cmd_precursor(
+    scene_path: Option<PathBuf>,
+    set: Vec<String>,
+    out: Option<PathBuf>,
+) -> Result<()> {
+    use saltation::les::precursor::{Precursor, PrecursorKey};
+    let mut set = set;
+    if scene_path.is_none() {
+        set.insert(0, "flow.model=les".to_string());
+    }
+    let scene = Scene::load(scene_path.as_deref(), &set)?;
+    let cfg = saltation::les::LesConfig::from_scene(&scene).map_err(anyhow::Error::msg)?;
+    let key = PrecursorKey::of(&cfg, scene.les.precursor_time);
+    let path = match out {
+        Some(p) => p,
+        None => saltation::io::precursor::cache_dir()
+            .context("no cache directory: give --out or set SALTATION_CACHE_DIR")?
+            .join(key.file_name()),
+    };
+    saltation::io::precursor::check_writable(&path)?;
+    eprintln!(
+        "building the LES precursor for {} into {}",
+        key.describe(),
+        path.display()
+    );
+    let bar = progress_bar(false, scene.les.precursor_time);
+    let started = std::time::Instant::now();
+    let p = Precursor::build(&cfg, scene.les.precursor_time, &mut |t| {
+        bar.set_position((t * 1000.0) as u64);
+    })?;
+    bar.finish_and_clear();
+    saltation::io::precursor::write(&path, &p)?;
+    let record = path.with_extension("spinup.csv");
+    saltation::io::precursor::write_spinup(&record, &p)?;
+    let eq = saltation::les::precursor::equilibration(&p.spinup);
+    say!("steps              {}", p.steps);
+    say!(
+        "resolved TKE       {:.4e} m2 s-2, within 10 % of its final level from t = {:.0} s",
+        eq.final_tke,
+        eq.tke_time
+    );
+    say!(
+        "stress profile     RMS deviation from u*^2 (1 - z/lz) {:.3}, within 0.05 of it from t = {:.0} s",
+        eq.final_stress_deviation,
+        eq.stress_time
+    );
+    say!(
+        "wall time          {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    say!("written            {} and {}", path.display(), record.display());
     Ok(())
 }
 
@@ -290,6 +379,9 @@ fn cmd_sweep(
         .copied()
         .filter(|c| !done.contains(&c.id))
         .collect();
+    for case in &pending {
+        prepare_precursor(&case.scene, quiet)?;
+    }
     let header = sweep.header();
     let bar = if quiet || std::env::var_os("CI").is_some() {
         ProgressBar::hidden()
@@ -520,6 +612,7 @@ fn main() -> ExitCode {
             non_uniform,
             doorschot_lehning,
         } => cmd_models(u_star, u_star_it, diameter, non_uniform, doorschot_lehning),
+        Command::Precursor { scene, set, out } => cmd_precursor(scene, set, out),
         Command::Scene { set } => {
             if set.is_empty() {
                 say_raw!("{}", scene::documented_default());

@@ -1,6 +1,8 @@
 //! Files: atomic writes, run directories, CSV tables. Only `io`, `report` and
 //! `main.rs` touch the filesystem.
 
+pub mod precursor;
+
 use crate::scene::Scene;
 use crate::sim::RunOutput;
 use std::fs;

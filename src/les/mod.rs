@@ -50,9 +50,11 @@
 pub mod advection;
 mod checkpoint;
 pub mod grid;
+pub mod precursor;
 pub mod pressure;
 pub mod sgs;
 pub mod spectral;
+mod start;
 pub mod wall;
 pub mod work;
 

@@ -113,6 +113,17 @@ impl Sgs {
         }
     }
 
+    /// Forget the Lagrangian averages (a new velocity field was imposed): the
+    /// next update initialises them from the new field, as at a fresh start.
+    pub fn reset_averages(&mut self) {
+        self.initialized = false;
+        self.lag_dt = 0.0;
+        if self.closure == Closure::Lasd {
+            self.c2.fill(LASD_INITIAL_C2);
+            self.f_avg.fill(0.0);
+        }
+    }
+
     /// Whether the LASD coefficient is updated before the stresses of step `n`.
     pub fn due(&self, n: u64) -> bool {
         self.closure == Closure::Lasd && n.is_multiple_of(self.interval)

@@ -82,6 +82,16 @@ pub enum Closure {
     Smagorinsky,
 }
 
+/// What the LES holds when the bed becomes erodible (`les.initial`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LesInitial {
+    /// The steady saltation state of the column model of the same scene.
+    Column,
+    /// The particle-free wind, no grains aloft.
+    LogLaw,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
@@ -187,6 +197,9 @@ pub struct LesSection {
     pub smagorinsky_constant: f64,
     pub closure_interval: i64,
     pub noise: f64,
+    pub initial: LesInitial,
+    pub precursor: String,
+    pub precursor_time: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -345,6 +358,10 @@ fn check_value(spec: &KeySpec, v: &Value) -> Result<Value, SceneError> {
         },
         (_, Accept::Flag) => match v {
             Value::Boolean(_) => Ok(v.clone()),
+            _ => Err(invalid()),
+        },
+        (_, Accept::Text) => match v {
+            Value::String(s) if !s.trim().is_empty() => Ok(v.clone()),
             _ => Err(invalid()),
         },
         _ => Err(invalid()),

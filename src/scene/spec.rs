@@ -28,6 +28,8 @@ pub enum Accept {
     Choice(&'static [&'static str]),
     /// true or false.
     Flag,
+    /// Any non-empty string (file paths and the like); the doc says what it means.
+    Text,
 }
 
 /// One key of a scene.
@@ -60,7 +62,7 @@ const fn positive(max: f64) -> Accept {
     }
 }
 
-use Accept::{Choice, Flag};
+use Accept::{Choice, Flag, Text};
 use DefaultValue::{Bool, Float, Int, Str};
 
 macro_rules! key {
@@ -466,6 +468,27 @@ pub const KEYS: &[KeySpec] = &[
         closed(0.0, 1.0),
         "amplitude of the initial random velocity noise, as a fraction of the local mean wind"
     ),
+    key!(
+        "les.initial",
+        Str("column"),
+        "-",
+        Choice(&["column", "log-law"]),
+        "state of the air and grains when the bed becomes erodible: column (the steady saltation state of the column model of the same scene: its mean wind on the LES levels and its airborne parcels) or log-law (the particle-free wind, no grains aloft)"
+    ),
+    key!(
+        "les.precursor",
+        Str("auto"),
+        "-",
+        Text,
+        "turbulence at the start: auto (a particle-free turbulent LES field for this grid, rescaled to forcing.u_star; read from the shipped data or the user cache, built once on first use), none (the log profile plus les.noise), or the path of a file written by `saltation precursor`"
+    ),
+    key!(
+        "les.precursor_time",
+        Float(120.0),
+        "s",
+        positive(1e5),
+        "simulated time of the particle-free run that builds a precursor from the log profile plus noise (at u* = 0.4 m/s)"
+    ),
     // numerics
     key!(
         "numerics.dt",
@@ -534,7 +557,7 @@ pub const KEYS: &[KeySpec] = &[
         Float(0.05),
         "-",
         positive(10.0),
-        "steady: the two halves of the window agree in mean mass aloft, Q and u*,s to this fraction of the later mean (plus 3 standard errors from the block-to-block noise)"
+        "steady: over the last two windows, the straight-line drift of mass aloft, Q and u*,s (block means, 10 blocks a window) is within this fraction of the mean plus 2 standard errors of the drift, and the bed momentum balance closes to this fraction"
     ),
     key!(
         "run.checkpoint_interval",
@@ -615,6 +638,7 @@ pub fn describe_accept(spec: &KeySpec) -> String {
         }
         Accept::Choice(c) => format!("one of {}", c.join(", ")),
         Accept::Flag => "true or false".to_string(),
+        Accept::Text => "a non-empty string".to_string(),
     }
 }
 

@@ -7,7 +7,7 @@ use super::{SimError, SimState, Simulation};
 use crate::column::ColumnFlow;
 use crate::flow::{Flow, PrescribedFlow};
 use crate::les::LesFlow;
-use crate::scene::{FlowModel, Scene};
+use crate::scene::{FlowModel, LesInitial, Scene};
 use crate::stats::{height_below, Observer, Profiles, Sample, Statistics};
 use serde::Serialize;
 use std::time::Instant;
@@ -122,10 +122,89 @@ pub fn run_scene_with_checkpoints(
             run_simulation(scene, Simulation::new(scene, flow)?, progress, checkpoints)
         }
         FlowModel::Les => {
-            let flow = LesFlow::from_scene(scene).map_err(SimError::Setup)?;
-            run_simulation(scene, Simulation::new(scene, flow)?, progress, checkpoints)
+            let mut flow = LesFlow::from_scene(scene).map_err(SimError::Setup)?;
+            start_turbulence(scene, &mut flow)?;
+            let sim = Simulation::new(scene, flow)?;
+            let mut prime = |sim: &mut Simulation<LesFlow>| prime_from_column(scene, sim);
+            let prime: Option<Prime<LesFlow>> = match scene.les.initial {
+                LesInitial::Column => Some(&mut prime),
+                LesInitial::LogLaw => None,
+            };
+            run_simulation_primed(scene, sim, progress, checkpoints, prime).map(|(o, _)| o)
         }
     }
+}
+
+/// A change made to the simulation at the moment the bed becomes erodible.
+type Prime<'a, F> = &'a mut dyn FnMut(&mut Simulation<F>) -> Result<(), SimError>;
+
+/// Give a new LES the turbulence `les.precursor` asks for: a registered
+/// precursor (the command line loads or builds them), one built here in
+/// memory when `auto` finds none, or the log profile plus noise it already has.
+fn start_turbulence(scene: &Scene, flow: &mut LesFlow) -> Result<(), SimError> {
+    use crate::les::precursor::{self, Precursor, PrecursorChoice};
+    let choice = PrecursorChoice::of(scene, flow.config());
+    let Some(name) = choice.name() else {
+        return Ok(());
+    };
+    let p = match (precursor::lookup(&name), &choice) {
+        (Some(p), _) => p,
+        (None, PrecursorChoice::Auto(key)) => {
+            let p = Precursor::build(flow.config(), key.duration, &mut |_| {})?;
+            precursor::register(&name, p)
+        }
+        (None, _) => {
+            return Err(SimError::Setup(format!(
+                "les.precursor = \"{name}\": no such precursor was loaded (the command line reads the file; a library caller registers it with les::precursor::register)"
+            )))
+        }
+    };
+    p.apply(flow, scene.numerics.seed as u64)
+        .map_err(|e| SimError::Setup(format!("les.precursor = \"{name}\": {e}")))
+}
+
+/// `les.initial = column`: when the bed becomes erodible, give the LES the
+/// steady saltation state of the column model of the same scene — its mean
+/// wind on the LES levels and its airborne parcels, unchanged (the two models
+/// share the domain, so the mass per bed area is the column's exactly). The
+/// LES then only has to adjust what the column lacks, instead of slowing the
+/// whole boundary layer from its particle-free profile (hundreds of seconds).
+pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result<(), SimError> {
+    let (column, steady) = column_steady_state(scene)?;
+    if !steady {
+        return Err(SimError::Setup(format!(
+            "les.initial = \"column\": the column model of this scene did not reach steady state within run.duration = {} s; lengthen run.duration or use les.initial = \"log-law\"",
+            scene.run.duration
+        )));
+    }
+    sim.flow
+        .set_mean_wind(|z| column.flow.wind_at(z))
+        .map_err(SimError::Setup)?;
+    let mut parcels = column.parcels;
+    for f in [
+        &mut parcels.turb_u,
+        &mut parcels.turb_v,
+        &mut parcels.turb_w,
+    ] {
+        f.fill(0.0);
+    }
+    sim.parcels = parcels;
+    Ok(())
+}
+
+/// Run the column model of `scene` (no spin-up, stop when steady, no
+/// checkpoints) and return its final simulation and whether it was steady.
+pub fn column_steady_state(
+    scene: &Scene,
+) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
+    let mut s = scene.clone();
+    s.flow.model = FlowModel::Column;
+    s.run.spinup = 0.0;
+    s.run.stop_when_steady = true;
+    s.run.checkpoint_interval = 0.0;
+    let flow = ColumnFlow::from_scene(&s);
+    let (out, sim) = run_simulation_primed(&s, Simulation::new(&s, flow)?, &mut |_| {}, None, None)?;
+    Ok((sim, out.summary.steady))
 }
 
 /// The model `auto` stands for ("model only what a scene requires"): the
@@ -202,10 +281,22 @@ fn decode_checkpoint(bytes: &[u8]) -> Result<(DriverState, &[u8]), SimError> {
 /// Drive a built simulation through spin-up and erosion to its statistics.
 pub fn run_simulation<F: Flow>(
     scene: &Scene,
+    sim: Simulation<F>,
+    progress: &mut dyn FnMut(&Progress),
+    checkpoints: Option<Checkpointing>,
+) -> Result<RunOutput, SimError> {
+    run_simulation_primed(scene, sim, progress, checkpoints, None).map(|(o, _)| o)
+}
+
+/// [`run_simulation`], applying `prime` when the bed becomes erodible (after
+/// the wind before erosion is recorded), and handing back the simulation.
+fn run_simulation_primed<F: Flow>(
+    scene: &Scene,
     mut sim: Simulation<F>,
     progress: &mut dyn FnMut(&Progress),
     mut checkpoints: Option<Checkpointing>,
-) -> Result<RunOutput, SimError> {
+    mut prime: Option<Prime<F>>,
+) -> Result<(RunOutput, Simulation<F>), SimError> {
     let started = Instant::now();
     let mut stats = Statistics::new(scene);
     let heights = profile_heights(scene);
@@ -285,6 +376,9 @@ pub fn run_simulation<F: Flow>(
         }
         sim.flow.mean_wind(&heights, &mut wind_before);
         stats.record_wind_before(&sim.flow);
+        if let Some(prime) = prime.as_mut() {
+            prime(&mut sim)?;
+        }
         initial_mass = sim.parcels.total_mass();
     }
     loop {
@@ -355,10 +449,13 @@ pub fn run_simulation<F: Flow>(
         .zip(wind_before.iter().zip(&wind_end))
         .map(|(z, (b, e))| [*z, *b, *e])
         .collect();
-    Ok(RunOutput {
-        summary,
-        profiles: window.profiles,
-        series: stats.series,
-        wind_profile,
-    })
+    Ok((
+        RunOutput {
+            summary,
+            profiles: window.profiles,
+            series: stats.series,
+            wind_profile,
+        },
+        sim,
+    ))
 }

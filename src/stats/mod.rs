@@ -148,10 +148,12 @@ pub struct WindowStats {
     pub profiles: Profiles,
 }
 
-/// Blocks per averaging window: the steady test compares the means of its halves.
+/// Blocks per averaging window.
 pub const BLOCKS_PER_WINDOW: usize = 10;
-/// Ring of blocks: a full window plus the one being filled.
-const RING: usize = BLOCKS_PER_WINDOW + 1;
+/// Windows over which the steady test fits its drift.
+pub const STEADY_WINDOWS: usize = 2;
+/// Ring of blocks: the steady test's span plus the block being filled.
+const RING: usize = STEADY_WINDOWS * BLOCKS_PER_WINDOW + 1;
 
 /// The statistics observer: samples the run on a fixed interval, keeps the
 /// time series, and averages over the last window in blocks.
@@ -321,41 +323,40 @@ impl Statistics {
         self.last_sample_time = t;
     }
 
+    /// The completed blocks of the last window, oldest first.
     fn window_blocks(&self) -> impl Iterator<Item = &Block> {
-        // Oldest first: the completed blocks after the one being filled.
+        (RING - BLOCKS_PER_WINDOW..RING).map(move |k| &self.blocks[(self.current + k) % RING])
+    }
+
+    /// The completed blocks the steady test fits, oldest first.
+    fn trend_blocks(&self) -> impl Iterator<Item = &Block> {
         (1..RING).map(move |k| &self.blocks[(self.current + k) % RING])
     }
 
-    /// The steady test over the last full window, on the block means of mass
-    /// aloft, Q and u*,s: the means of the two halves of the window differ by at
-    /// most tolerance × the later half's mean plus 3 standard errors of that
-    /// difference, the block-to-block noise taken from the later half (a drift
-    /// or a start-up transient in the earlier half fails it).
+    /// The steady test, on the block means of mass aloft, Q and u*,s over the
+    /// last [`STEADY_WINDOWS`] windows: the linear drift fitted over that span
+    /// must be within tolerance × the mean, allowing two standard errors of
+    /// the fitted drift (see [`drift_is_within`]). A straight-line fit sees a
+    /// slow drift that a comparison of window halves halves, and the longer
+    /// span sees drifts slower than one window.
     fn window_is_flat(&self) -> bool {
         let [m0, q0, u0] = self.shift.unwrap_or([0.0; 3]);
         let means: Vec<[f64; 3]> = self
-            .window_blocks()
+            .trend_blocks()
             .map(|b| {
                 let n = b.samples.max(1.0);
                 [m0 + b.mass / n, q0 + b.q / n, u0 + b.us / n]
             })
             .collect();
-        let half = means.len() / 2;
         (0..3).all(|c| {
-            let early: Vec<f64> = means[..half].iter().map(|m| m[c]).collect();
-            let late: Vec<f64> = means[half..].iter().map(|m| m[c]).collect();
-            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-            let (me, ml) = (mean(&early), mean(&late));
-            let var_late =
-                late.iter().map(|x| (x - ml).powi(2)).sum::<f64>() / (late.len() as f64 - 1.0);
-            let se_diff = (var_late * (1.0 / early.len() as f64 + 1.0 / late.len() as f64)).sqrt();
-            (me - ml).abs() <= self.tolerance * ml.abs() + 3.0 * se_diff
+            let series: Vec<f64> = means.iter().map(|m| m[c]).collect();
+            drift_is_within(&series, self.tolerance)
         })
     }
 
-    /// Whether the last window is steady (false before a full window exists).
+    /// Whether the run is steady (false before [`STEADY_WINDOWS`] windows exist).
     pub fn is_steady(&self) -> bool {
-        self.window_complete()
+        self.completed >= STEADY_WINDOWS * BLOCKS_PER_WINDOW
             && self.window_is_flat()
             && (!self.check_momentum_balance || self.momentum_balance_closes())
     }
@@ -470,6 +471,39 @@ impl<F: Flow> Observer<F> for Statistics {
     }
 }
 
+/// Whether equally spaced block means `y` are free of drift: the ordinary
+/// least-squares line through them changes by |D| over the span, with standard
+/// error s_D from the residuals (n − 2 degrees of freedom); the series passes
+/// when |D| ≤ tolerance × |mean| + 2 s_D. Block means longer than the
+/// correlation time are nearly independent, so s_D is honest; a drift of more
+/// than the tolerance plus twice its uncertainty fails. Fewer than three
+/// blocks never pass.
+pub fn drift_is_within(y: &[f64], tolerance: f64) -> bool {
+    let n = y.len();
+    if n < 3 || y.iter().any(|v| !v.is_finite()) {
+        return false;
+    }
+    let nf = n as f64;
+    let t_mean = 0.5 * (nf - 1.0);
+    let y_mean = y.iter().sum::<f64>() / nf;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, v) in y.iter().enumerate() {
+        let dt = i as f64 - t_mean;
+        sxy += dt * (v - y_mean);
+        sxx += dt * dt;
+    }
+    let slope = sxy / sxx;
+    let rss: f64 = y
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (v - y_mean - slope * (i as f64 - t_mean)).powi(2))
+        .sum();
+    let se_slope = (rss / (nf - 2.0) / sxx).sqrt();
+    // Drift and its standard error over the span (n − 1 block spacings).
+    let span = nf - 1.0;
+    (slope * span).abs() <= tolerance * y_mean.abs() + 2.0 * se_slope * span
+}
+
 /// Heights below which `fraction` of the integrated profile lies, by linear
 /// interpolation of the cumulative sum (e.g. the saltation heights z₅₀, z₉₅ of q).
 pub fn height_below(z_top_edges: &[f64], values_times_dz: &[f64], fraction: f64) -> f64 {
@@ -489,4 +523,55 @@ pub fn height_below(z_top_edges: &[f64], values_times_dz: &[f64], fraction: f64)
         bottom = *top;
     }
     bottom
+}
+
+#[cfg(test)]
+mod tests {
+    use super::drift_is_within;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::StandardNormal;
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn series(n: usize, drift: f64, noise: f64, seed: u64) -> Vec<f64> {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        (0..n)
+            .map(|i| {
+                let t = i as f64 / (n - 1) as f64;
+                let e: f64 = rng.sample(StandardNormal);
+                1.0 + drift * t + noise * e
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_stationary_noisy_series_is_steady() {
+        // 5 % block noise, no drift: passes in nearly every realisation.
+        let passed = (0..200)
+            .filter(|&s| drift_is_within(&series(20, 0.0, 0.05, s), 0.05))
+            .count();
+        assert!(passed >= 195, "{passed} of 200 stationary series passed");
+    }
+
+    #[test]
+    fn a_drifting_series_is_not_steady() {
+        // The LES spin-up's kind of drift: mass aloft falling 0.5 % a second,
+        // 10 % per 20 s window, 20 % over the two-window span, with 2 % block
+        // noise. The earlier test (halves of one window, 5 % apart) let
+        // it through at a 5 % tolerance.
+        let failed = (0..200)
+            .filter(|&s| !drift_is_within(&series(20, -0.2, 0.02, s), 0.05))
+            .count();
+        assert_eq!(failed, 200);
+        // A drift of exactly the tolerance, without noise, is at the edge.
+        let edge: Vec<f64> = (0..20).map(|i| 1.0 + 0.049 * i as f64 / 19.0).collect();
+        assert!(drift_is_within(&edge, 0.05));
+        let over: Vec<f64> = (0..20).map(|i| 1.0 + 0.06 * i as f64 / 19.0).collect();
+        assert!(!drift_is_within(&over, 0.05));
+    }
+
+    #[test]
+    fn too_short_or_non_finite_series_are_not_steady() {
+        assert!(!drift_is_within(&[1.0, 1.0], 0.05));
+        assert!(!drift_is_within(&[1.0, f64::NAN, 1.0, 1.0], 0.05));
+    }
 }

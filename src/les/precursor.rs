@@ -1,0 +1,448 @@
+//! Precursors: a particle-free turbulent LES field for one grid, computed once
+//! and reused for every friction velocity.
+//!
+//! Over a rough wall without molecular effects the neutral surface layer is
+//! self-similar in u*: u/u* is a function of z/z₀ and of the geometry only, and
+//! time scales as 1/u*. A field developed at u*_ref therefore serves any u* when
+//! its velocities are multiplied by u*/u*_ref (rough-wall similarity, e.g.
+//! Raupach, Antonia & Rajagopalan 1991, Appl. Mech. Rev. 44, 1–25), which
+//! keeps it divergence-free exactly. Different seeds get the field shifted by
+//! whole cells (periodic), so cases of a sweep do not share one realisation
+//! of the turbulence at the same place.
+//!
+//! File layout (`SALTPRE1`): the magic, a u64 format version, a u64 length and
+//! that many bytes of JSON (the [`PrecursorKey`], u*_ref, the simulated time,
+//! the spin-up record), then u, v, w as spectral arrays (u64 length, then
+//! re/im f64 pairs, little-endian), then the FNV-1a 64 checksum of every
+//! byte before it. A file that fails any check is refused, never half-used.
+
+use super::{LesConfig, LesFlow};
+use crate::flow::{Flow, FlowError};
+use crate::scene::Closure;
+use rustfft::num_complex::Complex64;
+use serde::{Deserialize, Serialize};
+use std::sync::{Arc, Mutex};
+
+const MAGIC: &[u8; 8] = b"SALTPRE1";
+const VERSION: u64 = 1;
+/// Friction velocity at which precursors are developed [m s⁻¹].
+pub const U_STAR_REF: f64 = 0.4;
+/// CFL number of the particle-free precursor run.
+pub const PRECURSOR_CFL: f64 = 0.3;
+/// Amplitude and seed of the noise a precursor starts from.
+const PRECURSOR_NOISE: f64 = 0.1;
+const PRECURSOR_SEED: u64 = 1;
+/// Interval of the spin-up record [s].
+const RECORD_INTERVAL: f64 = 1.0;
+
+/// Everything that decides a precursor's content: two scenes with the same key
+/// can share one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PrecursorKey {
+    pub nx: usize,
+    pub ny: usize,
+    pub nz: usize,
+    pub lx: f64,
+    pub ly: f64,
+    pub lz: f64,
+    pub stretching: f64,
+    pub z0: f64,
+    pub closure: Closure,
+    /// Smagorinsky constant (closure = smagorinsky only; 0 otherwise).
+    pub smagorinsky_constant: f64,
+    pub closure_interval: u64,
+    pub viscosity: f64,
+    /// Simulated time of the particle-free run [s].
+    pub duration: f64,
+}
+
+impl PrecursorKey {
+    /// The key of the precursor a scene's LES with `duration` would use.
+    pub fn of(cfg: &LesConfig, duration: f64) -> PrecursorKey {
+        PrecursorKey {
+            nx: cfg.nx,
+            ny: cfg.ny,
+            nz: cfg.nz,
+            lx: cfg.lx,
+            ly: cfg.ly,
+            lz: cfg.lz,
+            stretching: cfg.stretching,
+            z0: cfg.z0,
+            closure: cfg.closure,
+            smagorinsky_constant: if cfg.closure == Closure::Smagorinsky {
+                cfg.smagorinsky_constant
+            } else {
+                0.0
+            },
+            closure_interval: cfg.closure_interval,
+            viscosity: cfg.viscosity,
+            duration,
+        }
+    }
+
+    /// A file name that names the key (the cache looks precursors up by it).
+    pub fn file_name(&self) -> String {
+        let closure = match self.closure {
+            Closure::Lasd => "lasd".to_string(),
+            Closure::Smagorinsky => format!("smag{}", self.smagorinsky_constant),
+        };
+        format!(
+            "precursor_{}x{}x{}_{}x{}x{}m_s{}_z0-{:e}_{}_ci{}_nu{:e}_{}s.bin",
+            self.nx,
+            self.ny,
+            self.nz,
+            self.lx,
+            self.ly,
+            self.lz,
+            self.stretching,
+            self.z0,
+            closure,
+            self.closure_interval,
+            self.viscosity,
+            self.duration
+        )
+    }
+
+    /// One line for messages: the grid and the run it stands for.
+    pub fn describe(&self) -> String {
+        format!(
+            "{}x{}x{} cells over {}x{}x{} m, stretching {}, z0 = {:e} m, {:?} closure, {} s",
+            self.nx,
+            self.ny,
+            self.nz,
+            self.lx,
+            self.ly,
+            self.lz,
+            self.stretching,
+            self.z0,
+            self.closure,
+            self.duration
+        )
+    }
+}
+
+/// One entry of the record of a precursor's spin-up from noise.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SpinupSample {
+    /// Simulated time since the noisy start [s].
+    pub time: f64,
+    /// Resolved TKE, volume mean [m² s⁻²].
+    pub resolved_tke: f64,
+    /// RMS relative deviation of the total stress from u*²(1 − z/lz), lower half.
+    pub stress_deviation: f64,
+    /// Bed-averaged wall-model friction velocity [m s⁻¹].
+    pub u_star_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Header {
+    key: PrecursorKey,
+    u_star_ref: f64,
+    simulated_s: f64,
+    steps: u64,
+    spinup: Vec<SpinupSample>,
+}
+
+/// A developed particle-free turbulent field (spectral u, v, w) at u*_ref.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Precursor {
+    pub key: PrecursorKey,
+    pub u_star_ref: f64,
+    pub simulated_s: f64,
+    pub steps: u64,
+    /// How the run got there from noise (the equilibration record).
+    pub spinup: Vec<SpinupSample>,
+    pub u: Vec<Complex64>,
+    pub v: Vec<Complex64>,
+    pub w: Vec<Complex64>,
+}
+
+/// FNV-1a, 64 bit (Fowler, Noll & Vo): a checksum that one flipped bit or one
+/// changed digit anywhere in a file changes.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+impl Precursor {
+    /// Develop the precursor of `cfg`'s grid: the particle-free LES at u*_ref
+    /// from the log profile plus noise, for `duration` simulated seconds at the
+    /// precursor CFL number, recording TKE and the stress profile's deviation
+    /// from equilibrium every second. `progress` gets the simulated time.
+    pub fn build(
+        cfg: &LesConfig,
+        duration: f64,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<Precursor, FlowError> {
+        let key = PrecursorKey::of(cfg, duration);
+        let run_cfg = LesConfig {
+            u_star: U_STAR_REF,
+            cfl: PRECURSOR_CFL,
+            noise: PRECURSOR_NOISE,
+            seed: PRECURSOR_SEED,
+            ..cfg.clone()
+        };
+        let mut flow = LesFlow::new(run_cfg);
+        let mut spinup = Vec::new();
+        let mut next_record = 0.0;
+        let mut steps = 0u64;
+        let record = |flow: &LesFlow, next: &mut f64, out: &mut Vec<SpinupSample>| {
+            out.push(SpinupSample {
+                time: flow.time(),
+                resolved_tke: flow.resolved_tke(),
+                stress_deviation: flow.stress_deviation(),
+                u_star_s: flow.mean_surface_friction_velocity(),
+            });
+            *next += RECORD_INTERVAL;
+        };
+        record(&flow, &mut next_record, &mut spinup);
+        while flow.time() < duration {
+            let dt = flow.max_stable_dt().min(duration - flow.time());
+            // The last step may be a sliver; never below a millionth of the CFL step.
+            let dt = dt.max(1e-6 * flow.max_stable_dt());
+            flow.step(dt)?;
+            steps += 1;
+            if flow.time() >= next_record - 1e-9 {
+                record(&flow, &mut next_record, &mut spinup);
+                progress(flow.time());
+            }
+        }
+        let (u, v, w) = flow.spectral_velocity();
+        Ok(Precursor {
+            key,
+            u_star_ref: U_STAR_REF,
+            simulated_s: flow.time(),
+            steps,
+            spinup,
+            u: u.to_vec(),
+            v: v.to_vec(),
+            w: w.to_vec(),
+        })
+    }
+
+    /// The file's bytes (see the module documentation).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let header = Header {
+            key: self.key.clone(),
+            u_star_ref: self.u_star_ref,
+            simulated_s: self.simulated_s,
+            steps: self.steps,
+            spinup: self.spinup.clone(),
+        };
+        let json = serde_json::to_vec(&header).expect("precursor header serialises");
+        let n = self.u.len();
+        let mut out = Vec::with_capacity(32 + json.len() + 3 * (8 + 16 * n));
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&VERSION.to_le_bytes());
+        out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        out.extend_from_slice(&json);
+        for f in [&self.u, &self.v, &self.w] {
+            out.extend_from_slice(&(2 * f.len() as u64).to_le_bytes());
+            for c in f.iter() {
+                out.extend_from_slice(&c.re.to_le_bytes());
+                out.extend_from_slice(&c.im.to_le_bytes());
+            }
+        }
+        let sum = fnv1a64(&out);
+        out.extend_from_slice(&sum.to_le_bytes());
+        out
+    }
+
+    /// Read a precursor file's bytes; any damage is an error saying what.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Precursor, String> {
+        if bytes.len() < 8 || &bytes[..8] != MAGIC {
+            return Err("not a saltation precursor file (bad magic)".into());
+        }
+        if bytes.len() < 32 {
+            return Err(format!("truncated ({} bytes)", bytes.len()));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        let stored = u64::from_le_bytes(tail.try_into().expect("8 bytes"));
+        let word = |at: usize| -> Result<u64, String> {
+            body.get(at..at + 8)
+                .map(|s| u64::from_le_bytes(s.try_into().expect("8 bytes")))
+                .ok_or_else(|| format!("truncated at byte {at}"))
+        };
+        let version = word(8)?;
+        if version != VERSION {
+            return Err(format!(
+                "format version {version}; this build reads version {VERSION}"
+            ));
+        }
+        if fnv1a64(body) != stored {
+            return Err("damaged (checksum mismatch) or truncated".into());
+        }
+        let len = word(16)? as usize;
+        let json = body
+            .get(24..24 + len)
+            .ok_or_else(|| "truncated in its header".to_string())?;
+        let header: Header =
+            serde_json::from_slice(json).map_err(|e| format!("unreadable header: {e}"))?;
+        let mut at = 24 + len;
+        let k = &header.key;
+        let expected = k.nz * (k.nx / 2 + 1) * k.ny;
+        let mut field = |name: &str| -> Result<Vec<Complex64>, String> {
+            let n = word(at)? as usize;
+            at += 8;
+            if n != 2 * expected {
+                return Err(format!(
+                    "field {name} holds {n} values where its grid needs {}",
+                    2 * expected
+                ));
+            }
+            let raw = body
+                .get(at..at + 8 * n)
+                .ok_or_else(|| format!("truncated in field {name}"))?;
+            at += 8 * n;
+            let vals: Vec<f64> = raw
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+                .collect();
+            if vals.iter().any(|x| !x.is_finite()) {
+                return Err(format!("field {name} holds non-finite values"));
+            }
+            Ok(vals
+                .chunks_exact(2)
+                .map(|c| Complex64::new(c[0], c[1]))
+                .collect())
+        };
+        let (u, v, w) = (field("u")?, field("v")?, field("w")?);
+        if at != body.len() {
+            return Err(format!("{} unexpected trailing bytes", body.len() - at));
+        }
+        if !(header.u_star_ref.is_finite() && header.u_star_ref > 0.0) {
+            return Err(format!(
+                "reference friction velocity {} is not positive",
+                header.u_star_ref
+            ));
+        }
+        Ok(Precursor {
+            key: header.key,
+            u_star_ref: header.u_star_ref,
+            simulated_s: header.simulated_s,
+            steps: header.steps,
+            spinup: header.spinup,
+            u,
+            v,
+            w,
+        })
+    }
+
+    /// Start `flow` from this precursor: velocities × u*/u*_ref, shifted by the
+    /// cells that the seed picks. Refuses a precursor of another grid.
+    pub fn apply(&self, flow: &mut LesFlow, seed: u64) -> Result<(), String> {
+        let cfg = flow.config();
+        let want = PrecursorKey::of(cfg, self.key.duration);
+        if want != self.key {
+            return Err(format!(
+                "the precursor was made for {}, this scene's LES is {}",
+                self.key.describe(),
+                want.describe()
+            ));
+        }
+        let scale = cfg.u_star / self.u_star_ref;
+        let shift = seed_shift(seed, cfg.nx, cfg.ny);
+        flow.set_spectral_velocity([&self.u, &self.v, &self.w], scale, shift)
+    }
+}
+
+/// The periodic shift, in cells, that seed `seed` gives a precursor field.
+pub fn seed_shift(seed: u64, nx: usize, ny: usize) -> (usize, usize) {
+    // A multiplicative hash spreads consecutive seeds over the plane.
+    let h = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    ((h % nx as u64) as usize, ((h >> 32) % ny as u64) as usize)
+}
+
+/// Precursors known to this process, by name (the `les.precursor` value, or
+/// for `auto` the key's file name): the command line loads or builds them
+/// (through `io`) before a run; a run whose `auto` precursor is not here
+/// builds it in memory.
+static REGISTRY: Mutex<Vec<(String, Arc<Precursor>)>> = Mutex::new(Vec::new());
+
+/// Make `p` available under `name` to the runs of this process.
+pub fn register(name: &str, p: Precursor) -> Arc<Precursor> {
+    let p = Arc::new(p);
+    let mut r = REGISTRY.lock().unwrap_or_else(|e| e.into_inner());
+    r.retain(|(n, _)| n != name);
+    r.push((name.to_string(), p.clone()));
+    p
+}
+
+/// The precursor registered under `name`, if any.
+pub fn lookup(name: &str) -> Option<Arc<Precursor>> {
+    let r = REGISTRY.lock().unwrap_or_else(|e| e.into_inner());
+    r.iter().find(|(n, _)| n == name).map(|(_, p)| p.clone())
+}
+
+/// What a scene's `les.precursor` asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PrecursorChoice {
+    /// The log profile plus noise.
+    None,
+    /// The cached precursor of the scene's grid, built on first use.
+    Auto(PrecursorKey),
+    /// A file written by `saltation precursor`.
+    File(String),
+}
+
+impl PrecursorChoice {
+    /// Read `les.precursor` of a scene whose LES parameters are `cfg`.
+    pub fn of(scene: &crate::scene::Scene, cfg: &LesConfig) -> PrecursorChoice {
+        match scene.les.precursor.as_str() {
+            "none" => PrecursorChoice::None,
+            "auto" => PrecursorChoice::Auto(PrecursorKey::of(cfg, scene.les.precursor_time)),
+            path => PrecursorChoice::File(path.to_string()),
+        }
+    }
+
+    /// The name it is registered under.
+    pub fn name(&self) -> Option<String> {
+        match self {
+            PrecursorChoice::None => None,
+            PrecursorChoice::Auto(k) => Some(k.file_name()),
+            PrecursorChoice::File(p) => Some(p.clone()),
+        }
+    }
+}
+
+/// When a spin-up record reached equilibrium.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Equilibration {
+    /// Mean resolved TKE over the last quarter of the record [m² s⁻²].
+    pub final_tke: f64,
+    /// First time after which TKE stays within 10 % of `final_tke` [s].
+    pub tke_time: f64,
+    /// Mean stress deviation over the last quarter.
+    pub final_stress_deviation: f64,
+    /// First time after which the stress deviation stays within 0.05 of its final mean [s].
+    pub stress_time: f64,
+}
+
+/// Equilibration times of a spin-up record (the last quarter of the record
+/// is taken as the equilibrium; a record that never settles reports its end).
+pub fn equilibration(record: &[SpinupSample]) -> Equilibration {
+    let n = record.len();
+    let tail = &record[(3 * n / 4).min(n.saturating_sub(1))..];
+    let mean = |f: &dyn Fn(&SpinupSample) -> f64| {
+        tail.iter().map(f).sum::<f64>() / tail.len().max(1) as f64
+    };
+    let final_tke = mean(&|s| s.resolved_tke);
+    let final_dev = mean(&|s| s.stress_deviation);
+    let settled_from = |ok: &dyn Fn(&SpinupSample) -> bool| {
+        let last_bad = record.iter().rposition(|s| !ok(s));
+        match last_bad {
+            None => record.first().map_or(0.0, |s| s.time),
+            Some(i) => record.get(i + 1).map_or(record[i].time, |s| s.time),
+        }
+    };
+    Equilibration {
+        final_tke,
+        tke_time: settled_from(&|s| (s.resolved_tke - final_tke).abs() <= 0.1 * final_tke),
+        final_stress_deviation: final_dev,
+        stress_time: settled_from(&|s| (s.stress_deviation - final_dev).abs() <= 0.05),
+    }
+}

@@ -1,0 +1,156 @@
+//! Ways to start an LES other than the log profile plus noise: a rescaled,
+//! shifted turbulent field (a precursor) and a prescribed mean wind (the
+//! column-primed start), with the diagnostics that measure how far from
+//! equilibrium the turbulence is.
+
+use super::LesFlow;
+use rustfft::num_complex::Complex64;
+
+impl LesFlow {
+    /// The spectral velocity state (u, v at uvp levels, w at faces 0..nz;
+    /// plane-major, index `ix * ny + jy` within a plane).
+    pub fn spectral_velocity(&self) -> (&[Complex64], &[Complex64], &[Complex64]) {
+        (&self.u, &self.v, &self.w)
+    }
+
+    /// Replace the velocity by `scale ×` the given spectral fields (same grid),
+    /// shifted periodically by `shift = (sx, sy)` cells. Both operations keep a
+    /// divergence-free field divergence-free exactly: scaling is linear, and a
+    /// shift multiplies every mode by a phase e^{-i(kx sx dx + ky sy dy)},
+    /// which commutes with the derivatives. The time-stepping history and the
+    /// Lagrangian averages of the dynamic closure are reset (the first step is
+    /// Euler, as at any start).
+    pub fn set_spectral_velocity(
+        &mut self,
+        fields: [&[Complex64]; 3],
+        scale: f64,
+        shift: (usize, usize),
+    ) -> Result<(), String> {
+        let g = &self.grid;
+        let n = g.nz * g.splane();
+        for (name, f) in ["u", "v", "w"].iter().zip(fields.iter()) {
+            if f.len() != n {
+                return Err(format!(
+                    "velocity field {name} holds {} spectral values, this grid needs {n}",
+                    f.len()
+                ));
+            }
+        }
+        let (ns, ny, nxh) = (g.splane(), g.ny, g.nxh());
+        let (sx, sy) = (
+            (shift.0 % g.nx) as f64 * g.dx,
+            (shift.1 % g.ny) as f64 * g.dy,
+        );
+        let mut phase = vec![Complex64::new(0.0, 0.0); ns];
+        for ix in 0..nxh {
+            for jy in 0..ny {
+                let a = -(g.kx[ix] * sx + g.ky[jy] * sy);
+                phase[ix * ny + jy] = Complex64::new(a.cos(), a.sin()) * scale;
+            }
+        }
+        for (dst, src) in [&mut self.u, &mut self.v, &mut self.w]
+            .into_iter()
+            .zip(fields)
+        {
+            for (d, s) in dst.chunks_mut(ns).zip(src.chunks(ns)) {
+                for ((d, s), p) in d.iter_mut().zip(s).zip(&phase) {
+                    *d = s * p;
+                }
+            }
+        }
+        self.reset_history();
+        self.sgs.reset_averages();
+        if let Some(e) = self.refresh() {
+            return Err(format!("the new velocity field is not finite: {e}"));
+        }
+        self.evaluate_stresses();
+        Ok(())
+    }
+
+    /// Set the horizontal mean of u at every uvp level to `mean_u(z_c[k])` and
+    /// the mean of v to zero, keeping every fluctuation. The mean modes do not
+    /// enter the divergence, so a divergence-free field stays so. The
+    /// Adams–Bashforth history, computed from the old state, is dropped.
+    pub fn set_mean_wind(&mut self, mean_u: impl Fn(f64) -> f64) -> Result<(), String> {
+        let g = &self.grid;
+        let ns = g.splane();
+        for k in 0..g.nz {
+            let u = mean_u(g.z_c[k]);
+            if !u.is_finite() {
+                return Err(format!(
+                    "mean wind {u} at z = {:.4e} m is not a finite number",
+                    g.z_c[k]
+                ));
+            }
+            self.u[k * ns] = Complex64::new(u, 0.0);
+            self.v[k * ns] = Complex64::new(0.0, 0.0);
+        }
+        self.reset_history();
+        if let Some(e) = self.refresh() {
+            return Err(format!("the primed velocity field is not finite: {e}"));
+        }
+        self.evaluate_stresses();
+        Ok(())
+    }
+
+    fn reset_history(&mut self) {
+        self.have_history = false;
+        self.dt_prev = 0.0;
+        for f in [&mut self.ru_old, &mut self.rv_old, &mut self.rw_old] {
+            f.fill(Complex64::new(0.0, 0.0));
+        }
+    }
+
+    /// Resolved turbulent kinetic energy, the volume mean of ½(u'² + v'² + w'²)
+    /// over the domain (fluctuations about the horizontal means) [m² s⁻²].
+    pub fn resolved_tke(&self) -> f64 {
+        let g = &self.grid;
+        let (ns, ny) = (g.splane(), g.ny);
+        let mut total = 0.0;
+        for k in 0..g.nz {
+            let mut plane = [0.0; 3];
+            for (c, f) in [&self.u, &self.v, &self.w].into_iter().enumerate() {
+                if c == 2 && k == 0 {
+                    continue;
+                }
+                let f = &f[k * ns..(k + 1) * ns];
+                for ix in 0..g.nxh() {
+                    let m = if ix == 0 { 1.0 } else { 2.0 };
+                    for jy in 0..ny {
+                        if ix == 0 && jy == 0 {
+                            continue; // the mean mode
+                        }
+                        plane[c] += m * f[ix * ny + jy].norm_sqr();
+                    }
+                }
+            }
+            total += g.dz_c[k] * (plane[0] + plane[1]) + g.dz_w[k] * plane[2];
+        }
+        0.5 * total / g.lz
+    }
+
+    /// Root-mean-square relative deviation of the total (resolved + SGS) shear
+    /// stress from its equilibrium u*²(1 − z/lz) over the faces in the lower
+    /// half of the domain: zero for a boundary layer in equilibrium with the
+    /// imposed pressure gradient (PHYSICS §4), large while it spins up.
+    pub fn stress_deviation(&self) -> f64 {
+        let g = &self.grid;
+        let total = self.stress.total();
+        let us2 = self.cfg.u_star * self.cfg.u_star;
+        let (mut s, mut n) = (0.0, 0.0);
+        for k in 1..g.nz {
+            let z = g.z_w[k];
+            if z > 0.5 * g.lz {
+                break;
+            }
+            let target = us2 * (1.0 - z / g.lz);
+            s += ((total[k] - target) / target).powi(2);
+            n += 1.0;
+        }
+        if n > 0.0 {
+            (s / n).sqrt()
+        } else {
+            0.0
+        }
+    }
+}

@@ -1,0 +1,231 @@
+//! Tests of the fast LES start: the column-primed state, precursors (exact
+//! rescaling, file integrity, grid checks) and the errors a user can meet.
+
+use saltation::flow::Flow;
+use saltation::les::precursor::{self, Precursor};
+use saltation::les::{LesConfig, LesFlow};
+use saltation::scene::Scene;
+use saltation::sim::{driver, Simulation};
+use std::process::Command;
+
+fn scene(overrides: &[&str]) -> Scene {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scene::default()
+        .with_overrides(&o)
+        .expect("valid test scene")
+}
+
+/// A small saltation LES: 8 × 8 × 16 cells over the default 6.4 m cube.
+fn small_les(extra: &[&str]) -> Scene {
+    let mut o = vec![
+        "flow.model=les",
+        "les.nx=8",
+        "les.ny=8",
+        "les.nz=16",
+        "les.precursor=none",
+        "run.window=2",
+    ];
+    o.extend_from_slice(extra);
+    scene(&o)
+}
+
+fn tiny_precursor(extra: &[&str]) -> (LesConfig, Precursor) {
+    let s = small_les(extra);
+    let cfg = LesConfig::from_scene(&s).unwrap();
+    let p = Precursor::build(&cfg, 1.0, &mut |_| {}).unwrap();
+    (cfg, p)
+}
+
+#[test]
+fn the_primed_les_holds_the_column_state() {
+    let s = small_les(&[]);
+    let (column, steady) = driver::column_steady_state(&s).unwrap();
+    assert!(steady, "the default column reaches steady state");
+    let mut sim = Simulation::new(&s, LesFlow::from_scene(&s).unwrap()).unwrap();
+    driver::prime_from_column(&s, &mut sim).unwrap();
+    // Mass per bed area: the column's parcels, bit for bit (one domain).
+    assert!(column.parcels.len() > 100);
+    assert_eq!(
+        sim.parcels.total_mass().to_bits(),
+        column.parcels.total_mass().to_bits()
+    );
+    assert_eq!(sim.parcels.x, column.parcels.x);
+    assert_eq!(sim.parcels.u, column.parcels.u);
+    assert!(sim.parcels.turb_w.iter().all(|&w| w == 0.0));
+    // The mean wind at the LES levels is the column's there (to round-off)…
+    let (z, u, v) = sim.flow.mean_velocity_profile();
+    for k in 0..z.len() {
+        let want = column.flow.wind_at(z[k]);
+        assert!(
+            (u[k] - want).abs() <= 1e-12 * want.abs(),
+            "level {k}: {} vs {want}",
+            u[k]
+        );
+        assert!(v[k].abs() < 1e-15);
+    }
+    // …and in between it is the linear interpolation of the column profile:
+    // off by at most the curvature of that profile over one LES cell.
+    let mut mid = vec![0.0; z.len() - 1];
+    let zm: Vec<f64> = z.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
+    sim.flow.mean_wind(&zm, &mut mid);
+    for (k, (&zk, &m)) in zm.iter().zip(&mid).enumerate() {
+        let (a, b) = (column.flow.wind_at(z[k]), column.flow.wind_at(z[k + 1]));
+        let c = column.flow.wind_at(zk);
+        let bound = (0.5 * (a + b) - c).abs() + 1e-12 * c.abs();
+        assert!((m - c).abs() <= bound + 1e-12, "z = {zk}: {m} vs {c}");
+    }
+    // Imposing the mean kept the field divergence-free.
+    assert!(sim.flow.divergence() < 1e-12, "{}", sim.flow.divergence());
+}
+
+#[test]
+fn precursor_rescaling_is_exact() {
+    let (cfg, p) = tiny_precursor(&[]);
+    assert!(p.spinup.len() >= 2 && p.steps > 10);
+    // u* = 0.8 is twice the reference: seed 0 means no shift.
+    let s = small_les(&["forcing.u_star=0.8", "numerics.seed=0"]);
+    assert_eq!(precursor::seed_shift(0, cfg.nx, cfg.ny), (0, 0));
+    let mut f = LesFlow::from_scene(&s).unwrap();
+    p.apply(&mut f, 0).unwrap();
+    let (u, v, w) = f.spectral_velocity();
+    for (a, b) in [(u, &p.u), (v, &p.v), (w, &p.w)] {
+        for (x, y) in a.iter().zip(b.iter()) {
+            assert_eq!(*x, y * 2.0, "velocity is the precursor's times u*/u*_ref");
+        }
+    }
+    let mut reference = LesFlow::new(LesConfig {
+        u_star: precursor::U_STAR_REF,
+        ..cfg.clone()
+    });
+    p.apply(&mut reference, 0).unwrap();
+    let (d0, d1) = (reference.divergence(), f.divergence());
+    assert!(d0 < 1e-13 && d1 < 1e-13, "divergence {d0}, {d1}");
+    assert!((f.resolved_tke() / reference.resolved_tke() - 4.0).abs() < 1e-12);
+    // A seed's periodic shift moves the field and keeps its energy and divergence.
+    let mut shifted = LesFlow::from_scene(&s).unwrap();
+    let seed = 7;
+    assert_ne!(precursor::seed_shift(seed, cfg.nx, cfg.ny), (0, 0));
+    p.apply(&mut shifted, seed).unwrap();
+    assert!((shifted.resolved_tke() / f.resolved_tke() - 1.0).abs() < 1e-12);
+    assert!(shifted.divergence() < 1e-13);
+    let (us, _, _) = shifted.physical_velocity();
+    let (u0, _, _) = f.physical_velocity();
+    assert_ne!(us, u0, "the shift moved the field");
+}
+
+#[test]
+fn precursor_files_are_checked() {
+    let (cfg, p) = tiny_precursor(&[]);
+    let bytes = p.to_bytes();
+    assert_eq!(Precursor::from_bytes(&bytes).unwrap(), p);
+    // One flipped bit in the velocities, one changed digit in the header.
+    let mut flipped = bytes.clone();
+    let n = flipped.len();
+    flipped[n - 100] ^= 0x04;
+    let e = Precursor::from_bytes(&flipped).unwrap_err();
+    assert!(e.contains("checksum"), "{e}");
+    let mut digit = bytes.clone();
+    let at = 24 + digit[24..].iter().position(|&b| b.is_ascii_digit()).unwrap();
+    digit[at] = if digit[at] == b'1' { b'2' } else { b'1' };
+    assert!(Precursor::from_bytes(&digit).unwrap_err().contains("checksum"));
+    let e = Precursor::from_bytes(&bytes[..bytes.len() / 2]).unwrap_err();
+    assert!(e.contains("checksum") || e.contains("truncated"), "{e}");
+    assert!(Precursor::from_bytes(b"not a file at all, no")
+        .unwrap_err()
+        .contains("magic"));
+    // A precursor of another grid is refused, naming both grids.
+    let other = small_les(&["les.nz=12"]);
+    let mut f = LesFlow::from_scene(&other).unwrap();
+    let e = p.apply(&mut f, 1).unwrap_err();
+    assert!(e.contains("8x8x16") && e.contains("8x8x12"), "{e}");
+    let _ = cfg;
+}
+
+#[test]
+fn a_precursor_started_les_needs_no_spin_up() {
+    // The particle-free LES started from a developed precursor at another u*
+    // has, from its first steps, the TKE of the developed field rescaled.
+    let (_, p) = tiny_precursor(&[]);
+    let s = small_les(&["forcing.u_star=0.6"]);
+    let mut f = LesFlow::from_scene(&s).unwrap();
+    p.apply(&mut f, 3).unwrap();
+    let tke0 = f.resolved_tke();
+    let last = p.spinup.last().unwrap().resolved_tke * (0.6f64 / 0.4).powi(2);
+    assert!((tke0 / last - 1.0).abs() < 1e-9, "{tke0} vs {last}");
+    for _ in 0..20 {
+        let dt = f.max_stable_dt();
+        f.step(dt).unwrap();
+    }
+    assert!(f.resolved_tke() > 0.5 * tke0, "turbulence survives the restart");
+}
+
+fn saltation() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_saltation"))
+}
+
+#[test]
+fn bad_precursors_and_unprimable_scenes_are_one_line_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let les = [
+        "--set",
+        "flow.model=les",
+        "--set",
+        "les.nx=8",
+        "--set",
+        "les.ny=8",
+        "--set",
+        "les.nz=16",
+    ];
+    let check = |extra: &[&str], needle: &str| {
+        let o = saltation()
+            .args(["run", "--quiet", "--out"])
+            .arg(&out)
+            .args(les)
+            .args(extra)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+        assert!(err.contains(needle), "{needle:?} not in {err}");
+        assert!(!out.join("summary.json").exists(), "nothing written");
+    };
+    let missing = dir.path().join("absent.bin");
+    check(
+        &["--set", &format!("les.precursor={}", missing.display())],
+        "cannot read",
+    );
+    // A truncated file and a file of another grid.
+    let (_, p) = tiny_precursor(&[]);
+    let bytes = p.to_bytes();
+    let truncated = dir.path().join("truncated.bin");
+    std::fs::write(&truncated, &bytes[..bytes.len() - 9]).unwrap();
+    check(
+        &["--set", &format!("les.precursor={}", truncated.display())],
+        "damaged",
+    );
+    let good = dir.path().join("good.bin");
+    std::fs::write(&good, &bytes).unwrap();
+    check(
+        &[
+            "--set",
+            &format!("les.precursor={}", good.display()),
+            "--set",
+            "les.nz=12",
+        ],
+        "8x8x16",
+    );
+    // The column cannot be steady in a run shorter than two windows.
+    check(
+        &[
+            "--set",
+            "les.precursor=none",
+            "--set",
+            "run.duration=3",
+            "--set",
+            "run.window=2",
+        ],
+        "les.initial",
+    );
+}

@@ -284,8 +284,16 @@ fn cmd_precursor(
     );
     let bar = progress_bar(false, scene.les.precursor_time);
     let started = std::time::Instant::now();
+    let plain = bar.is_hidden();
     let p = Precursor::build(&cfg, scene.les.precursor_time, &mut |t| {
         bar.set_position((t * 1000.0) as u64);
+        // Without a terminal, a line every 10 s of simulated time.
+        if plain && (t.round() as i64) % 10 == 0 {
+            eprintln!(
+                "  t = {t:.0} s simulated, {:.0} s wall",
+                started.elapsed().as_secs_f64()
+            );
+        }
     })?;
     bar.finish_and_clear();
     saltation::io::precursor::write(&path, &p)?;

@@ -216,13 +216,13 @@ fn bad_precursors_and_unprimable_scenes_are_one_line_errors() {
         ],
         "8x8x16",
     );
-    // The column cannot be steady in a run shorter than two windows.
+    // A column held to a tolerance no noisy run meets is never steady.
     check(
         &[
             "--set",
             "les.precursor=none",
             "--set",
-            "run.duration=3",
+            "run.steady_tolerance=1e-9",
             "--set",
             "run.window=2",
         ],

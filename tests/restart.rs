@@ -91,6 +91,7 @@ fn column_run_resumes_bit_identically() {
 fn les_run_resumes_bit_identically() {
     let sc = scene(&[
         "flow.model=les",
+        "les.precursor=none",
         "les.nx=8",
         "les.ny=8",
         "les.nz=12",

@@ -212,7 +212,13 @@ pub fn matrix() -> Vec<ExtremeCase> {
     ];
     // LES cases: short runs on coarse grids (a fine-step one on a finer grid).
     let les = |extra: &[&'static str]| -> Vec<&'static str> {
-        let mut o = vec!["flow.model=les", "run.duration=1", "run.window=0.5"];
+        // No precursor: these test the solver at its extremes, not the start.
+        let mut o = vec![
+            "flow.model=les",
+            "les.precursor=none",
+            "run.duration=1",
+            "run.window=0.5",
+        ];
         o.extend_from_slice(extra);
         o
     };

@@ -109,6 +109,7 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
             "exit_flux_kg_m2_s",
             "grain_stress_Pa",
             "parcels",
+            "u_star_log_m_s",
         ],
         out.series.iter().map(|s| {
             vec![
@@ -122,6 +123,7 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
                 num(s.exit_flux),
                 num(s.grain_stress),
                 s.parcels.to_string(),
+                num(s.u_star_log),
             ]
         }),
     );

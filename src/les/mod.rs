@@ -74,8 +74,6 @@ use work::Pool;
 
 /// Smallest ratio z₁/z₀ accepted: the first level must lie in the log layer.
 pub const MIN_Z1_OVER_Z0: f64 = 10.0;
-/// Fraction of the explicit-diffusion stability limit used by [`Flow::max_stable_dt`].
-pub const DIFFUSION_SAFETY: f64 = 0.5;
 
 /// The parameters of an LES, as read from a scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -88,6 +86,8 @@ pub struct LesConfig {
     pub lz: f64,
     pub stretching: f64,
     pub cfl: f64,
+    /// Diffusion number ν_T,max dt (π²/dx² + π²/dy² + 4/dz²) the step may reach.
+    pub diffusion_number: f64,
     pub closure: Closure,
     pub smagorinsky_constant: f64,
     pub closure_interval: u64,
@@ -142,6 +142,7 @@ impl LesConfig {
                 l.stretching
             },
             cfl: pos("les.cfl", l.cfl, 1.0)?,
+            diffusion_number: pos("les.diffusion_number", l.diffusion_number, 1.0)?,
             closure: l.closure,
             smagorinsky_constant: pos("les.smagorinsky_constant", l.smagorinsky_constant, 1.0)?,
             closure_interval: {
@@ -763,6 +764,23 @@ impl LesFlow {
         self.steps
     }
 
+    /// The advective rate max(|u|/dx, |v|/dy, |w|/dz) of the present state [s⁻¹]
+    /// (the CFL step is les.cfl over it).
+    pub fn cfl_rate(&self) -> f64 {
+        self.rate
+    }
+
+    /// The diffusive rate ν_T,max × (π²(1/dx² + 1/dy²) + 4/dz²) of the last
+    /// stresses [s⁻¹] (the explicit-diffusion step limit is 0.5 over it).
+    pub fn diffusion_rate(&self) -> f64 {
+        self.visc_rate
+    }
+
+    /// Largest SGS viscosity ν_T of each closure level from the last stresses [m² s⁻¹].
+    pub fn max_eddy_viscosity_profile(&self) -> Vec<f64> {
+        self.stats.iter().map(|s| s.nu_max).collect()
+    }
+
     /// Relative max-norm divergence of the present velocity.
     pub fn divergence(&self) -> f64 {
         pressure::relative_divergence(&self.grid, &self.u, &self.v, &self.w)
@@ -1091,7 +1109,7 @@ impl Flow for LesFlow {
             f64::INFINITY
         };
         let visc = if self.visc_rate > 0.0 {
-            DIFFUSION_SAFETY / self.visc_rate
+            self.cfg.diffusion_number / self.visc_rate
         } else {
             f64::INFINITY
         };

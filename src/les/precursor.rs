@@ -27,8 +27,11 @@ const MAGIC: &[u8; 8] = b"SALTPRE1";
 const VERSION: u64 = 1;
 /// Friction velocity at which precursors are developed [m s⁻¹].
 pub const U_STAR_REF: f64 = 0.4;
-/// CFL number of the particle-free precursor run.
-pub const PRECURSOR_CFL: f64 = 0.3;
+/// CFL and diffusion numbers of the particle-free precursor run: its path
+/// from noise does not matter, only the developed state it reaches (both are
+/// inside the stable range measured for the scheme).
+pub const PRECURSOR_CFL: f64 = 0.5;
+pub const PRECURSOR_DIFFUSION_NUMBER: f64 = 0.9;
 /// Amplitude and seed of the noise a precursor starts from.
 const PRECURSOR_NOISE: f64 = 0.1;
 const PRECURSOR_SEED: u64 = 1;
@@ -182,6 +185,7 @@ impl Precursor {
         let run_cfg = LesConfig {
             u_star: U_STAR_REF,
             cfl: PRECURSOR_CFL,
+            diffusion_number: PRECURSOR_DIFFUSION_NUMBER,
             noise: PRECURSOR_NOISE,
             seed: PRECURSOR_SEED,
             ..cfg.clone()

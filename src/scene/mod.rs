@@ -193,6 +193,7 @@ pub struct LesSection {
     pub nz: i64,
     pub stretching: f64,
     pub cfl: f64,
+    pub diffusion_number: f64,
     pub closure: Closure,
     pub smagorinsky_constant: f64,
     pub closure_interval: i64,
@@ -229,6 +230,7 @@ pub struct OutputSection {
     pub layer_thickness: f64,
     pub profile_top: f64,
     pub flux_top: f64,
+    pub log_law_height: f64,
     pub sample_interval: f64,
 }
 

@@ -441,6 +441,13 @@ pub const KEYS: &[KeySpec] = &[
         "CFL number that sets the LES time step (capped by numerics.dt)"
     ),
     key!(
+        "les.diffusion_number",
+        Float(0.5),
+        "-",
+        positive(1.0),
+        "largest diffusion number nu_T,max dt (pi^2/dx^2 + pi^2/dy^2 + 4/dz^2) of the explicit sub-grid diffusion (Adams-Bashforth 2 is stable up to 1); the LES step is the smaller of this limit and the CFL step"
+    ),
+    key!(
         "les.closure",
         Str("lasd"),
         "-",
@@ -594,6 +601,13 @@ pub const KEYS: &[KeySpec] = &[
         "m",
         positive(1e3),
         "H_Q: Q integrates q from the bed up to this height"
+    ),
+    key!(
+        "output.log_law_height",
+        Float(0.0),
+        "m",
+        closed(0.0, 1e3),
+        "height z_r of the log-law friction velocity u*,log = kappa U(z_r) / ln(z_r / z0) reported beside u*,s (0: the first u-node of this scene's LES grid, where the LES wall model evaluates u*,s; so column and LES compare on one definition)"
     ),
     key!(
         "output.sample_interval",

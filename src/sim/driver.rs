@@ -26,6 +26,17 @@ pub struct Summary {
     /// Equilibrium surface friction velocity: window mean of u*,s [m s⁻¹].
     pub u_star_eq: f64,
     pub u_star_eq_sd: f64,
+    /// Window mean of the log-law friction velocity κ U(z_r)/ln(z_r/z₀) of the
+    /// mean wind at `log_law_height_m`: the definition of the LES wall model
+    /// (PHYSICS §6), on which column and LES compare like for like [m s⁻¹].
+    /// (Absent from summaries written before it existed: read as 0.)
+    #[serde(default)]
+    pub u_star_eq_log: f64,
+    #[serde(default)]
+    pub u_star_eq_log_sd: f64,
+    /// The reference height z_r [m] (default: the first u-node of the scene's LES grid).
+    #[serde(default)]
+    pub log_law_height_m: f64,
     /// Fluid-threshold friction velocity of the bed [m s⁻¹].
     pub u_star_ft: f64,
     /// Mass aloft per unit bed area, window mean [kg m⁻²].
@@ -173,8 +184,9 @@ pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result
     let (column, steady) = column_steady_state(scene)?;
     if !steady {
         return Err(SimError::Setup(format!(
-            "les.initial = \"column\": the column model of this scene did not reach steady state within run.duration = {} s; lengthen run.duration or use les.initial = \"log-law\"",
-            scene.run.duration
+            "les.initial = \"column\": the column model of this scene did not reach steady state within {} s (run.duration, at least {PRIMING_MIN_DURATION} s; run.steady_tolerance = {}); lengthen run.duration, loosen run.steady_tolerance or use les.initial = \"log-law\"",
+            scene.run.duration.max(PRIMING_MIN_DURATION),
+            scene.run.steady_tolerance
         )));
     }
     sim.flow
@@ -192,14 +204,21 @@ pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result
     Ok(())
 }
 
-/// Run the column model of `scene` (no spin-up, stop when steady, no
-/// checkpoints) and return its final simulation and whether it was steady.
+/// Shortest simulated time the column of a primed LES may take to reach
+/// steady state [s]: a short LES (a test, a quick look) still gets a steady
+/// column (the default column is steady after about 10 s).
+pub const PRIMING_MIN_DURATION: f64 = 60.0;
+
+/// Run the column model of `scene` (no spin-up, stop when steady, at least
+/// [`PRIMING_MIN_DURATION`], no checkpoints) and return its final simulation
+/// and whether it was steady.
 pub fn column_steady_state(
     scene: &Scene,
 ) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
     let mut s = scene.clone();
     s.flow.model = FlowModel::Column;
     s.run.spinup = 0.0;
+    s.run.duration = s.run.duration.max(PRIMING_MIN_DURATION);
     s.run.stop_when_steady = true;
     s.run.checkpoint_interval = 0.0;
     let flow = ColumnFlow::from_scene(&s);
@@ -421,6 +440,9 @@ fn run_simulation_primed<F: Flow>(
         u_star: scene.forcing.u_star,
         u_star_eq: window.u_star_s.mean,
         u_star_eq_sd: window.u_star_s.sd,
+        u_star_eq_log: window.u_star_log.mean,
+        u_star_eq_log_sd: window.u_star_log.sd,
+        log_law_height_m: stats.log_law_height,
         u_star_ft: sim.bed.threshold_u_star,
         mass_aloft: window.mass_aloft.mean,
         mass_aloft_sd: window.mass_aloft.sd,

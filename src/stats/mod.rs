@@ -53,6 +53,9 @@ pub struct Sample {
     pub q_integrated: f64,
     /// Bed-averaged surface friction velocity [m s⁻¹].
     pub u_star_s: f64,
+    /// Log-law friction velocity κ U(z_r) / ln(z_r/z₀) of the mean wind at the
+    /// reference height z_r [m s⁻¹].
+    pub u_star_log: f64,
     /// Vertical mass fluxes since the previous sample [kg m⁻² s⁻¹].
     pub entrainment_flux: f64,
     pub splash_flux: f64,
@@ -73,6 +76,8 @@ struct Block {
     q2: f64,
     us: f64,
     us2: f64,
+    ul: f64,
+    ul2: f64,
     grain_stress: f64,
     parcels: f64,
     /// Per layer: Σ m n and Σ m n u_p (summed over samples).
@@ -140,6 +145,7 @@ pub struct Profiles {
 pub struct WindowStats {
     pub q: MeanSd,
     pub u_star_s: MeanSd,
+    pub u_star_log: MeanSd,
     pub mass_aloft: MeanSd,
     pub grain_stress: f64,
     pub parcels: f64,
@@ -174,6 +180,9 @@ pub struct Statistics {
     pub check_momentum_balance: bool,
     /// Bed area L_x L_y [m²].
     area: f64,
+    /// Reference height z_r of the log-law friction velocity and z₀ [m].
+    pub log_law_height: f64,
+    z0: f64,
     pub series: Vec<Sample>,
     blocks: Vec<Block>,
     /// Index of the block being filled (ring buffer) and blocks completed.
@@ -212,6 +221,8 @@ impl Statistics {
             air_density: scene.fluid.density,
             check_momentum_balance: scene.flow.model != crate::scene::FlowModel::Prescribed,
             area: scene.domain.lx * scene.domain.ly,
+            log_law_height: log_law_height(scene),
+            z0: scene.bed.roughness_length,
             series: Vec::new(),
             blocks: (0..RING).map(|_| Block::new(layers)).collect(),
             current: 0,
@@ -285,6 +296,10 @@ impl Statistics {
         for (acc, w) in block.layer_wind.iter_mut().zip(&self.wind_scratch) {
             *acc += w;
         }
+        let mut u_ref = [0.0];
+        sim.flow.mean_wind(&[self.log_law_height], &mut u_ref);
+        let u_star_log =
+            crate::flow::KARMAN * u_ref[0] / (self.log_law_height / self.z0).ln();
         let totals = Self::totals(sim);
         let span = (t - self.last_sample_time).max(f64::MIN_POSITIVE);
         let rate = |k: usize| (totals[k] - self.last_totals[k]) / (area * span);
@@ -293,6 +308,7 @@ impl Statistics {
             mass_aloft: p.total_mass() / area,
             q_integrated: q.value() / area,
             u_star_s: sim.flow.mean_surface_friction_velocity(),
+            u_star_log,
             entrainment_flux: rate(0),
             splash_flux: rate(1),
             deposition_flux: rate(2),
@@ -316,6 +332,10 @@ impl Statistics {
         block.q2 += dq * dq;
         block.us += du;
         block.us2 += du * du;
+        // Shifted by u*,s's origin too: u*,log is of the same size.
+        let dl = sample.u_star_log - u0;
+        block.ul += dl;
+        block.ul2 += dl * dl;
         block.grain_stress += sample.grain_stress;
         block.parcels += sample.parcels as f64;
         self.series.push(sample);
@@ -395,6 +415,8 @@ impl Statistics {
             acc.q2 += b.q2;
             acc.us += b.us;
             acc.us2 += b.us2;
+            acc.ul += b.ul;
+            acc.ul2 += b.ul2;
             acc.grain_stress += b.grain_stress;
             acc.parcels += b.parcels;
             acc.near_bed_mass += b.near_bed_mass;
@@ -433,6 +455,7 @@ impl Statistics {
         WindowStats {
             q: shifted(acc.q, acc.q2, q0),
             u_star_s: shifted(acc.us, acc.us2, u0),
+            u_star_log: shifted(acc.ul, acc.ul2, u0),
             mass_aloft: shifted(acc.mass, acc.mass2, m0),
             grain_stress: acc.grain_stress / n,
             parcels: acc.parcels / n,
@@ -469,6 +492,23 @@ impl<F: Flow> Observer<F> for Statistics {
             }
         }
     }
+}
+
+/// The reference height of the log-law friction velocity: the scene's
+/// `output.log_law_height`, or (0) the first u-node of the scene's LES grid.
+pub fn log_law_height(scene: &crate::scene::Scene) -> f64 {
+    if scene.output.log_law_height > 0.0 {
+        return scene.output.log_law_height;
+    }
+    let l = &scene.les;
+    let (nz, s, lz) = (l.nz.max(1) as f64, l.stretching, scene.domain.lz);
+    // The first cell face of the LES's tanh-stretched grid (les::grid), halved.
+    let first_face = if s > 0.0 {
+        lz * (1.0 + (s * (1.0 / nz - 1.0)).tanh() / s.tanh())
+    } else {
+        lz / nz
+    };
+    0.5 * first_face
 }
 
 /// Whether equally spaced block means `y` are free of drift: the ordinary

@@ -245,6 +245,9 @@ pub const OUTPUT_COLUMNS: &[&str] = &[
     "model",
     "version",
     "seed",
+    "u_star_eq_log_m_s",
+    "u_star_eq_log_sd_m_s",
+    "log_law_height_m",
 ];
 
 /// The table row of a finished case.
@@ -269,6 +272,9 @@ pub fn row(case: &Case, s: &Summary) -> Vec<String> {
         s.model.clone(),
         s.version.clone(),
         s.seed.to_string(),
+        format!("{:e}", s.u_star_eq_log),
+        format!("{:e}", s.u_star_eq_log_sd),
+        format!("{:e}", s.log_law_height_m),
     ]);
     r
 }

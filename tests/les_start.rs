@@ -229,3 +229,53 @@ fn bad_precursors_and_unprimable_scenes_are_one_line_errors() {
         "les.initial",
     );
 }
+
+/// The 16 × 12 × 20 stretched test LES of tests/les.rs, developed for 2 s.
+fn developed(cfl: f64, diffusion: f64) -> LesFlow {
+    let s = scene(&[
+        "domain.lx=2.0",
+        "domain.ly=1.5",
+        "domain.lz=1.0",
+        "les.nx=16",
+        "les.ny=12",
+        "les.nz=20",
+        "les.stretching=2.0",
+        "les.noise=0.3",
+        &format!("les.cfl={cfl}"),
+        &format!("les.diffusion_number={diffusion}"),
+    ]);
+    LesFlow::from_scene(&s).unwrap()
+}
+
+#[test]
+fn the_les_is_stable_at_the_edge_of_its_accepted_steps() {
+    // CFL 1 and diffusion number 1 are the largest values the scene accepts:
+    // many steps there stay bounded (the step is the smaller of the two limits).
+    let mut f = developed(1.0, 1.0);
+    let e0 = f.kinetic_energy();
+    for _ in 0..1500 {
+        let dt = f.max_stable_dt();
+        f.step(dt).expect("stable at the edge of the accepted range");
+    }
+    let e1 = f.kinetic_energy();
+    assert!(e1.is_finite() && e1 < 4.0 * e0, "energy {e0} -> {e1}");
+    assert!(f.divergence() < 1e-12);
+}
+
+#[test]
+fn a_step_beyond_the_stable_range_stops_with_a_diagnosis() {
+    let mut f = developed(0.3, 0.5);
+    for _ in 0..20 {
+        let dt = f.max_stable_dt();
+        f.step(dt).unwrap();
+    }
+    let advective = 1.0 / f.cfl_rate();
+    let diffusive = 1.0 / f.diffusion_rate();
+    let e = f.step(1.5 * advective.max(diffusive)).unwrap_err().to_string();
+    assert!(
+        e.contains("exceeds 1") && (e.contains("CFL") || e.contains("diffusion")),
+        "{e}"
+    );
+    let e = f.step(1.5 * diffusive).unwrap_err().to_string();
+    assert!(e.contains("exceeds 1"), "{e}");
+}

@@ -1133,6 +1133,16 @@ impl Flow for LesFlow {
                 ),
             });
         }
+        let d = dt * self.visc_rate;
+        if d > 1.0 {
+            return Err(FlowError::Unstable {
+                time: self.time,
+                what: format!(
+                    "diffusion number {d:.3} exceeds 1, the Adams-Bashforth 2 limit of the explicit sub-grid diffusion, for dt = {dt:.3e} s (nu_T,max (pi^2/dx^2 + pi^2/dy^2 + 4/dz^2) = {:.3e} s-1)",
+                    self.visc_rate
+                ),
+            });
+        }
         self.right_hand_side();
         self.advance(dt);
         std::mem::swap(&mut self.ru, &mut self.ru_old);

@@ -769,6 +769,125 @@ fn plots(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, String, String)
             ),
         );
     }
+    let cases = case_comparison(sweeps);
+    if !cases.is_empty() {
+        let pts = |f: &dyn Fn(&CaseComparison) -> f64| -> Vec<(f64, f64)> {
+            cases
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (i as f64, f(c)))
+                .collect()
+        };
+        let pct = |a: f64, b: f64| 100.0 * (a / b - 1.0);
+        let lines = vec![
+            Line {
+                label: "ΔQ".into(),
+                points: pts(&|c| pct(c.column[0], c.les[0])),
+                dashed: false,
+                markers: true,
+                colour: None,
+            },
+            Line {
+                label: "Δu*,eq (each model's own u*,s)".into(),
+                points: pts(&|c| pct(c.column[1], c.les[1])),
+                dashed: true,
+                markers: true,
+                colour: None,
+            },
+            Line {
+                label: "Δu*,log at the LES's first node".into(),
+                points: pts(&|c| pct(c.column[2], c.les[2])),
+                dashed: false,
+                markers: true,
+                colour: None,
+            },
+        ];
+        push(
+            "les_vs_column_cases.svg",
+            "Column against LES, case by case (the order of the table \"LES against column, every case\"): relative difference of the column from the LES in %.",
+            chart(
+                "Column against LES",
+                "case",
+                "column / LES − 1 [%]",
+                &lines,
+                false,
+                false,
+                &[],
+            ),
+        );
+    }
+    out
+}
+
+/// One LES case of a sweep table and the column case of the same bed and u*.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaseComparison {
+    pub u_star: f64,
+    pub diameter: f64,
+    pub diameter_sd: f64,
+    pub cohesion: f64,
+    /// (Q, u*,eq, u*,log) of each model; u*,log is NaN where a table lacks it.
+    pub les: [f64; 3],
+    pub column: [f64; 3],
+}
+
+/// Every LES row of the sweep tables paired with the column row of the same
+/// bed and u* (from any table given), in the order of the LES tables.
+pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
+    struct Row {
+        key: [f64; 4],
+        model: String,
+        values: [f64; 3],
+    }
+    let mut rows = Vec::new();
+    for sw in sweeps {
+        let idx = |name: &str| sw.header.iter().position(|h| h == name);
+        let num = |row: &[String], i: Option<usize>, default: f64| {
+            i.and_then(|i| row.get(i))
+                .and_then(|v| v.parse::<f64>().ok())
+                .unwrap_or(default)
+        };
+        for row in &sw.rows {
+            rows.push(Row {
+                key: [
+                    num(row, idx("forcing.u_star"), f64::NAN),
+                    num(row, idx("bed.mean_diameter"), 200e-6),
+                    num(row, idx("bed.diameter_sd"), 0.0),
+                    num(row, idx("bed.cohesion_energy"), 0.0),
+                ],
+                model: idx("model")
+                    .and_then(|i| row.get(i))
+                    .cloned()
+                    .unwrap_or_default(),
+                values: [
+                    num(row, idx("Q_kg_m_s"), f64::NAN),
+                    num(row, idx("u_star_eq_m_s"), f64::NAN),
+                    num(row, idx("u_star_eq_log_m_s"), f64::NAN),
+                ],
+            });
+        }
+    }
+    let same = |a: &[f64; 4], b: &[f64; 4]| {
+        a.iter()
+            .zip(b)
+            .all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1e-30))
+    };
+    let mut out = Vec::new();
+    for l in rows.iter().filter(|r| r.model == "les") {
+        if let Some(c) = rows
+            .iter()
+            .find(|r| r.model == "column" && same(&r.key, &l.key))
+        {
+            out.push(CaseComparison {
+                u_star: l.key[0],
+                diameter: l.key[1],
+                diameter_sd: l.key[2],
+                cohesion: l.key[3],
+                les: l.values,
+                column: c.values,
+            });
+        }
+    }
     out
 }
 
@@ -851,6 +970,42 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
             );
         }
         let _ = writeln!(md, "\n(Δ: LES relative to column.)\n");
+    }
+    let cases = case_comparison(sweeps);
+    if !cases.is_empty() {
+        let _ = writeln!(md, "## LES against column, every case\n\nEvery LES row of the sweep tables against the column row of the same bed and u*. u*,eq is each model's own u*,s (LES: the wall model at its first node; column: the air stress at the bed); u*,log is κU(z₁)/ln(z₁/z₀) at the LES's first node in both, the like-for-like definition. Δ: column relative to LES.\n\n| u* | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | Q LES | Q column | ΔQ | u*,eq LES | u*,eq column | Δu*,eq | u*,log LES | u*,log column | Δu*,log |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        let (mut sq, mut se, mut sl) = (0.0, 0.0, 0.0);
+        for c in &cases {
+            let _ = writeln!(
+                md,
+                "| {:.2} | {:.0} | {:.0} | {:e} | {:.5} | {:.5} | {} | {:.4} | {:.4} | {} | {:.4} | {:.4} | {} |",
+                c.u_star,
+                c.diameter * 1e6,
+                c.diameter_sd * 1e6,
+                c.cohesion,
+                c.les[0],
+                c.column[0],
+                rel(c.column[0], c.les[0]),
+                c.les[1],
+                c.column[1],
+                rel(c.column[1], c.les[1]),
+                c.les[2],
+                c.column[2],
+                rel(c.column[2], c.les[2]),
+            );
+            sq += (c.column[0] / c.les[0] - 1.0).powi(2);
+            se += (c.column[1] / c.les[1] - 1.0).powi(2);
+            sl += (c.column[2] / c.les[2] - 1.0).powi(2);
+        }
+        let n = cases.len() as f64;
+        let _ = writeln!(
+            md,
+            "\nRMS over {} cases: ΔQ {:.1} %, Δu*,eq {:.1} %, Δu*,log {:.1} %.\n",
+            cases.len(),
+            100.0 * (sq / n).sqrt(),
+            100.0 * (se / n).sqrt(),
+            100.0 * (sl / n).sqrt()
+        );
     }
     let _ = writeln!(md, "## The reference study's known results\n\n| result | reference | measured | reproduced |\n|---|---|---|---|");
     for c in &checks {

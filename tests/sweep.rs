@@ -189,3 +189,89 @@ fn malformed_sweeps_get_clear_errors() {
     let o = sweep(&f, &dir.path().join("o"), &["--shard", "2/2"]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("--shard 2/2"));
 }
+
+/// Sweep text with its own u* values and seed, so rows show which sweep wrote them.
+fn short_sweep(u_stars: &str, seed: i64) -> String {
+    format!(
+        "set = [\"run.window=0.5\", \"run.duration=1\", \"numerics.parcel_mass=2e-3\", \"numerics.dt=4e-3\"]\n\
+         seed = {seed}\n[axes]\n\"forcing.u_star\" = [{u_stars}]\n"
+    )
+}
+
+#[test]
+fn two_different_sweeps_started_at_once_into_one_directory_never_mix() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.toml");
+    let b = dir.path().join("b.toml");
+    std::fs::write(&a, short_sweep("0.35, 0.45, 0.55", 7)).unwrap();
+    std::fs::write(&b, short_sweep("0.4, 0.5, 0.6", 100)).unwrap();
+    // Several rounds: the claim must hold whichever process gets there first.
+    for round in 0..6 {
+        let out = dir.path().join(format!("out{round}"));
+        let spawn = |file: &Path| {
+            saltation()
+                .arg("sweep")
+                .arg(file)
+                .arg("--out")
+                .arg(&out)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let (pa, pb) = (spawn(&a), spawn(&b));
+        let (oa, ob) = (
+            pa.wait_with_output().unwrap(),
+            pb.wait_with_output().unwrap(),
+        );
+        let errs = [
+            String::from_utf8_lossy(&oa.stderr).to_string(),
+            String::from_utf8_lossy(&ob.stderr).to_string(),
+        ];
+        assert!(
+            oa.status.success() != ob.status.success(),
+            "round {round}: exactly one sweep may own the directory: {errs:?}"
+        );
+        let (winner_u, loser_err) = if oa.status.success() {
+            (["3.5e-1", "4.5e-1", "5.5e-1"], &errs[1])
+        } else {
+            (["4e-1", "5e-1", "6e-1"], &errs[0])
+        };
+        assert_eq!(loser_err.lines().count(), 1, "{loser_err}");
+        assert!(
+            loser_err.contains("another sweep") && loser_err.contains("--out"),
+            "{loser_err}"
+        );
+        let rows = table_without_wall_time(&out);
+        let col = rows[0].iter().position(|h| h == "forcing.u_star").unwrap();
+        let u: Vec<&str> = rows[1..].iter().map(|r| r[col].as_str()).collect();
+        assert_eq!(u, winner_u, "round {round}: rows of the other sweep");
+    }
+}
+
+#[test]
+fn the_same_sweep_twice_at_once_into_one_directory_is_fine() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.toml");
+    std::fs::write(&a, short_sweep("0.35, 0.45", 7)).unwrap();
+    let out = dir.path().join("out");
+    let spawn = || {
+        saltation()
+            .arg("sweep")
+            .arg(&a)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (p1, p2) = (spawn(), spawn());
+    for o in [
+        p1.wait_with_output().unwrap(),
+        p2.wait_with_output().unwrap(),
+    ] {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert_eq!(table_without_wall_time(&out).len(), 1 + 2);
+}

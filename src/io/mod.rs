@@ -206,8 +206,15 @@ pub struct SweepManifest {
     pub header: Vec<String>,
 }
 
-/// Prepare `dir` for `sweep`: create it, or check that it holds the same sweep
+/// Prepare `dir` for `sweep`: claim it, or check that it holds the same sweep
 /// (so a rerun resumes it). Returns the ids of the cases already done.
+///
+/// The claim is atomic: `sweep.json` is written complete into a temporary file
+/// and then linked into place only if no manifest exists yet (create-new
+/// semantics), so of two sweeps started at once into one new directory exactly
+/// one owns it and the other is refused before it runs a case. Two runs of the
+/// *same* sweep at once are allowed: every case is deterministic and written
+/// atomically, so they only duplicate work, never mix rows.
 pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<String>, IoError> {
     let manifest = SweepManifest {
         source: sweep.source.clone(),
@@ -215,25 +222,64 @@ pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<Str
         cases: sweep.cases.len(),
         header: sweep.header(),
     };
-    let path = dir.join("sweep.json");
-    if path.exists() {
-        let old = read_manifest(dir)?;
-        if old.fingerprint != manifest.fingerprint {
-            return Err(IoError::Format {
-                path: path.display().to_string(),
-                reason: format!(
-                    "this directory holds another sweep (fingerprint {} from {}, this one {}); use another --out",
-                    old.fingerprint, old.source, manifest.fingerprint
-                ),
-            });
-        }
-    } else {
-        let json = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
-        fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
-        write_atomic(&path, json.as_bytes())?;
-    }
+    claim_sweep_dir(dir, &manifest)?;
     fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
     Ok(done_cases(dir)?.into_keys().collect())
+}
+
+/// Make `dir` the directory of the sweep `manifest` describes: create its
+/// `sweep.json` if there is none (atomically, create-new), else require the
+/// one there to name the same sweep. A directory that holds case files but no
+/// manifest is refused: its rows could belong to anything.
+fn claim_sweep_dir(dir: &Path, manifest: &SweepManifest) -> Result<(), IoError> {
+    let path = dir.join("sweep.json");
+    fs::create_dir_all(dir).map_err(io_err(dir))?;
+    if !path.exists() && !done_cases(dir)?.is_empty() {
+        return Err(IoError::Format {
+            path: dir.join("cases").display().to_string(),
+            reason: "holds case files but no sweep.json, so they cannot be told apart from this sweep's; use another --out".into(),
+        });
+    }
+    let json = serde_json::to_string_pretty(manifest).expect("manifest serialises");
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".sweep.json.")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(io_err(dir))?;
+    tmp.write_all(json.as_bytes()).map_err(io_err(tmp.path()))?;
+    tmp.as_file().sync_all().map_err(io_err(tmp.path()))?;
+    match tmp.persist_noclobber(&path) {
+        Ok(_) => {
+            sync_dir(dir);
+            Ok(())
+        }
+        Err(e) if e.error.kind() == std::io::ErrorKind::AlreadyExists => {
+            // The temporary file is removed when `e` drops.
+            let old = read_manifest(dir)?;
+            if old.fingerprint != manifest.fingerprint {
+                return Err(IoError::Format {
+                    path: path.display().to_string(),
+                    reason: format!(
+                        "this directory holds another sweep (fingerprint {} from {}, this one {} from {}); use another --out",
+                        old.fingerprint, old.source, manifest.fingerprint, manifest.source
+                    ),
+                });
+            }
+            Ok(())
+        }
+        Err(e) => Err(IoError::Io {
+            path: path.display().to_string(),
+            source: e.error,
+        }),
+    }
+}
+
+/// Flush a directory's entries (the names of files just renamed or linked
+/// into it) to disk. Best effort: not every platform can open a directory.
+fn sync_dir(dir: &Path) {
+    if let Ok(d) = fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
 }
 
 fn read_manifest(dir: &Path) -> Result<SweepManifest, IoError> {

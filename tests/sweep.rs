@@ -275,3 +275,45 @@ fn the_same_sweep_twice_at_once_into_one_directory_is_fine() {
     }
     assert_eq!(table_without_wall_time(&out).len(), 1 + 2);
 }
+
+#[test]
+fn merge_refuses_an_out_that_holds_another_sweep() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.toml");
+    let b = dir.path().join("b.toml");
+    std::fs::write(&a, short_sweep("0.35, 0.45", 7)).unwrap();
+    std::fs::write(&b, short_sweep("0.4, 0.5, 0.6", 100)).unwrap();
+    let (da, db) = (dir.path().join("a"), dir.path().join("b"));
+    assert!(sweep(&a, &da, &["--shard", "0/2"]).status.success());
+    assert!(sweep(&b, &db, &[]).status.success());
+    let manifest_before = std::fs::read(db.join("sweep.json")).unwrap();
+    let table_before = std::fs::read(db.join("table.csv")).unwrap();
+    let o = saltation()
+        .arg("merge")
+        .arg(&da)
+        .arg("--out")
+        .arg(&db)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "merge into another sweep accepted");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("another sweep"), "{err}");
+    assert_eq!(
+        std::fs::read(db.join("sweep.json")).unwrap(),
+        manifest_before
+    );
+    assert_eq!(std::fs::read(db.join("table.csv")).unwrap(), table_before);
+    // Into a directory of the same sweep (here: the other shard) it merges.
+    let da2 = dir.path().join("a2");
+    assert!(sweep(&a, &da2, &["--shard", "1/2"]).status.success());
+    let o = saltation()
+        .arg("merge")
+        .arg(&da)
+        .arg("--out")
+        .arg(&da2)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(table_without_wall_time(&da2).len(), 1 + 2);
+}

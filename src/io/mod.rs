@@ -395,9 +395,10 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
     }
     let same_dir = dirs.iter().any(|d| d == out);
     if !same_dir {
+        // `out` must be new, empty or hold this same sweep: never another
+        // sweep's manifest, cases and table mixed with these.
+        claim_sweep_dir(out, &manifest)?;
         fs::create_dir_all(out.join("cases")).map_err(io_err(out))?;
-        let json = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
-        write_atomic(&out.join("sweep.json"), json.as_bytes())?;
         for (id, row) in &rows {
             write_case(out, &manifest.header, id, std::slice::from_ref(row))?;
         }

@@ -454,7 +454,14 @@ fn cmd_report(dirs: Vec<PathBuf>, out: PathBuf) -> Result<()> {
     let mut runs = Vec::new();
     let mut sweeps = Vec::new();
     for d in &dirs {
-        if d.join("summary.json").exists() {
+        if !d.exists() {
+            anyhow::bail!(
+                "{}: does not exist (name a run directory with summary.json or a sweep with table.csv)",
+                d.display()
+            );
+        }
+        if d.join("summary.json").exists() || d.join("scene.toml").exists() {
+            // A run directory; one without summary.json is refused as unfinished.
             runs.push(saltation::io::read_run(d)?);
         } else if d.join("table.csv").exists() && !d.join("level00").exists() {
             sweeps.push(saltation::io::read_sweep(d)?);

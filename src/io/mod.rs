@@ -66,11 +66,36 @@ pub fn csv_text(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Str
     out
 }
 
+/// FNV-1a, 64 bits: a fingerprint of bytes (no cryptographic claim; it tells
+/// one scene text from another).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// The key of `summary.json` that holds the fingerprint of the `scene.toml`
+/// written beside it, so a reader can tell whether the two belong together.
+const SCENE_FINGERPRINT_KEY: &str = "scene_fingerprint";
+
 /// Write a run directory: `summary.json`, `profiles.csv`, `timeseries.csv`,
 /// `wind_profile.csv` and the scene that produced them, `scene.toml`.
+///
+/// `summary.json` is the completion marker: an earlier run's summary is
+/// removed *before* anything else is written and the new one is written last,
+/// so a run that fails half-way never leaves its files beside another run's
+/// summary (which `report` would take as one complete run). The summary also
+/// records the fingerprint of the scene text ([`fnv1a64`]).
 pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoError> {
     fs::create_dir_all(dir).map_err(io_err(dir))?;
-    write_atomic(&dir.join("scene.toml"), scene.to_toml().as_bytes())?;
+    let summary_path = dir.join("summary.json");
+    match fs::remove_file(&summary_path) {
+        Ok(()) => sync_dir(dir),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io_err(&summary_path)(e)),
+    }
+    let scene_text = scene.to_toml();
+    write_atomic(&dir.join("scene.toml"), scene_text.as_bytes())?;
     let p = &out.profiles;
     let profiles = csv_text(
         &[
@@ -131,12 +156,20 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
             .map(|r| r.iter().map(|x| num(*x)).collect()),
     );
     write_atomic(&dir.join("wind_profile.csv"), wind.as_bytes())?;
-    let json = serde_json::to_string_pretty(&out.summary).map_err(|e| IoError::Format {
-        path: dir.join("summary.json").display().to_string(),
+    let format_err = |e: serde_json::Error| IoError::Format {
+        path: summary_path.display().to_string(),
         reason: e.to_string(),
-    })?;
+    };
+    let mut value = serde_json::to_value(&out.summary).map_err(format_err)?;
+    if let Some(map) = value.as_object_mut() {
+        map.insert(
+            SCENE_FINGERPRINT_KEY.into(),
+            format!("{:016x}", fnv1a64(scene_text.as_bytes())).into(),
+        );
+    }
+    let json = serde_json::to_string_pretty(&value).map_err(format_err)?;
     // summary.json last: its presence marks a complete run directory.
-    write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    write_atomic(&summary_path, json.as_bytes())?;
     Ok(())
 }
 
@@ -500,14 +533,32 @@ fn read_numeric(path: &Path, expect: &[&str]) -> Result<Vec<Vec<f64>>, IoError> 
         .collect()
 }
 
-/// Read a run directory written by [`write_run`].
+/// Read a run directory written by [`write_run`]. A directory without
+/// `summary.json` is an unfinished or failed run and is refused, and so is one
+/// whose summary and scene disagree (files of two different runs).
 pub fn read_run(dir: &Path) -> Result<crate::report::RunData, IoError> {
     let summary_path = dir.join("summary.json");
+    if !summary_path.exists() {
+        return Err(IoError::Format {
+            path: dir.display().to_string(),
+            reason: "no summary.json: the run did not finish (or failed while writing); rerun it"
+                .into(),
+        });
+    }
     let text = fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
-    let summary = serde_json::from_str(&text).map_err(|e| IoError::Format {
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| IoError::Format {
         path: summary_path.display().to_string(),
         reason: e.to_string(),
     })?;
+    let recorded = value
+        .get(SCENE_FINGERPRINT_KEY)
+        .and_then(|v| v.as_str())
+        .map(str::to_string);
+    let summary: crate::sim::Summary =
+        serde_json::from_value(value).map_err(|e| IoError::Format {
+            path: summary_path.display().to_string(),
+            reason: e.to_string(),
+        })?;
     let scene_path = dir.join("scene.toml");
     let scene_text = fs::read_to_string(&scene_path).map_err(io_err(&scene_path))?;
     let scene =
@@ -515,6 +566,34 @@ pub fn read_run(dir: &Path) -> Result<crate::report::RunData, IoError> {
             path: scene_path.display().to_string(),
             reason: e.to_string(),
         })?;
+    let mixed = |what: String| {
+        IoError::Format {
+        path: dir.display().to_string(),
+        reason: format!(
+            "summary.json and scene.toml belong to different runs ({what}); rerun into an empty directory"
+        ),
+    }
+    };
+    if let Some(fp) = recorded {
+        let actual = format!("{:016x}", fnv1a64(scene_text.as_bytes()));
+        if fp != actual {
+            return Err(mixed(format!(
+                "scene fingerprint {fp} in the summary, {actual} of scene.toml"
+            )));
+        }
+    }
+    if summary.seed != scene.numerics.seed {
+        return Err(mixed(format!(
+            "seed {} against numerics.seed = {}",
+            summary.seed, scene.numerics.seed
+        )));
+    }
+    if summary.u_star != scene.forcing.u_star {
+        return Err(mixed(format!(
+            "u* {} against forcing.u_star = {}",
+            summary.u_star, scene.forcing.u_star
+        )));
+    }
     Ok(crate::report::RunData {
         name: dir.display().to_string(),
         scene,

@@ -164,11 +164,23 @@ fn cmd_run(
 ) -> Result<()> {
     let scene = Scene::load(scene_path.as_deref(), &set)?;
     let checkpoint_path = out.join("checkpoint.bin");
+    if resume {
+        if let Some(s) = saltation::io::finished_run(&out, &scene)? {
+            say!(
+                "complete           {} already holds this finished run; nothing to resume, nothing changed",
+                out.display()
+            );
+            print_summary(&s, &out);
+            return Ok(());
+        }
+    }
     let resume_bytes = if resume {
-        Some(
-            std::fs::read(&checkpoint_path)
-                .with_context(|| format!("--resume: {}", checkpoint_path.display()))?,
-        )
+        let bytes = std::fs::read(&checkpoint_path)
+            .with_context(|| format!("--resume: {}", checkpoint_path.display()))?;
+        // Refuse a damaged checkpoint before anything is built or computed.
+        sim::checkpoint::verify(&bytes)
+            .with_context(|| format!("--resume: {}", checkpoint_path.display()))?;
+        Some(bytes)
     } else {
         None
     };
@@ -203,7 +215,12 @@ fn cmd_run(
     bar.finish_and_clear();
     saltation::io::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;
-    let s = &output.summary;
+    print_summary(&output.summary, &out);
+    Ok(())
+}
+
+/// The lines a finished run prints.
+fn print_summary(s: &sim::Summary, out: &std::path::Path) {
     say!("model              {}", s.model);
     say!("u*                 {:.3} m s-1", s.u_star);
     say!("Q                  {:.5} ± {:.5} kg m-1 s-1", s.q, s.q_sd);
@@ -217,9 +234,16 @@ fn cmd_run(
         Some(t) => say!("steady after       {t:.2} s of saltation"),
         None => say!("steady             no (ran {:.2} s)", s.simulated_s),
     }
-    say!("wall time          {:.2} s", s.wall_time_s);
+    if s.wall_time_last_segment_s > 0.0 && s.wall_time_last_segment_s < s.wall_time_s {
+        say!(
+            "wall time          {:.2} s (last segment {:.2} s)",
+            s.wall_time_s,
+            s.wall_time_last_segment_s
+        );
+    } else {
+        say!("wall time          {:.2} s", s.wall_time_s);
+    }
     say!("written            {}", out.display());
-    Ok(())
 }
 
 fn cmd_tradeoff(

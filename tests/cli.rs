@@ -183,6 +183,9 @@ fn summary_without_wall_time(dir: &str) -> serde_json::Value {
     let text = std::fs::read_to_string(Path::new(dir).join("summary.json")).unwrap();
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v.as_object_mut().unwrap().remove("wall_time_s");
+    v.as_object_mut()
+        .unwrap()
+        .remove("wall_time_last_segment_s");
     v
 }
 

@@ -17,6 +17,8 @@ fn same(a: &RunOutput, b: &RunOutput) {
     let mut sb = b.summary.clone();
     sa.wall_time_s = 0.0;
     sb.wall_time_s = 0.0;
+    sa.wall_time_last_segment_s = 0.0;
+    sb.wall_time_last_segment_s = 0.0;
     assert_eq!(sa, sb);
     assert_eq!(a.series, b.series);
     assert_eq!(a.profiles, b.profiles);
@@ -42,8 +44,9 @@ fn resume_matches(sc: &Scene, interval: f64) {
     .unwrap();
     same(&with, &reference);
     assert!(saved.len() >= 3, "{} checkpoints", saved.len());
-    // Resume from one taken during spin-up (if any) and one mid-erosion.
-    for pick in [0, saved.len() / 2] {
+    // Resume from one taken during spin-up (if any), one mid-erosion and the
+    // last (at the run's final step: it must end there, without an extra step).
+    for pick in [0, saved.len() / 2, saved.len() - 1] {
         let mut ignore = |_: &[u8]| Ok(());
         let resumed = run_scene_with_checkpoints(
             sc,
@@ -56,6 +59,9 @@ fn resume_matches(sc: &Scene, interval: f64) {
         )
         .unwrap();
         same(&resumed, &reference);
+        // The wall time counts the segments before the checkpoint too.
+        let s = &resumed.summary;
+        assert!(s.wall_time_s > s.wall_time_last_segment_s, "{s:?}");
     }
     // A checkpoint of another scene is refused.
     let other = sc
@@ -84,7 +90,8 @@ fn column_run_resumes_bit_identically() {
         "run.stop_when_steady=false",
         "numerics.parcel_mass=1e-4",
     ]);
-    resume_matches(&sc, 0.5);
+    // 0.4 s divides spin-up + duration: the last checkpoint is the last step.
+    resume_matches(&sc, 0.4);
 }
 
 #[test]
@@ -165,4 +172,233 @@ fn a_killed_run_resumes_from_its_checkpoint() {
             "{f}"
         );
     }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(killed.join("summary.json")).unwrap())
+            .unwrap();
+    let (total, last) = (
+        summary["wall_time_s"].as_f64().unwrap(),
+        summary["wall_time_last_segment_s"].as_f64().unwrap(),
+    );
+    assert!(total > last && last > 0.0, "{summary}");
+}
+
+/// A short column scene and the checkpoints it writes.
+fn checkpoints_of(sc: &Scene, interval: f64) -> Vec<Vec<u8>> {
+    let mut saved: Vec<Vec<u8>> = Vec::new();
+    let mut sink = |b: &[u8]| {
+        saved.push(b.to_vec());
+        Ok(())
+    };
+    run_scene_with_checkpoints(
+        sc,
+        &mut |_| {},
+        Some(Checkpointing {
+            interval,
+            resume: None,
+            sink: &mut sink,
+        }),
+    )
+    .unwrap();
+    saved
+}
+
+fn resume_error(sc: &Scene, bytes: Vec<u8>) -> String {
+    let mut ignore = |_: &[u8]| Ok(());
+    match run_scene_with_checkpoints(
+        sc,
+        &mut |_| {},
+        Some(Checkpointing {
+            interval: 0.5,
+            resume: Some(bytes),
+            sink: &mut ignore,
+        }),
+    ) {
+        Ok(_) => "resumed".into(),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// The checkpoint layout (sim/checkpoint.rs): magic, version, JSON length,
+/// flow length, JSON, flow, FNV-1a 64 of everything before it.
+fn word(b: &[u8], at: usize) -> usize {
+    u64::from_le_bytes(b[at..at + 8].try_into().unwrap()) as usize
+}
+
+fn reseal(b: &mut [u8]) {
+    let body = b.len() - 8;
+    let h = b[..body].iter().fold(0xcbf2_9ce4_8422_2325u64, |h, x| {
+        (h ^ *x as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    b[body..].copy_from_slice(&h.to_le_bytes());
+}
+
+#[test]
+fn damaged_checkpoints_are_refused_at_load() {
+    let sc = scene(&[
+        "run.spinup=0.1",
+        "run.duration=1",
+        "run.window=0.5",
+        "run.stop_when_steady=false",
+        "numerics.parcel_mass=1e-3",
+    ]);
+    let saved = checkpoints_of(&sc, 0.5);
+    let good = saved[saved.len() / 2].clone();
+    assert_eq!(resume_error(&sc, good.clone()), "resumed");
+    let json_len = word(&good, 16);
+    let flow_start = 32 + json_len;
+    // One bit of the flow part.
+    let mut b = good.clone();
+    b[flow_start + 12] ^= 0x10;
+    let e = resume_error(&sc, b);
+    assert!(e.contains("damaged (checksum mismatch)"), "{e}");
+    assert!(e.contains("rerun without --resume"), "{e}");
+    // One digit of the JSON part.
+    let mut b = good.clone();
+    let at = 32
+        + b[32..flow_start]
+            .iter()
+            .position(|c| c.is_ascii_digit() && *c != b'9')
+            .unwrap();
+    b[at] += 1;
+    let e = resume_error(&sc, b);
+    assert!(e.contains("damaged (checksum mismatch)"), "{e}");
+    // Truncated.
+    for keep in [good.len() - 1, flow_start, 20, 3] {
+        let e = resume_error(&sc, good[..keep].to_vec());
+        assert!(
+            e.contains("damaged") || e.contains("not a saltation checkpoint"),
+            "{keep}: {e}"
+        );
+    }
+    // A NaN in the flow with a valid checksum (a run that had already gone
+    // wrong when it saved): refused at load, named as such.
+    let mut b = good.clone();
+    b[flow_start + 8..flow_start + 16].copy_from_slice(&f64::NAN.to_le_bytes());
+    reseal(&mut b);
+    let e = resume_error(&sc, b);
+    assert!(e.contains("non-finite") && e.contains("flow"), "{e}");
+}
+
+#[test]
+fn resuming_a_finished_run_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let bin = env!("CARGO_BIN_EXE_saltation");
+    let mut args: Vec<String> = [
+        "run",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "run.duration=1",
+        "--set",
+        "run.window=0.5",
+        "--set",
+        "run.stop_when_steady=false",
+        "--set",
+        "numerics.parcel_mass=1e-3",
+        "--set",
+        "run.checkpoint_interval=0.3",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let o = Command::new(bin)
+        .args(&args)
+        .env("CI", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let files = [
+        "summary.json",
+        "wind_profile.csv",
+        "timeseries.csv",
+        "profiles.csv",
+        "scene.toml",
+        "checkpoint.bin",
+    ];
+    let before: Vec<(Vec<u8>, std::time::SystemTime)> = files
+        .iter()
+        .map(|f| {
+            let p = out.join(f);
+            (
+                std::fs::read(&p).unwrap(),
+                std::fs::metadata(&p).unwrap().modified().unwrap(),
+            )
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(20));
+    args.push("--resume".into());
+    let o = Command::new(bin)
+        .args(&args)
+        .env("CI", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        said.contains("complete") && said.contains("nothing changed"),
+        "{said}"
+    );
+    for (f, (bytes, mtime)) in files.iter().zip(&before) {
+        let p = out.join(f);
+        assert_eq!(&std::fs::read(&p).unwrap(), bytes, "{f} changed");
+        assert_eq!(
+            &std::fs::metadata(&p).unwrap().modified().unwrap(),
+            mtime,
+            "{f} rewritten"
+        );
+    }
+}
+
+#[test]
+fn resume_of_a_damaged_checkpoint_file_says_so_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let bin = env!("CARGO_BIN_EXE_saltation");
+    let args = |extra: &[&str]| {
+        let mut a: Vec<String> = [
+            "run",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "run.duration=1",
+            "--set",
+            "run.window=0.5",
+            "--set",
+            "numerics.parcel_mass=1e-3",
+            "--set",
+            "run.checkpoint_interval=0.3",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let o = Command::new(bin)
+        .args(args(&[]))
+        .env("CI", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    std::fs::remove_file(out.join("summary.json")).unwrap();
+    let ck = out.join("checkpoint.bin");
+    let mut b = std::fs::read(&ck).unwrap();
+    let n = b.len();
+    b[n - 100] ^= 1;
+    std::fs::write(&ck, b).unwrap();
+    let o = Command::new(bin)
+        .args(args(&["--resume"]))
+        .env("CI", "1")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("checkpoint.bin") && err.contains("damaged (checksum mismatch)"),
+        "{err}"
+    );
 }

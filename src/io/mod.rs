@@ -533,6 +533,26 @@ fn read_numeric(path: &Path, expect: &[&str]) -> Result<Vec<Vec<f64>>, IoError> 
         .collect()
 }
 
+/// The summary of `dir` if it holds the finished run of exactly `scene`
+/// (`summary.json` present, `scene.toml` the same text): `--resume` of a
+/// finished run then has nothing to do and must change nothing.
+pub fn finished_run(dir: &Path, scene: &Scene) -> Result<Option<crate::sim::Summary>, IoError> {
+    let summary_path = dir.join("summary.json");
+    let Ok(scene_text) = fs::read_to_string(dir.join("scene.toml")) else {
+        return Ok(None);
+    };
+    if !summary_path.exists() || scene_text != scene.to_toml() {
+        return Ok(None);
+    }
+    let text = fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| IoError::Format {
+            path: summary_path.display().to_string(),
+            reason: e.to_string(),
+        })
+}
+
 /// Read a run directory written by [`write_run`]. A directory without
 /// `summary.json` is an unfinished or failed run and is refused, and so is one
 /// whose summary and scene disagree (files of two different runs).

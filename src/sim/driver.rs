@@ -3,7 +3,8 @@
 //! The scene's model choice is matched once here; the hot loop is monomorphised
 //! for the chosen flow.
 
-use super::{SimError, SimState, Simulation};
+use super::checkpoint::{self, DriverState};
+use super::{SimError, Simulation};
 use crate::column::ColumnFlow;
 use crate::flow::{Flow, PrescribedFlow};
 use crate::les::LesFlow;
@@ -54,7 +55,13 @@ pub struct Summary {
     pub mass_budget_residual: f64,
     pub model: String,
     pub seed: i64,
+    /// Wall time of the whole run [s], summed over the segments of a resumed
+    /// run (each counted up to its last checkpoint).
     pub wall_time_s: f64,
+    /// Wall time of the last segment alone [s] (equal to `wall_time_s` for a
+    /// run that was never resumed); absent from summaries of older versions.
+    #[serde(default)]
+    pub wall_time_last_segment_s: f64,
     pub version: String,
 }
 
@@ -160,43 +167,11 @@ fn profile_heights(scene: &Scene) -> Vec<f64> {
         .collect()
 }
 
-/// What the driver itself must remember across a checkpoint.
-#[derive(serde::Serialize, serde::Deserialize)]
-struct DriverState {
-    /// The scene as TOML: a checkpoint resumes only the run it came from.
-    scene: String,
-    eroding: bool,
-    initial_mass: f64,
-    wind_before: Vec<f64>,
-    stats: Statistics,
-    sim: SimState,
-    next_checkpoint: f64,
-}
-
-const CHECKPOINT_MAGIC: &[u8; 8] = b"SALTCKP1";
-
-fn encode_checkpoint<F: Flow>(state: &DriverState, flow: &F) -> Vec<u8> {
-    let json = serde_json::to_vec(state).expect("driver state serialises");
-    let mut out = Vec::with_capacity(16 + json.len());
-    out.extend_from_slice(CHECKPOINT_MAGIC);
-    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
-    out.extend_from_slice(&json);
-    out.extend_from_slice(&flow.save_state());
-    out
-}
-
-fn decode_checkpoint(bytes: &[u8]) -> Result<(DriverState, &[u8]), SimError> {
-    let bad = |why: &str| SimError::Checkpoint(why.to_string());
-    if bytes.len() < 16 || &bytes[..8] != CHECKPOINT_MAGIC {
-        return Err(bad("not a saltation checkpoint"));
-    }
-    let len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
-    let json = bytes
-        .get(16..16 + len)
-        .ok_or_else(|| bad("checkpoint truncated"))?;
-    let state: DriverState = serde_json::from_slice(json)
-        .map_err(|e| SimError::Checkpoint(format!("unreadable: {e}")))?;
-    Ok((state, &bytes[16 + len..]))
+/// Whether an eroding run has reached its end: the longest duration spent,
+/// or steady when the scene stops there.
+fn run_is_over<F: Flow>(scene: &Scene, sim: &Simulation<F>, stats: &Statistics) -> bool {
+    sim.time_since_erosion() + 0.5 * sim.last_dt() >= scene.run.duration
+        || (scene.run.stop_when_steady && stats.steady_since.is_some())
 }
 
 /// Drive a built simulation through spin-up and erosion to its statistics.
@@ -214,8 +189,10 @@ pub fn run_simulation<F: Flow>(
     let mut eroding = false;
     let interval = checkpoints.as_ref().map_or(f64::INFINITY, |c| c.interval);
     let mut next_checkpoint = interval;
+    let mut earlier_wall_time = 0.0;
     if let Some(bytes) = checkpoints.as_mut().and_then(|c| c.resume.take()) {
-        let (state, flow_bytes) = decode_checkpoint(&bytes)?;
+        let bad = |e: checkpoint::CheckpointError| SimError::Checkpoint(e.to_string());
+        let (state, flow_bytes) = checkpoint::decode(&bytes).map_err(bad)?;
         if state.scene != scene.to_toml() {
             return Err(SimError::Checkpoint(
                 "the checkpoint belongs to another scene (scene.toml differs); run without --resume or with the original scene".into(),
@@ -224,7 +201,9 @@ pub fn run_simulation<F: Flow>(
         sim.flow
             .restore_state(flow_bytes)
             .map_err(SimError::Checkpoint)?;
+        checkpoint::check_restored_flow(&sim.flow, &heights).map_err(bad)?;
         sim.restore(state.sim);
+        earlier_wall_time = state.wall_time_s;
         stats = state.stats;
         wind_before = state.wind_before;
         initial_mass = state.initial_mass;
@@ -264,8 +243,9 @@ pub fn run_simulation<F: Flow>(
                     stats: stats.clone(),
                     sim: sim.state(),
                     next_checkpoint: *next,
+                    wall_time_s: earlier_wall_time + started.elapsed().as_secs_f64(),
                 };
-                (c.sink)(&encode_checkpoint(&state, &sim.flow)).map_err(SimError::Checkpoint)?;
+                (c.sink)(&checkpoint::encode(&state, &sim.flow)).map_err(SimError::Checkpoint)?;
             }
         }
         Ok(())
@@ -287,7 +267,10 @@ pub fn run_simulation<F: Flow>(
         stats.record_wind_before(&sim.flow);
         initial_mass = sim.parcels.total_mass();
     }
-    loop {
+    // A checkpoint taken at the run's last step resumes to the end at once:
+    // no extra step.
+    let mut over = eroding && run_is_over(scene, &sim, &stats);
+    while !over {
         sim.step()?;
         stats.observe(&sim);
         report(&sim, &mut next_report, false);
@@ -299,13 +282,7 @@ pub fn run_simulation<F: Flow>(
             &wind_before,
             &mut next_checkpoint,
         )?;
-        let t = sim.time_since_erosion();
-        if t + 0.5 * sim.last_dt() >= scene.run.duration {
-            break;
-        }
-        if scene.run.stop_when_steady && stats.steady_since.is_some() {
-            break;
-        }
+        over = run_is_over(scene, &sim, &stats);
     }
     report(&sim, &mut next_report, true);
     let window = stats.window();
@@ -347,7 +324,8 @@ pub fn run_simulation<F: Flow>(
         },
         model: sim.flow.model_name().to_string(),
         seed: scene.numerics.seed,
-        wall_time_s: started.elapsed().as_secs_f64(),
+        wall_time_s: earlier_wall_time + started.elapsed().as_secs_f64(),
+        wall_time_last_segment_s: started.elapsed().as_secs_f64(),
         version: env!("CARGO_PKG_VERSION").to_string(),
     };
     let wind_profile = heights

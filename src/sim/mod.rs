@@ -6,6 +6,7 @@
 //! impacts rebound, deposit and splash; aerodynamic entrainment from the local
 //! surface friction velocity; the flow advances with the grains' forces.
 
+pub mod checkpoint;
 pub mod driver;
 
 use crate::bed::Bed;

@@ -317,3 +317,59 @@ fn merge_refuses_an_out_that_holds_another_sweep() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(table_without_wall_time(&da2).len(), 1 + 2);
 }
+
+/// The `seed` column of a sweep's table.
+fn seeds(out: &Path) -> Vec<String> {
+    let rows = table_without_wall_time(out);
+    let col = rows[0].iter().position(|h| h == "seed").unwrap();
+    rows[1..].iter().map(|r| r[col].clone()).collect()
+}
+
+#[test]
+fn a_seed_the_sweep_names_is_used_as_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = "set = [\"run.window=0.5\", \"run.duration=1\", \"numerics.parcel_mass=2e-3\", \"numerics.dt=4e-3\"";
+    let axis = dir.path().join("axis.toml");
+    std::fs::write(
+        &axis,
+        format!("{body}]\n[axes]\n\"forcing.u_star\" = [0.4]\n\"numerics.seed\" = [3, 11]\n"),
+    )
+    .unwrap();
+    let o = sweep(&axis, &dir.path().join("axis"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(seeds(&dir.path().join("axis")), ["3", "11"]);
+    let set = dir.path().join("set.toml");
+    std::fs::write(
+        &set,
+        format!("{body}, \"numerics.seed=42\"]\n[axes]\n\"forcing.u_star\" = [0.4, 0.5]\n"),
+    )
+    .unwrap();
+    let o = sweep(&set, &dir.path().join("set"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(seeds(&dir.path().join("set")), ["42", "42"]);
+    // Without a named seed: the sweep seed plus the case index.
+    let plain = dir.path().join("plain.toml");
+    std::fs::write(
+        &plain,
+        format!("{body}]\nseed = 7\n[axes]\n\"forcing.u_star\" = [0.4, 0.5]\n"),
+    )
+    .unwrap();
+    let o = sweep(&plain, &dir.path().join("plain"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(seeds(&dir.path().join("plain")), ["7", "8"]);
+    // Both ways at once is contradictory.
+    let both = dir.path().join("both.toml");
+    std::fs::write(
+        &both,
+        format!("{body}]\nseed = 7\n[axes]\n\"numerics.seed\" = [3, 11]\n"),
+    )
+    .unwrap();
+    let o = sweep(&both, &dir.path().join("both"), &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("seed = 7") && err.contains("numerics.seed"),
+        "{err}"
+    );
+}

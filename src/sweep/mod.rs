@@ -5,6 +5,10 @@
 //! beds (groups of keys set together). Every case is an ordinary scene: its
 //! overrides are validated like `--set`, its seed is the sweep seed plus the
 //! case index, so any row can be reproduced alone with `saltation run --set …`.
+//! A seed the user names for the cases is used as given instead: an axis or a
+//! bed key `numerics.seed` gives each case its own value, a `set` (or `--set`)
+//! `numerics.seed=…` gives every case that seed. Naming it that way *and*
+//! with the top-level `seed` is refused as contradictory.
 //!
 //! ```toml
 //! scene = "../scenes/s1.toml"        # optional, relative to this file
@@ -80,6 +84,9 @@ pub struct Sweep {
     /// The input columns of the table (dotted scene keys).
     pub input_columns: Vec<String>,
 }
+
+/// The scene key of the generator's seed.
+const SEED_KEY: &str = "numerics.seed";
 
 /// Keys always written as inputs (the fit groups beds by them).
 const ALWAYS: &[&str] = &[
@@ -174,12 +181,30 @@ impl Sweep {
                 }
             }
         }
+        let is_seed = |k: &str| k.trim() == SEED_KEY;
+        let seed_in_cases = combos.iter().any(|c| c.iter().any(|(k, _)| is_seed(k)));
+        let seed_fixed = fixed
+            .iter()
+            .any(|o| o.split_once('=').is_some_and(|(k, _)| is_seed(k)));
+        if (seed_in_cases || seed_fixed) && file.seed.is_some() {
+            return Err(invalid(format!(
+                "`seed = {}` and {} both set the seed: keep one (the top-level seed numbers the cases from it; a {SEED_KEY} key is used as given)",
+                file.seed.unwrap_or_default(),
+                if seed_in_cases {
+                    format!("a sweep axis or bed key `{SEED_KEY}`")
+                } else {
+                    format!("`set` {SEED_KEY}")
+                }
+            )));
+        }
         let base_seed = file.seed.unwrap_or(base.numerics.seed);
         let width = combos.len().to_string().len().max(4);
         let mut cases = Vec::with_capacity(combos.len());
         for (index, c) in combos.iter().enumerate() {
             let mut overrides: Vec<String> = c.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            overrides.push(format!("numerics.seed={}", base_seed + index as i64));
+            if !seed_in_cases && !seed_fixed {
+                overrides.push(format!("{SEED_KEY}={}", base_seed + index as i64));
+            }
             let id = format!("c{index:0width$}");
             let scene = base
                 .with_overrides(&overrides)

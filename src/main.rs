@@ -174,6 +174,7 @@ fn cmd_run(
             return Ok(());
         }
     }
+    saltation::io::check_writable(&out)?;
     let resume_bytes = if resume {
         let bytes = std::fs::read(&checkpoint_path)
             .with_context(|| format!("--resume: {}", checkpoint_path.display()))?;
@@ -253,6 +254,7 @@ fn cmd_tradeoff(
     les: bool,
 ) -> Result<()> {
     let scene = Scene::load(scene_path.as_deref(), &set)?;
+    saltation::io::check_writable(&out)?;
     let levels =
         saltation::tradeoff::levels(&scene, saltation::tradeoff::LevelSet { column: true, les });
     let n = levels.len();
@@ -443,6 +445,7 @@ fn cmd_models(
 
 fn cmd_check_extremes(out: PathBuf) -> Result<()> {
     use rayon::prelude::*;
+    saltation::io::check_writable(&out)?;
     let cases = saltation::extremes::matrix();
     let verdicts: Vec<_> = cases
         .par_iter()

@@ -52,6 +52,13 @@ fn a_run_that_fails_while_writing_over_an_earlier_run_is_not_reported_as_complet
     assert!(!ok, "the write should have failed");
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("wind_profile.csv"), "{err}");
+    // The failed atomic write removed its temporary file.
+    let debris: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(debris.is_empty(), "temporary files left: {debris:?}");
     let report = dir.path().join("report");
     let (ok, _, err) = run(&[
         "report",
@@ -98,6 +105,37 @@ fn report_on_a_missing_path_says_it_is_missing() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(
         err.contains("absent") && err.contains("does not exist"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_unwritable_output_directory_stops_a_run_before_it_simulates() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "not a directory").unwrap();
+    let out = file.join("run");
+    let started = std::time::Instant::now();
+    // Minutes of simulation if it were run.
+    let (ok, _, err) = short_run(
+        &out,
+        &[
+            "--set",
+            "run.duration=3000",
+            "--set",
+            "run.window=10",
+            "--set",
+            "run.stop_when_steady=false",
+        ],
+    );
+    assert!(!ok);
+    assert!(
+        started.elapsed() < std::time::Duration::from_secs(10),
+        "it simulated first"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("a-file") && err.contains("not writable"),
         "{err}"
     );
 }

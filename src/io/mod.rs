@@ -18,6 +18,12 @@ pub enum IoError {
     },
     #[error("{path}: {reason}")]
     Format { path: String, reason: String },
+    #[error("{path}: the output directory is not writable")]
+    NotWritable {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> IoError + '_ {
@@ -28,8 +34,10 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> IoError + '_ {
 }
 
 /// Write `bytes` to `path` atomically: a temporary file in the same directory,
-/// flushed to disk, then renamed over the target. A kill leaves the old file or
-/// the new one, never half of one.
+/// flushed to disk, renamed over the target, and the directory entry flushed
+/// too. A kill leaves the old file or the new one, never half of one; on any
+/// error the temporary file is removed (it is owned by a `NamedTempFile`
+/// until the rename succeeds), so failures leave no debris.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
     let dir = path
         .parent()
@@ -40,14 +48,47 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    {
-        let mut f = fs::File::create(&tmp).map_err(io_err(&tmp))?;
-        f.write_all(bytes).map_err(io_err(&tmp))?;
-        f.sync_all().map_err(io_err(&tmp))?;
-    }
-    fs::rename(&tmp, path).map_err(io_err(path))?;
+    let mut tmp = temp_file_in(dir, &format!(".{name}."))?;
+    tmp.write_all(bytes).map_err(io_err(tmp.path()))?;
+    tmp.as_file().sync_all().map_err(io_err(tmp.path()))?;
+    tmp.persist(path).map_err(|e| io_err(path)(e.error))?;
+    sync_dir(dir);
     Ok(())
+}
+
+/// A temporary file in `dir` named `{prefix}…tmp`, readable like any output
+/// (`NamedTempFile` alone would create it owner-only, and the rename keeps
+/// the mode).
+fn temp_file_in(dir: &Path, prefix: &str) -> Result<tempfile::NamedTempFile, IoError> {
+    let mut b = tempfile::Builder::new();
+    b.prefix(prefix).suffix(".tmp");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        // 0o666 less the process umask, as `File::create` gives.
+        b.permissions(fs::Permissions::from_mode(0o666));
+    }
+    b.tempfile_in(dir).map_err(io_err(dir))
+}
+
+/// Make sure outputs can be written into `dir` *before* a long computation:
+/// create it, then write, flush and remove a probe file. A run that would
+/// compute for hours and then fail to write stops at once instead.
+pub fn check_writable(dir: &Path) -> Result<(), IoError> {
+    let not_writable = |source: std::io::Error| IoError::NotWritable {
+        path: dir.display().to_string(),
+        source,
+    };
+    fs::create_dir_all(dir).map_err(not_writable)?;
+    let mut b = tempfile::Builder::new();
+    b.prefix(".write-probe.")
+        .tempfile_in(dir)
+        .and_then(|mut f| {
+            f.write_all(b"probe")?;
+            f.as_file().sync_all()?;
+            f.close()
+        })
+        .map_err(not_writable)
 }
 
 /// Format a float for CSV: shortest representation that round-trips.
@@ -274,11 +315,7 @@ fn claim_sweep_dir(dir: &Path, manifest: &SweepManifest) -> Result<(), IoError> 
         });
     }
     let json = serde_json::to_string_pretty(manifest).expect("manifest serialises");
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".sweep.json.")
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .map_err(io_err(dir))?;
+    let mut tmp = temp_file_in(dir, ".sweep.json.")?;
     tmp.write_all(json.as_bytes()).map_err(io_err(tmp.path()))?;
     tmp.as_file().sync_all().map_err(io_err(tmp.path()))?;
     match tmp.persist_noclobber(&path) {

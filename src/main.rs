@@ -196,7 +196,9 @@ fn cmd_run(
         ));
     };
     let mut write_checkpoint = |bytes: &[u8]| {
-        saltation::io::write_atomic(&checkpoint_path, bytes).map_err(|e| e.to_string())
+        // `{:#}`: the message with its causes (one line).
+        saltation::io::write_atomic(&checkpoint_path, bytes)
+            .map_err(|e| format!("{:#}", anyhow::Error::from(e)))
     };
     let wanted = scene.run.checkpoint_interval > 0.0 || resume_bytes.is_some();
     let checkpoints = if wanted {

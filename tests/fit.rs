@@ -518,8 +518,20 @@ fn error_of(text: &str) -> FitError {
     }
 }
 
+/// The message as the binary prints it: the error and its causes, each once.
+fn chain(e: &FitError) -> String {
+    let mut s = e.to_string();
+    let mut cause = std::error::Error::source(e);
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
+}
+
 fn assert_one_line(e: &FitError, parts: &[&str]) {
-    let s = e.to_string();
+    let s = chain(e);
     assert!(!s.contains('\n'), "not one line: {s}");
     assert!(s.starts_with("bad.csv: "), "{s}");
     for p in parts {

@@ -52,6 +52,8 @@ fn a_run_that_fails_while_writing_over_an_earlier_run_is_not_reported_as_complet
     assert!(!ok, "the write should have failed");
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("wind_profile.csv"), "{err}");
+    // The cause once, not repeated by the wrapping error.
+    assert_eq!(err.matches("Is a directory").count(), 1, "{err}");
     // The failed atomic write removed its temporary file.
     let debris: Vec<String> = std::fs::read_dir(&out)
         .unwrap()

@@ -180,6 +180,8 @@ fn malformed_sweeps_get_clear_errors() {
         assert_eq!(err.lines().count(), 1, "{text:?}: {err}");
         for w in *words {
             assert!(err.contains(w), "{text:?}: {err} lacks {w}");
+            // Each cause once: a wrapping error does not repeat its source.
+            assert_eq!(err.matches(w).count(), 1, "{text:?}: {err} repeats {w}");
         }
     }
     let o = sweep(&dir.path().join("missing.toml"), &dir.path().join("o"), &[]);

@@ -166,7 +166,8 @@ pub enum FitError {
         reason: String,
     },
     /// A law cannot be fitted to a bed (too few points).
-    #[error("{path}: bed [{bed}]: cannot fit {law}: {source}")]
+    /// (The cause is the `source`, printed once by the error chain.)
+    #[error("{path}: bed [{bed}]: cannot fit {law}")]
     Law {
         /// The file.
         path: String,

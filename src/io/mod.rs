@@ -9,8 +9,12 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 #[derive(Debug, Error)]
+///
+/// A variant that wraps a cause keeps it as its `source` and leaves it out of
+/// its own message: the binary prints the whole chain, so each cause appears
+/// once.
 pub enum IoError {
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         path: String,
         #[source]
@@ -18,6 +22,9 @@ pub enum IoError {
     },
     #[error("{path}: {reason}")]
     Format { path: String, reason: String },
+    /// A sweep table that the fit's reader refuses (its message names the file).
+    #[error(transparent)]
+    Table(#[from] crate::fit::FitError),
     #[error("{path}: the output directory is not writable")]
     NotWritable {
         path: String,
@@ -669,10 +676,7 @@ pub fn read_run(dir: &Path) -> Result<crate::report::RunData, IoError> {
 /// Read a sweep (or merged, or shipped) directory's `table.csv`.
 pub fn read_sweep(dir: &Path) -> Result<crate::report::SweepData, IoError> {
     let path = dir.join("table.csv");
-    let table = crate::fit::read_table(&path).map_err(|e| IoError::Format {
-        path: path.display().to_string(),
-        reason: e.to_string(),
-    })?;
+    let table = crate::fit::read_table(&path)?;
     let (header, rows) = read_csv(&path)?;
     let name = dir
         .file_name()

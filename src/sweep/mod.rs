@@ -28,13 +28,16 @@ use std::collections::BTreeMap;
 use thiserror::Error;
 use toml::Value;
 
+/// Why a sweep cannot be read or run. Variants that wrap a cause keep it as
+/// `source` only (not in their message): the binary prints the chain, each
+/// cause once.
 #[derive(Debug, Error)]
 pub enum SweepError {
     #[error("sweep file {path}: {reason}")]
     File { path: String, reason: String },
     #[error("sweep {path}: {reason}")]
     Invalid { path: String, reason: String },
-    #[error("sweep {path}, case {case} ({overrides}): {source}")]
+    #[error("sweep {path}, case {case} ({overrides})")]
     Case {
         path: String,
         case: String,
@@ -42,7 +45,7 @@ pub enum SweepError {
         #[source]
         source: Box<SceneError>,
     },
-    #[error("case {case}: {source}")]
+    #[error("case {case}")]
     Run {
         case: String,
         #[source]

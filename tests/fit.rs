@@ -10,7 +10,7 @@ use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use saltation::fit::{
     closed_form, coefficients_csv, coefficients_json, fit_law, fit_table, parse_table, read_table,
-    FitError, FitLaw, FitReport, KeyValue, LawFitError, Observations, ThresholdSource,
+    FitError, FitLaw, FitReport, KeyValue, Observations, ThresholdSource,
 };
 use saltation::models::FluxConditions;
 
@@ -633,37 +633,62 @@ fn other_malformed_tables() {
 #[test]
 fn too_few_points_for_a_law() {
     // Two distinct u* (one of them twice): fine for Bagnold and the polynomials,
-    // too few for Sørensen's three coefficients.
+    // too few for Sørensen's three coefficients. The table is fitted with what
+    // is there; Sørensen is reported not fitted, naming the bed and its rows.
     let mut t = String::from(HEADER);
     for (u, q) in [(0.4, 0.009), (0.4, 0.0092), (0.6, 0.028)] {
         t.push('\n');
         t.push_str(&row("c", u, 200e-6, 0.0, q, 0.001));
     }
-    let e = error_of(&t);
-    assert!(
-        matches!(
-            e,
-            FitError::Law {
-                law: "sorensen",
-                source: LawFitError::TooFewPoints {
-                    points: 2,
-                    parameters: 3,
-                    ..
-                },
-                ..
-            }
-        ),
-        "{e:?}"
-    );
-    assert_one_line(
-        &e,
-        &[
-            "bed [bed.mean_diameter=0.0002",
-            "sorensen",
-            "2 point(s)",
-            "3 coefficient(s)",
-        ],
-    );
+    let table = parse_table(&t, "bad.csv").unwrap();
+    let report = fit_table(&table, "bad.csv").expect("fitted with what is there");
+    let bed = &report.beds[0];
+    assert!(bed.fits.iter().any(|f| f.law == FitLaw::Bagnold));
+    let failure = bed
+        .failures
+        .iter()
+        .find(|f| f.law == FitLaw::Sorensen)
+        .expect("Sørensen cannot be fitted to two u*");
+    for part in [
+        "2 point(s)",
+        "3 coefficient(s)",
+        "bed [bed.mean_diameter=0.0002",
+        "line(s) 2, 3, 4",
+    ] {
+        assert!(
+            failure.reason.contains(part),
+            "{:?} lacks {part:?}",
+            failure.reason
+        );
+    }
+    assert!(!bed.fits.iter().any(|f| f.law == FitLaw::Sorensen));
+}
+
+#[test]
+fn an_all_zero_flux_is_not_presented_as_a_fit() {
+    let report = fit_table(
+        &parse_table(&exact_table(|_| 0.0), "zero.csv").unwrap(),
+        "zero.csv",
+    )
+    .unwrap();
+    let bed = &report.beds[0];
+    assert!(bed.fits.is_empty(), "{:?}", bed.fits);
+    assert_eq!(bed.failures.len(), FitLaw::ALL.len());
+    for f in &bed.failures {
+        assert!(
+            f.reason.contains("every Q of this bed is 0"),
+            "{}",
+            f.reason
+        );
+    }
+}
+
+#[test]
+fn an_absurd_flux_is_refused_by_value_not_blamed_on_the_design() {
+    let e = error_of(&exact_table(|u| if u == 0.5 { 1e300 } else { 0.1 * u * u }));
+    assert!(matches!(e, FitError::OutOfRange { .. }), "{e:?}");
+    assert_one_line(&e, &["Q_kg_m_s", "1e300", "1e3 kg m-1 s-1"]);
+    assert!(!chain(&e).contains("singular"), "{e}");
 }
 
 #[test]

@@ -141,3 +141,21 @@ fn an_unwritable_output_directory_stops_a_run_before_it_simulates() {
         "{err}"
     );
 }
+
+#[test]
+fn too_many_parcels_on_a_column_run_does_not_blame_a_prescribed_flow() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ok, _, err) = short_run(
+        &dir.path().join("run"),
+        &[
+            "--set",
+            "run.max_parcels=5",
+            "--set",
+            "numerics.parcel_mass=1e-5",
+        ],
+    );
+    assert!(!ok);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("run.max_parcels = 5"), "{err}");
+    assert!(!err.contains("prescribed"), "{err}");
+}

@@ -161,6 +161,22 @@ fn malformed_sweeps_get_clear_errors() {
             &["unknown field `colour`"],
         ),
         ("seed = 1\n", &["nothing to sweep"]),
+        (
+            "[axes]\n\"u_star\" = [0.4]\n",
+            &["sweep axis `u_star`", "section.key"],
+        ),
+        (
+            "[[beds]]\n\"u_star\" = 0.4\n",
+            &["bed 1 key `u_star`", "section.key"],
+        ),
+        (
+            "set = [\"u_star=0.4\"]\n[axes]\n\"forcing.u_star\" = [0.4]\n",
+            &["set entry `u_star=0.4`", "section.key=value"],
+        ),
+        (
+            "[axes]\n\"forcing.u_star\" = [0.4]\n\"forcing.u_star\" = [0.5]\n",
+            &["duplicate key `forcing.u_star`"],
+        ),
         ("[axes\n", &["sweep"]),
         (
             "scene = \"absent.toml\"\n[axes]\n\"forcing.u_star\" = [0.4]\n",
@@ -178,11 +194,19 @@ fn malformed_sweeps_get_clear_errors() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{text:?} accepted");
         assert_eq!(err.lines().count(), 1, "{text:?}: {err}");
+        // A sweep file's own keys are not `--set` arguments.
+        assert!(!err.contains("--set"), "{text:?}: {err}");
         for w in *words {
             assert!(err.contains(w), "{text:?}: {err} lacks {w}");
-            // Each cause once: a wrapping error does not repeat its source.
-            assert_eq!(err.matches(w).count(), 1, "{text:?}: {err} repeats {w}");
         }
+        // The cause (its words listed last) once: a wrapping error does not
+        // repeat its source.
+        let cause = words.last().unwrap();
+        assert_eq!(
+            err.matches(cause).count(),
+            1,
+            "{text:?}: {err} repeats {cause}"
+        );
     }
     let o = sweep(&dir.path().join("missing.toml"), &dir.path().join("o"), &[]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("missing.toml"));

@@ -141,7 +141,8 @@ pub enum FitError {
     },
     /// A number outside its range (u\* ≤ 0, Q_sd < 0, ...).
     #[error(
-        "{path}: line {line}, column \"{column}\": {value} is out of range: expected {expected}"
+        "{path}: line {line}, column \"{column}\": {} is out of range: expected {expected}",
+        show(*value)
     )]
     OutOfRange {
         /// The file.
@@ -165,19 +166,16 @@ pub enum FitError {
         /// Why.
         reason: String,
     },
-    /// A law cannot be fitted to a bed (too few points).
-    /// (The cause is the `source`, printed once by the error chain.)
-    #[error("{path}: bed [{bed}]: cannot fit {law}")]
-    Law {
-        /// The file.
-        path: String,
-        /// The bed, as `column=value` pairs.
-        bed: String,
-        /// The law.
-        law: &'static str,
-        /// Why.
-        source: LawFitError,
-    },
+}
+
+/// A number as a person reads it: plain when moderate, else in e-notation
+/// (1e300 rather than three hundred digits).
+fn show(x: f64) -> String {
+    if x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        x.to_string()
+    }
 }
 
 fn describe(value: &str) -> String {
@@ -413,17 +411,33 @@ fn fit_bed(
     let non_uniform = first.diameter_sd > 0.0;
     let mut fits = Vec::new();
     let mut failures = Vec::new();
+    // A bed without any mass flux would "fit" every law with zero
+    // coefficients: say there is nothing to fit instead of presenting those.
+    let no_flux = rows.iter().all(|r| r.q == 0.0);
+    let lines: Vec<String> = rows.iter().map(|r| r.line.to_string()).collect();
     for law in FitLaw::ALL {
+        if no_flux {
+            failures.push(LawFailure {
+                law,
+                reason: format!(
+                    "every Q of this bed is 0 (no saltation in any of its {} row(s)): nothing to fit",
+                    rows.len()
+                ),
+            });
+            continue;
+        }
         match fit_law(law, &conditions, non_uniform, &obs) {
             Ok(f) => fits.push(f),
-            Err(e @ LawFitError::TooFewPoints { .. }) => {
-                return Err(FitError::Law {
-                    path: source.to_string(),
-                    bed,
-                    law: law.name(),
-                    source: e,
-                })
-            }
+            // Too few rows for this law is this law's failure on this bed, not
+            // the table's: the other laws and beds are fitted with what is there.
+            Err(e @ LawFitError::TooFewPoints { .. }) => failures.push(LawFailure {
+                law,
+                reason: format!(
+                    "{e}: bed [{bed}] has {} row(s) (line(s) {}); add cases at more u*",
+                    rows.len(),
+                    lines.join(", ")
+                ),
+            }),
             Err(LawFitError::Degenerate(reason)) => failures.push(LawFailure { law, reason }),
         }
     }

@@ -215,10 +215,17 @@ fn csv_error(path: &str, e: &csv::Error) -> FitError {
     }
 }
 
+/// The largest mass flux a table may hold [kg m⁻¹ s⁻¹]. The strongest
+/// measured drifting-snow and sand fluxes are of order 1; a thousand times
+/// that is no physical saltation, and the fits' sums of squares would lose
+/// all precision (or overflow) long before 1e300.
+const MAX_MASS_FLUX: f64 = 1e3;
+
 /// Which values a numeric column accepts.
 #[derive(Clone, Copy)]
 enum Range {
-    Finite,
+    /// A mass flux [kg m⁻¹ s⁻¹]: |x| ≤ [`MAX_MASS_FLUX`].
+    MassFlux,
     Positive,
     NonNegative,
 }
@@ -248,7 +255,10 @@ fn number(
         });
     }
     let (ok, expected) = match range {
-        Range::Finite => (true, ""),
+        Range::MassFlux => (
+            x.abs() <= MAX_MASS_FLUX,
+            "|value| <= 1e3 kg m-1 s-1 (no saltation carries more: a larger value is corrupt or in another unit)",
+        ),
         Range::Positive => (x > 0.0, "a value > 0"),
         Range::NonNegative => (x >= 0.0, "a value >= 0"),
     };
@@ -296,10 +306,13 @@ fn parse_row(
         case: text(cols.case),
         key,
         u_star: num(cols.u_star, Range::Positive)?,
-        q: num(cols.q, Range::Finite)?,
+        q: num(cols.q, Range::MassFlux)?,
         // An empty Q_sd field means "not known" (the bed is then fitted unweighted).
         q_sd: match cols.q_sd {
-            Some(i) if !record.get(i).unwrap_or("").is_empty() => Some(num(i, Range::NonNegative)?),
+            Some(i) if !record.get(i).unwrap_or("").is_empty() => {
+                let sd = num(i, Range::NonNegative)?;
+                Some(num(i, Range::MassFlux).map(|_| sd)?)
+            }
             _ => None,
         },
         u_star_eq: num(cols.u_star_eq, Range::NonNegative)?,

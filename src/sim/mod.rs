@@ -30,7 +30,7 @@ pub enum SimError {
     Flow(#[from] FlowError),
     #[error("grains became unstable at t = {time:.4} s: {what}")]
     UnstableGrains { time: f64, what: String },
-    #[error("{count} parcels aloft at t = {time:.3} s exceed run.max_parcels = {limit}: saltation is running away (a one-way prescribed flow cannot feed back), or numerics.parcel_mass is too small")]
+    #[error("{count} parcels aloft at t = {time:.3} s exceed run.max_parcels = {limit}: saltation is running away, or numerics.parcel_mass is too small")]
     TooManyParcels {
         count: usize,
         limit: usize,

@@ -101,6 +101,26 @@ const ALWAYS: &[&str] = &[
     "fluid.gravity",
 ];
 
+/// Whether `key` has the `section.key` form of a scene key (both parts
+/// non-empty); which sections and keys exist is the scene's to check.
+fn is_dotted(key: &str) -> bool {
+    key.trim()
+        .split_once('.')
+        .is_some_and(|(s, k)| !s.is_empty() && !k.is_empty())
+}
+
+/// A TOML error of a sweep file on one line; a duplicate key is named (the
+/// parser's one-line form says only "duplicate key", the name is in its span).
+fn toml_message(e: &toml::de::Error, text: &str) -> String {
+    let line = crate::scene::one_line(e);
+    match e.span().and_then(|s| text.get(s)) {
+        Some(key) if e.message().contains("duplicate key") => {
+            format!("{line} `{}`", key.trim().trim_matches('"'))
+        }
+        _ => line,
+    }
+}
+
 fn value_text(v: &Value) -> String {
     match v {
         Value::String(s) => s.clone(),
@@ -134,8 +154,34 @@ impl Sweep {
             path: source.to_string(),
             reason,
         };
-        let file: SweepFile =
-            toml::from_str(text).map_err(|e| invalid(crate::scene::one_line(&e)))?;
+        let file: SweepFile = toml::from_str(text).map_err(|e| invalid(toml_message(&e, text)))?;
+        for entry in &file.set {
+            if !entry
+                .split_once('=')
+                .is_some_and(|(k, v)| is_dotted(k) && !v.trim().is_empty())
+            {
+                return Err(invalid(format!(
+                    "set entry `{entry}`: expected section.key=value, e.g. forcing.u_star=0.4"
+                )));
+            }
+        }
+        for k in file.axes.keys() {
+            if !is_dotted(k) {
+                return Err(invalid(format!(
+                    "sweep axis `{k}`: expected a scene key section.key, e.g. forcing.u_star"
+                )));
+            }
+        }
+        for (i, bed) in file.beds.iter().enumerate() {
+            for k in bed.keys() {
+                if !is_dotted(k) {
+                    return Err(invalid(format!(
+                        "bed {} key `{k}`: expected a scene key section.key, e.g. bed.diameter_sd",
+                        i + 1
+                    )));
+                }
+            }
+        }
         let base = match &file.scene {
             Some(p) => Scene::load(Some(&dir.join(p)), &[]).map_err(|e| invalid(e.to_string()))?,
             None => Scene::default(),

@@ -331,14 +331,51 @@ fn cmd_sweep(
         .expect("valid template"),
     );
     let started = std::time::Instant::now();
+    // A case that fails does not stop the others: it is recorded, and the
+    // sweep ends with the list of failures instead of a table.
+    let failures = std::sync::Mutex::new(Vec::<saltation::io::FailedCase>::new());
     sweep::run_parallel(&pending, &|case, result| -> Result<()> {
-        let summary = result?;
-        saltation::io::write_case(&out, &header, &case.id, &sweep::row(case, &summary))?;
+        match result {
+            Ok(summary) => {
+                saltation::io::write_case(&out, &header, &case.id, &sweep::row(case, &summary))?
+            }
+            Err(e) => {
+                failures
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push(saltation::io::FailedCase {
+                        id: case.id.clone(),
+                        inputs: case
+                            .inputs
+                            .iter()
+                            .map(|(k, v)| format!("{k}={v}"))
+                            .collect::<Vec<_>>()
+                            .join(" "),
+                        error: format!("{:#}", anyhow::Error::from(e)),
+                    })
+            }
+        }
         bar.inc(1);
         bar.set_message(case.id.clone());
         Ok(())
     })?;
     bar.finish_and_clear();
+    let mut failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
+    failures.sort_by(|a, b| a.id.cmp(&b.id));
+    saltation::io::write_failed(&out, &failures)?;
+    if let Some(first) = failures.first() {
+        anyhow::bail!(
+            "{} of {} case(s) failed (first: {}{}); all failures in {}; the {} finished case(s) are kept in {}: rerun to retry the failed ones, or `saltation merge {} --out DIR --partial` for a table of the finished cases",
+            failures.len(),
+            mine.len(),
+            first.error,
+            if failures.len() > 1 { "; ..." } else { "" },
+            out.join("failed.csv").display(),
+            mine.len() - failures.len(),
+            out.join("cases").display(),
+            out.display()
+        );
+    }
     let ids: Vec<String> = mine.iter().map(|c| c.id.clone()).collect();
     let missing = saltation::io::write_sweep_table(&out, &header, &ids)?;
     anyhow::ensure!(

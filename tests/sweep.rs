@@ -399,3 +399,57 @@ fn a_seed_the_sweep_names_is_used_as_given() {
         "{err}"
     );
 }
+
+#[test]
+fn a_failing_case_is_listed_and_the_finished_ones_are_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("fails.toml");
+    // The second bed cannot hold its parcels: every case of it fails.
+    std::fs::write(
+        &file,
+        "set = [\"run.window=0.5\", \"run.duration=1\", \"numerics.parcel_mass=2e-3\", \"numerics.dt=4e-3\"]\n\
+         [[beds]]\n\"run.max_parcels\" = 1000000\n\
+         [[beds]]\n\"run.max_parcels\" = 3\n\"numerics.parcel_mass\" = 1e-5\n\
+         [axes]\n\"forcing.u_star\" = [0.4, 0.5]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = sweep(&file, &out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(err.lines().count(), 1, "{err}");
+    for w in [
+        "2 of 4 case(s) failed",
+        "failed.csv",
+        "merge",
+        "--partial",
+        "run.max_parcels",
+    ] {
+        assert!(err.contains(w), "{err} lacks {w}");
+    }
+    assert!(
+        !out.join("table.csv").exists(),
+        "a partial table named as complete"
+    );
+    let mut failed = csv::Reader::from_path(out.join("failed.csv")).unwrap();
+    assert_eq!(failed.headers().unwrap(), vec!["case", "inputs", "error"]);
+    let ids: Vec<String> = failed
+        .records()
+        .map(|r| r.unwrap()[0].to_string())
+        .collect();
+    assert_eq!(ids, ["c0002", "c0003"]);
+    // The finished cases are there: merge --partial makes their table.
+    let merged = dir.path().join("merged");
+    let o = saltation()
+        .arg("merge")
+        .arg(&out)
+        .arg("--out")
+        .arg(&merged)
+        .arg("--partial")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = table_without_wall_time(&merged);
+    let case: Vec<&str> = rows[1..].iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(case, ["c0000", "c0001"]);
+}

@@ -398,6 +398,46 @@ pub fn write_case(dir: &Path, header: &[String], id: &str, row: &[String]) -> Re
     )
 }
 
+/// A case of a sweep that stopped with an error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedCase {
+    pub id: String,
+    /// The case's inputs as `key=value` words.
+    pub inputs: String,
+    /// The error with its causes, one line.
+    pub error: String,
+}
+
+/// Record the failed cases of a sweep run as `failed.csv` (case, inputs,
+/// error; quoted as CSV needs), or remove a stale one when none failed. The
+/// finished cases stay in `cases/`; `table.csv` is written only when every
+/// case has finished, so a partial table is never named as the complete one.
+pub fn write_failed(dir: &Path, failed: &[FailedCase]) -> Result<(), IoError> {
+    let path = dir.join("failed.csv");
+    if failed.is_empty() {
+        return match fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io_err(&path)(e)),
+            _ => Ok(()),
+        };
+    }
+    let format_err = |e: csv::Error| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(["case", "inputs", "error"])
+        .map_err(format_err)?;
+    for f in failed {
+        w.write_record([&f.id, &f.inputs, &f.error])
+            .map_err(format_err)?;
+    }
+    let bytes = w.into_inner().map_err(|e| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    write_atomic(&path, &bytes)
+}
+
 /// Assemble `table.csv` from the finished cases, in case order. Returns the
 /// ids of cases of `expected` that are missing.
 pub fn write_sweep_table(

@@ -174,6 +174,7 @@ fn cmd_run(
             return Ok(());
         }
     }
+    check_memory(&scene)?;
     saltation::io::check_writable(&out)?;
     let resume_bytes = if resume {
         let bytes = std::fs::read(&checkpoint_path)
@@ -247,6 +248,33 @@ fn print_summary(s: &sim::Summary, out: &std::path::Path) {
         say!("wall time          {:.2} s", s.wall_time_s);
     }
     say!("written            {}", out.display());
+}
+
+/// Refuse a scene whose flow would not fit in the memory available (the
+/// allocator would abort the process instead), and say what it needs.
+fn check_memory(scene: &Scene) -> Result<()> {
+    let need = sim::memory::estimate_memory_bytes(scene);
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    let grid = format!(
+        "les.nx × les.ny × les.nz = {} × {} × {}",
+        scene.les.nx, scene.les.ny, scene.les.nz
+    );
+    let is_les = sim::driver::resolve_model(scene) == scene::FlowModel::Les;
+    match saltation::io::available_memory_bytes() {
+        Some(avail) if need > avail => anyhow::bail!(
+            "the flow of this scene needs about {:.1} GiB{} but {:.1} GiB is available (MemAvailable): use a smaller grid",
+            gib(need),
+            if is_les { format!(" ({grid})") } else { String::new() },
+            gib(avail)
+        ),
+        Some(avail) => say!(
+            "memory             about {:.3} GiB for the flow ({:.1} GiB available)",
+            gib(need),
+            gib(avail)
+        ),
+        None => say!("memory             about {:.3} GiB for the flow", gib(need)),
+    }
+    Ok(())
 }
 
 fn cmd_tradeoff(

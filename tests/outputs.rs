@@ -159,3 +159,22 @@ fn too_many_parcels_on_a_column_run_does_not_blame_a_prescribed_flow() {
     assert!(err.contains("run.max_parcels = 5"), "{err}");
     assert!(!err.contains("prescribed"), "{err}");
 }
+
+#[test]
+fn an_les_grid_too_large_for_the_machine_is_refused_before_allocating() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut set = vec!["--set", "flow.model=les"];
+    for k in ["les.nx=4096", "les.ny=4096", "les.nz=4096"] {
+        set.extend(["--set", k]);
+    }
+    let (ok, _, err) = short_run(&dir.path().join("run"), &set);
+    assert!(!ok);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    for w in ["GiB", "available", "4096 × 4096 × 4096", "smaller grid"] {
+        assert!(err.contains(w), "{err} lacks {w}");
+    }
+    // An ordinary run names its estimate on its first line.
+    let (ok, said, err) = short_run(&dir.path().join("small"), &[]);
+    assert!(ok, "{err}");
+    assert!(said.lines().next().unwrap().starts_with("memory"), "{said}");
+}

@@ -98,6 +98,16 @@ pub fn check_writable(dir: &Path) -> Result<(), IoError> {
         .map_err(not_writable)
 }
 
+/// The memory the kernel says is available to a new process [bytes]
+/// (`MemAvailable` of /proc/meminfo); `None` where that cannot be read, and
+/// then no check is made.
+pub fn available_memory_bytes() -> Option<u64> {
+    let text = fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
+}
+
 /// Format a float for CSV: shortest representation that round-trips.
 pub fn num(x: f64) -> String {
     format!("{x:e}")

@@ -8,6 +8,7 @@
 
 pub mod checkpoint;
 pub mod driver;
+pub mod memory;
 
 use crate::bed::Bed;
 use crate::flow::{Flow, FlowError};

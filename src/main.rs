@@ -188,12 +188,23 @@ fn cmd_run(
     };
     let bar = progress_bar(quiet, scene.run.duration);
     let started = std::time::Instant::now();
+    // Where this segment started (a resumed run starts at its checkpoint).
+    let first = std::cell::Cell::new(None::<(f64, u64)>);
     let mut on_progress = |p: &Progress| {
         bar.set_position((p.time.max(0.0) * 1000.0) as u64);
-        let steps_per_s = p.steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+        let (t0, s0) = first.get().unwrap_or((p.time, p.steps));
+        first.set(Some((t0, s0)));
+        let steps_per_s = (p.steps - s0) as f64 / elapsed;
+        // Mean step so far (the LES's CFL step may be below numerics.dt).
+        let mean_dt = (p.time - t0) / (p.steps - s0).max(1) as f64;
         bar.set_message(format!(
-            "t = {:.2} s, {:.0} steps/s, {} parcels, u*s = {:.3} m/s",
-            p.time, steps_per_s, p.parcels, p.u_star_s
+            "t = {:.2} s, {:.0} steps/s, {} parcels, u*s = {:.3} m/s, {}",
+            p.time,
+            steps_per_s,
+            p.parcels,
+            p.u_star_s,
+            wall_time_left(p.duration - p.time, mean_dt, steps_per_s)
         ));
     };
     let mut write_checkpoint = |bytes: &[u8]| {
@@ -248,6 +259,25 @@ fn print_summary(s: &sim::Summary, out: &std::path::Path) {
         say!("wall time          {:.2} s", s.wall_time_s);
     }
     say!("written            {}", out.display());
+}
+
+/// The wall time a run still needs to reach run.duration: steps per second
+/// so far × the simulated time left / the mean step so far. (The bar's own
+/// ETA follows simulated time through spin-up, whose cost per simulated
+/// second differs.) A run that stops when steady may end sooner.
+fn wall_time_left(left_s: f64, mean_dt: f64, steps_per_s: f64) -> String {
+    let secs = left_s.max(0.0) / mean_dt / steps_per_s;
+    if !(mean_dt > 0.0 && steps_per_s > 0.0 && secs.is_finite()) {
+        return "wall time left: estimating".into();
+    }
+    let text = if secs < 120.0 {
+        format!("{secs:.0} s")
+    } else if secs < 7200.0 {
+        format!("{:.0} min", secs / 60.0)
+    } else {
+        format!("{:.1} h", secs / 3600.0)
+    };
+    format!("~{text} wall left to run.duration")
 }
 
 /// Refuse a scene whose flow would not fit in the memory available (the

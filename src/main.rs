@@ -175,27 +175,54 @@ fn cmd_run(
 ) -> Result<()> {
     let scene = Scene::load(scene_path.as_deref(), &set)?;
     let checkpoint_path = out.join("checkpoint.bin");
+    if resume {
+        if let Some(s) = saltation::io::finished_run(&out, &scene)? {
+            say!(
+                "complete           {} already holds this finished run; nothing to resume, nothing changed",
+                out.display()
+            );
+            print_summary(&s, &out);
+            return Ok(());
+        }
+    }
+    check_memory(&scene)?;
+    saltation::io::check_writable(&out)?;
     let resume_bytes = if resume {
-        Some(
-            std::fs::read(&checkpoint_path)
-                .with_context(|| format!("--resume: {}", checkpoint_path.display()))?,
-        )
+        let bytes = std::fs::read(&checkpoint_path)
+            .with_context(|| format!("--resume: {}", checkpoint_path.display()))?;
+        // Refuse a damaged checkpoint before anything is built or computed.
+        sim::checkpoint::verify(&bytes)
+            .with_context(|| format!("--resume: {}", checkpoint_path.display()))?;
+        Some(bytes)
     } else {
         None
     };
     prepare_precursor(&scene, quiet)?;
     let bar = progress_bar(quiet, scene.run.duration);
     let started = std::time::Instant::now();
+    // Where this segment started (a resumed run starts at its checkpoint).
+    let first = std::cell::Cell::new(None::<(f64, u64)>);
     let mut on_progress = |p: &Progress| {
         bar.set_position((p.time.max(0.0) * 1000.0) as u64);
-        let steps_per_s = p.steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+        let (t0, s0) = first.get().unwrap_or((p.time, p.steps));
+        first.set(Some((t0, s0)));
+        let steps_per_s = (p.steps - s0) as f64 / elapsed;
+        // Mean step so far (the LES's CFL step may be below numerics.dt).
+        let mean_dt = (p.time - t0) / (p.steps - s0).max(1) as f64;
         bar.set_message(format!(
-            "t = {:.2} s, {:.0} steps/s, {} parcels, u*s = {:.3} m/s",
-            p.time, steps_per_s, p.parcels, p.u_star_s
+            "t = {:.2} s, {:.0} steps/s, {} parcels, u*s = {:.3} m/s, {}",
+            p.time,
+            steps_per_s,
+            p.parcels,
+            p.u_star_s,
+            wall_time_left(p.duration - p.time, mean_dt, steps_per_s)
         ));
     };
     let mut write_checkpoint = |bytes: &[u8]| {
-        saltation::io::write_atomic(&checkpoint_path, bytes).map_err(|e| e.to_string())
+        // `{:#}`: the message with its causes (one line).
+        saltation::io::write_atomic(&checkpoint_path, bytes)
+            .map_err(|e| format!("{:#}", anyhow::Error::from(e)))
     };
     let wanted = scene.run.checkpoint_interval > 0.0 || resume_bytes.is_some();
     let checkpoints = if wanted {
@@ -215,7 +242,12 @@ fn cmd_run(
     bar.finish_and_clear();
     saltation::io::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;
-    let s = &output.summary;
+    print_summary(&output.summary, &out);
+    Ok(())
+}
+
+/// The lines a finished run prints.
+fn print_summary(s: &sim::Summary, out: &std::path::Path) {
     say!("model              {}", s.model);
     say!("u*                 {:.3} m s-1", s.u_star);
     say!("Q                  {:.5} ± {:.5} kg m-1 s-1", s.q, s.q_sd);
@@ -229,8 +261,61 @@ fn cmd_run(
         Some(t) => say!("steady after       {t:.2} s of saltation"),
         None => say!("steady             no (ran {:.2} s)", s.simulated_s),
     }
-    say!("wall time          {:.2} s", s.wall_time_s);
+    if s.wall_time_last_segment_s > 0.0 && s.wall_time_last_segment_s < s.wall_time_s {
+        say!(
+            "wall time          {:.2} s (last segment {:.2} s)",
+            s.wall_time_s,
+            s.wall_time_last_segment_s
+        );
+    } else {
+        say!("wall time          {:.2} s", s.wall_time_s);
+    }
     say!("written            {}", out.display());
+}
+
+/// The wall time a run still needs to reach run.duration: steps per second
+/// so far × the simulated time left / the mean step so far. (The bar's own
+/// ETA follows simulated time through spin-up, whose cost per simulated
+/// second differs.) A run that stops when steady may end sooner.
+fn wall_time_left(left_s: f64, mean_dt: f64, steps_per_s: f64) -> String {
+    let secs = left_s.max(0.0) / mean_dt / steps_per_s;
+    if !(mean_dt > 0.0 && steps_per_s > 0.0 && secs.is_finite()) {
+        return "wall time left: estimating".into();
+    }
+    let text = if secs < 120.0 {
+        format!("{secs:.0} s")
+    } else if secs < 7200.0 {
+        format!("{:.0} min", secs / 60.0)
+    } else {
+        format!("{:.1} h", secs / 3600.0)
+    };
+    format!("~{text} wall left to run.duration")
+}
+
+/// Refuse a scene whose flow would not fit in the memory available (the
+/// allocator would abort the process instead), and say what it needs.
+fn check_memory(scene: &Scene) -> Result<()> {
+    let need = sim::memory::estimate_memory_bytes(scene);
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    let grid = format!(
+        "les.nx × les.ny × les.nz = {} × {} × {}",
+        scene.les.nx, scene.les.ny, scene.les.nz
+    );
+    let is_les = sim::driver::resolve_model(scene) == scene::FlowModel::Les;
+    match saltation::io::available_memory_bytes() {
+        Some(avail) if need > avail => anyhow::bail!(
+            "the flow of this scene needs about {:.1} GiB{} but {:.1} GiB is available (MemAvailable): use a smaller grid",
+            gib(need),
+            if is_les { format!(" ({grid})") } else { String::new() },
+            gib(avail)
+        ),
+        Some(avail) => say!(
+            "memory             about {:.3} GiB for the flow ({:.1} GiB available)",
+            gib(need),
+            gib(avail)
+        ),
+        None => say!("memory             about {:.3} GiB for the flow", gib(need)),
+    }
     Ok(())
 }
 
@@ -326,6 +411,7 @@ fn cmd_tradeoff(
     les: bool,
 ) -> Result<()> {
     let scene = Scene::load(scene_path.as_deref(), &set)?;
+    saltation::io::check_writable(&out)?;
     let levels =
         saltation::tradeoff::levels(&scene, saltation::tradeoff::LevelSet { column: true, les });
     let n = levels.len();
@@ -403,14 +489,51 @@ fn cmd_sweep(
         .expect("valid template"),
     );
     let started = std::time::Instant::now();
+    // A case that fails does not stop the others: it is recorded, and the
+    // sweep ends with the list of failures instead of a table.
+    let failures = std::sync::Mutex::new(Vec::<saltation::io::FailedCase>::new());
     sweep::run_parallel(&pending, &|case, result| -> Result<()> {
-        let summary = result?;
-        saltation::io::write_case(&out, &header, &case.id, &sweep::row(case, &summary))?;
+        match result {
+            Ok(summary) => {
+                saltation::io::write_case(&out, &header, &case.id, &sweep::row(case, &summary))?
+            }
+            Err(e) => {
+                failures
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push(saltation::io::FailedCase {
+                        id: case.id.clone(),
+                        inputs: case
+                            .inputs
+                            .iter()
+                            .map(|(k, v)| format!("{k}={v}"))
+                            .collect::<Vec<_>>()
+                            .join(" "),
+                        error: format!("{:#}", anyhow::Error::from(e)),
+                    })
+            }
+        }
         bar.inc(1);
         bar.set_message(case.id.clone());
         Ok(())
     })?;
     bar.finish_and_clear();
+    let mut failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
+    failures.sort_by(|a, b| a.id.cmp(&b.id));
+    saltation::io::write_failed(&out, &failures)?;
+    if let Some(first) = failures.first() {
+        anyhow::bail!(
+            "{} of {} case(s) failed (first: {}{}); all failures in {}; the {} finished case(s) are kept in {}: rerun to retry the failed ones, or `saltation merge {} --out DIR --partial` for a table of the finished cases",
+            failures.len(),
+            mine.len(),
+            first.error,
+            if failures.len() > 1 { "; ..." } else { "" },
+            out.join("failed.csv").display(),
+            mine.len() - failures.len(),
+            out.join("cases").display(),
+            out.display()
+        );
+    }
     let ids: Vec<String> = mine.iter().map(|c| c.id.clone()).collect();
     let missing = saltation::io::write_sweep_table(&out, &header, &ids)?;
     anyhow::ensure!(
@@ -519,6 +642,7 @@ fn cmd_models(
 
 fn cmd_check_extremes(out: PathBuf) -> Result<()> {
     use rayon::prelude::*;
+    saltation::io::check_writable(&out)?;
     let cases = saltation::extremes::matrix();
     let verdicts: Vec<_> = cases
         .par_iter()
@@ -554,7 +678,14 @@ fn cmd_report(dirs: Vec<PathBuf>, out: PathBuf) -> Result<()> {
     let mut runs = Vec::new();
     let mut sweeps = Vec::new();
     for d in &dirs {
-        if d.join("summary.json").exists() {
+        if !d.exists() {
+            anyhow::bail!(
+                "{}: does not exist (name a run directory with summary.json or a sweep with table.csv)",
+                d.display()
+            );
+        }
+        if d.join("summary.json").exists() || d.join("scene.toml").exists() {
+            // A run directory; one without summary.json is refused as unfinished.
             runs.push(saltation::io::read_run(d)?);
         } else if d.join("table.csv").exists() && !d.join("level00").exists() {
             sweeps.push(saltation::io::read_sweep(d)?);

@@ -161,6 +161,22 @@ fn malformed_sweeps_get_clear_errors() {
             &["unknown field `colour`"],
         ),
         ("seed = 1\n", &["nothing to sweep"]),
+        (
+            "[axes]\n\"u_star\" = [0.4]\n",
+            &["sweep axis `u_star`", "section.key"],
+        ),
+        (
+            "[[beds]]\n\"u_star\" = 0.4\n",
+            &["bed 1 key `u_star`", "section.key"],
+        ),
+        (
+            "set = [\"u_star=0.4\"]\n[axes]\n\"forcing.u_star\" = [0.4]\n",
+            &["set entry `u_star=0.4`", "section.key=value"],
+        ),
+        (
+            "[axes]\n\"forcing.u_star\" = [0.4]\n\"forcing.u_star\" = [0.5]\n",
+            &["duplicate key `forcing.u_star`"],
+        ),
         ("[axes\n", &["sweep"]),
         (
             "scene = \"absent.toml\"\n[axes]\n\"forcing.u_star\" = [0.4]\n",
@@ -178,9 +194,19 @@ fn malformed_sweeps_get_clear_errors() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{text:?} accepted");
         assert_eq!(err.lines().count(), 1, "{text:?}: {err}");
+        // A sweep file's own keys are not `--set` arguments.
+        assert!(!err.contains("--set"), "{text:?}: {err}");
         for w in *words {
             assert!(err.contains(w), "{text:?}: {err} lacks {w}");
         }
+        // The cause (its words listed last) once: a wrapping error does not
+        // repeat its source.
+        let cause = words.last().unwrap();
+        assert_eq!(
+            err.matches(cause).count(),
+            1,
+            "{text:?}: {err} repeats {cause}"
+        );
     }
     let o = sweep(&dir.path().join("missing.toml"), &dir.path().join("o"), &[]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("missing.toml"));
@@ -188,4 +214,242 @@ fn malformed_sweeps_get_clear_errors() {
     std::fs::write(&f, "[axes]\n\"forcing.u_star\" = [0.4]\n").unwrap();
     let o = sweep(&f, &dir.path().join("o"), &["--shard", "2/2"]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("--shard 2/2"));
+}
+
+/// Sweep text with its own u* values and seed, so rows show which sweep wrote them.
+fn short_sweep(u_stars: &str, seed: i64) -> String {
+    format!(
+        "set = [\"run.window=0.5\", \"run.duration=1\", \"numerics.parcel_mass=2e-3\", \"numerics.dt=4e-3\"]\n\
+         seed = {seed}\n[axes]\n\"forcing.u_star\" = [{u_stars}]\n"
+    )
+}
+
+#[test]
+fn two_different_sweeps_started_at_once_into_one_directory_never_mix() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.toml");
+    let b = dir.path().join("b.toml");
+    std::fs::write(&a, short_sweep("0.35, 0.45, 0.55", 7)).unwrap();
+    std::fs::write(&b, short_sweep("0.4, 0.5, 0.6", 100)).unwrap();
+    // Several rounds: the claim must hold whichever process gets there first.
+    for round in 0..6 {
+        let out = dir.path().join(format!("out{round}"));
+        let spawn = |file: &Path| {
+            saltation()
+                .arg("sweep")
+                .arg(file)
+                .arg("--out")
+                .arg(&out)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let (pa, pb) = (spawn(&a), spawn(&b));
+        let (oa, ob) = (
+            pa.wait_with_output().unwrap(),
+            pb.wait_with_output().unwrap(),
+        );
+        let errs = [
+            String::from_utf8_lossy(&oa.stderr).to_string(),
+            String::from_utf8_lossy(&ob.stderr).to_string(),
+        ];
+        assert!(
+            oa.status.success() != ob.status.success(),
+            "round {round}: exactly one sweep may own the directory: {errs:?}"
+        );
+        let (winner_u, loser_err) = if oa.status.success() {
+            (["3.5e-1", "4.5e-1", "5.5e-1"], &errs[1])
+        } else {
+            (["4e-1", "5e-1", "6e-1"], &errs[0])
+        };
+        assert_eq!(loser_err.lines().count(), 1, "{loser_err}");
+        assert!(
+            loser_err.contains("another sweep") && loser_err.contains("--out"),
+            "{loser_err}"
+        );
+        let rows = table_without_wall_time(&out);
+        let col = rows[0].iter().position(|h| h == "forcing.u_star").unwrap();
+        let u: Vec<&str> = rows[1..].iter().map(|r| r[col].as_str()).collect();
+        assert_eq!(u, winner_u, "round {round}: rows of the other sweep");
+    }
+}
+
+#[test]
+fn the_same_sweep_twice_at_once_into_one_directory_is_fine() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.toml");
+    std::fs::write(&a, short_sweep("0.35, 0.45", 7)).unwrap();
+    let out = dir.path().join("out");
+    let spawn = || {
+        saltation()
+            .arg("sweep")
+            .arg(&a)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (p1, p2) = (spawn(), spawn());
+    for o in [
+        p1.wait_with_output().unwrap(),
+        p2.wait_with_output().unwrap(),
+    ] {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert_eq!(table_without_wall_time(&out).len(), 1 + 2);
+}
+
+#[test]
+fn merge_refuses_an_out_that_holds_another_sweep() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.toml");
+    let b = dir.path().join("b.toml");
+    std::fs::write(&a, short_sweep("0.35, 0.45", 7)).unwrap();
+    std::fs::write(&b, short_sweep("0.4, 0.5, 0.6", 100)).unwrap();
+    let (da, db) = (dir.path().join("a"), dir.path().join("b"));
+    assert!(sweep(&a, &da, &["--shard", "0/2"]).status.success());
+    assert!(sweep(&b, &db, &[]).status.success());
+    let manifest_before = std::fs::read(db.join("sweep.json")).unwrap();
+    let table_before = std::fs::read(db.join("table.csv")).unwrap();
+    let o = saltation()
+        .arg("merge")
+        .arg(&da)
+        .arg("--out")
+        .arg(&db)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "merge into another sweep accepted");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("another sweep"), "{err}");
+    assert_eq!(
+        std::fs::read(db.join("sweep.json")).unwrap(),
+        manifest_before
+    );
+    assert_eq!(std::fs::read(db.join("table.csv")).unwrap(), table_before);
+    // Into a directory of the same sweep (here: the other shard) it merges.
+    let da2 = dir.path().join("a2");
+    assert!(sweep(&a, &da2, &["--shard", "1/2"]).status.success());
+    let o = saltation()
+        .arg("merge")
+        .arg(&da)
+        .arg("--out")
+        .arg(&da2)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(table_without_wall_time(&da2).len(), 1 + 2);
+}
+
+/// The `seed` column of a sweep's table.
+fn seeds(out: &Path) -> Vec<String> {
+    let rows = table_without_wall_time(out);
+    let col = rows[0].iter().position(|h| h == "seed").unwrap();
+    rows[1..].iter().map(|r| r[col].clone()).collect()
+}
+
+#[test]
+fn a_seed_the_sweep_names_is_used_as_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = "set = [\"run.window=0.5\", \"run.duration=1\", \"numerics.parcel_mass=2e-3\", \"numerics.dt=4e-3\"";
+    let axis = dir.path().join("axis.toml");
+    std::fs::write(
+        &axis,
+        format!("{body}]\n[axes]\n\"forcing.u_star\" = [0.4]\n\"numerics.seed\" = [3, 11]\n"),
+    )
+    .unwrap();
+    let o = sweep(&axis, &dir.path().join("axis"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(seeds(&dir.path().join("axis")), ["3", "11"]);
+    let set = dir.path().join("set.toml");
+    std::fs::write(
+        &set,
+        format!("{body}, \"numerics.seed=42\"]\n[axes]\n\"forcing.u_star\" = [0.4, 0.5]\n"),
+    )
+    .unwrap();
+    let o = sweep(&set, &dir.path().join("set"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(seeds(&dir.path().join("set")), ["42", "42"]);
+    // Without a named seed: the sweep seed plus the case index.
+    let plain = dir.path().join("plain.toml");
+    std::fs::write(
+        &plain,
+        format!("{body}]\nseed = 7\n[axes]\n\"forcing.u_star\" = [0.4, 0.5]\n"),
+    )
+    .unwrap();
+    let o = sweep(&plain, &dir.path().join("plain"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(seeds(&dir.path().join("plain")), ["7", "8"]);
+    // Both ways at once is contradictory.
+    let both = dir.path().join("both.toml");
+    std::fs::write(
+        &both,
+        format!("{body}]\nseed = 7\n[axes]\n\"numerics.seed\" = [3, 11]\n"),
+    )
+    .unwrap();
+    let o = sweep(&both, &dir.path().join("both"), &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("seed = 7") && err.contains("numerics.seed"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_failing_case_is_listed_and_the_finished_ones_are_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("fails.toml");
+    // The second bed cannot hold its parcels: every case of it fails.
+    std::fs::write(
+        &file,
+        "set = [\"run.window=0.5\", \"run.duration=1\", \"numerics.parcel_mass=2e-3\", \"numerics.dt=4e-3\"]\n\
+         [[beds]]\n\"run.max_parcels\" = 1000000\n\
+         [[beds]]\n\"run.max_parcels\" = 3\n\"numerics.parcel_mass\" = 1e-5\n\
+         [axes]\n\"forcing.u_star\" = [0.4, 0.5]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = sweep(&file, &out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(err.lines().count(), 1, "{err}");
+    for w in [
+        "2 of 4 case(s) failed",
+        "failed.csv",
+        "merge",
+        "--partial",
+        "run.max_parcels",
+    ] {
+        assert!(err.contains(w), "{err} lacks {w}");
+    }
+    assert!(
+        !out.join("table.csv").exists(),
+        "a partial table named as complete"
+    );
+    let mut failed = csv::Reader::from_path(out.join("failed.csv")).unwrap();
+    assert_eq!(failed.headers().unwrap(), vec!["case", "inputs", "error"]);
+    let ids: Vec<String> = failed
+        .records()
+        .map(|r| r.unwrap()[0].to_string())
+        .collect();
+    assert_eq!(ids, ["c0002", "c0003"]);
+    // The finished cases are there: merge --partial makes their table.
+    let merged = dir.path().join("merged");
+    let o = saltation()
+        .arg("merge")
+        .arg(&out)
+        .arg("--out")
+        .arg(&merged)
+        .arg("--partial")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = table_without_wall_time(&merged);
+    let case: Vec<&str> = rows[1..].iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(case, ["c0000", "c0001"]);
 }

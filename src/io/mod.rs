@@ -11,8 +11,12 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 #[derive(Debug, Error)]
+///
+/// A variant that wraps a cause keeps it as its `source` and leaves it out of
+/// its own message: the binary prints the whole chain, so each cause appears
+/// once.
 pub enum IoError {
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         path: String,
         #[source]
@@ -20,6 +24,15 @@ pub enum IoError {
     },
     #[error("{path}: {reason}")]
     Format { path: String, reason: String },
+    /// A sweep table that the fit's reader refuses (its message names the file).
+    #[error(transparent)]
+    Table(#[from] crate::fit::FitError),
+    #[error("{path}: the output directory is not writable")]
+    NotWritable {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> IoError + '_ {
@@ -30,8 +43,10 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> IoError + '_ {
 }
 
 /// Write `bytes` to `path` atomically: a temporary file in the same directory,
-/// flushed to disk, then renamed over the target. A kill leaves the old file or
-/// the new one, never half of one.
+/// flushed to disk, renamed over the target, and the directory entry flushed
+/// too. A kill leaves the old file or the new one, never half of one; on any
+/// error the temporary file is removed (it is owned by a `NamedTempFile`
+/// until the rename succeeds), so failures leave no debris.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
     let dir = path
         .parent()
@@ -42,14 +57,57 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    {
-        let mut f = fs::File::create(&tmp).map_err(io_err(&tmp))?;
-        f.write_all(bytes).map_err(io_err(&tmp))?;
-        f.sync_all().map_err(io_err(&tmp))?;
-    }
-    fs::rename(&tmp, path).map_err(io_err(path))?;
+    let mut tmp = temp_file_in(dir, &format!(".{name}."))?;
+    tmp.write_all(bytes).map_err(io_err(tmp.path()))?;
+    tmp.as_file().sync_all().map_err(io_err(tmp.path()))?;
+    tmp.persist(path).map_err(|e| io_err(path)(e.error))?;
+    sync_dir(dir);
     Ok(())
+}
+
+/// A temporary file in `dir` named `{prefix}…tmp`, readable like any output
+/// (`NamedTempFile` alone would create it owner-only, and the rename keeps
+/// the mode).
+fn temp_file_in(dir: &Path, prefix: &str) -> Result<tempfile::NamedTempFile, IoError> {
+    let mut b = tempfile::Builder::new();
+    b.prefix(prefix).suffix(".tmp");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        // 0o666 less the process umask, as `File::create` gives.
+        b.permissions(fs::Permissions::from_mode(0o666));
+    }
+    b.tempfile_in(dir).map_err(io_err(dir))
+}
+
+/// Make sure outputs can be written into `dir` *before* a long computation:
+/// create it, then write, flush and remove a probe file. A run that would
+/// compute for hours and then fail to write stops at once instead.
+pub fn check_writable(dir: &Path) -> Result<(), IoError> {
+    let not_writable = |source: std::io::Error| IoError::NotWritable {
+        path: dir.display().to_string(),
+        source,
+    };
+    fs::create_dir_all(dir).map_err(not_writable)?;
+    let mut b = tempfile::Builder::new();
+    b.prefix(".write-probe.")
+        .tempfile_in(dir)
+        .and_then(|mut f| {
+            f.write_all(b"probe")?;
+            f.as_file().sync_all()?;
+            f.close()
+        })
+        .map_err(not_writable)
+}
+
+/// The memory the kernel says is available to a new process [bytes]
+/// (`MemAvailable` of /proc/meminfo); `None` where that cannot be read, and
+/// then no check is made.
+pub fn available_memory_bytes() -> Option<u64> {
+    let text = fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
 }
 
 /// Format a float for CSV: shortest representation that round-trips.
@@ -68,11 +126,36 @@ pub fn csv_text(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Str
     out
 }
 
+/// FNV-1a, 64 bits: a fingerprint of bytes (no cryptographic claim; it tells
+/// one scene text from another).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// The key of `summary.json` that holds the fingerprint of the `scene.toml`
+/// written beside it, so a reader can tell whether the two belong together.
+const SCENE_FINGERPRINT_KEY: &str = "scene_fingerprint";
+
 /// Write a run directory: `summary.json`, `profiles.csv`, `timeseries.csv`,
 /// `wind_profile.csv` and the scene that produced them, `scene.toml`.
+///
+/// `summary.json` is the completion marker: an earlier run's summary is
+/// removed *before* anything else is written and the new one is written last,
+/// so a run that fails half-way never leaves its files beside another run's
+/// summary (which `report` would take as one complete run). The summary also
+/// records the fingerprint of the scene text ([`fnv1a64`]).
 pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoError> {
     fs::create_dir_all(dir).map_err(io_err(dir))?;
-    write_atomic(&dir.join("scene.toml"), scene.to_toml().as_bytes())?;
+    let summary_path = dir.join("summary.json");
+    match fs::remove_file(&summary_path) {
+        Ok(()) => sync_dir(dir),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io_err(&summary_path)(e)),
+    }
+    let scene_text = scene.to_toml();
+    write_atomic(&dir.join("scene.toml"), scene_text.as_bytes())?;
     let p = &out.profiles;
     let profiles = csv_text(
         &[
@@ -135,12 +218,20 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
             .map(|r| r.iter().map(|x| num(*x)).collect()),
     );
     write_atomic(&dir.join("wind_profile.csv"), wind.as_bytes())?;
-    let json = serde_json::to_string_pretty(&out.summary).map_err(|e| IoError::Format {
-        path: dir.join("summary.json").display().to_string(),
+    let format_err = |e: serde_json::Error| IoError::Format {
+        path: summary_path.display().to_string(),
         reason: e.to_string(),
-    })?;
+    };
+    let mut value = serde_json::to_value(&out.summary).map_err(format_err)?;
+    if let Some(map) = value.as_object_mut() {
+        map.insert(
+            SCENE_FINGERPRINT_KEY.into(),
+            format!("{:016x}", fnv1a64(scene_text.as_bytes())).into(),
+        );
+    }
+    let json = serde_json::to_string_pretty(&value).map_err(format_err)?;
     // summary.json last: its presence marks a complete run directory.
-    write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    write_atomic(&summary_path, json.as_bytes())?;
     Ok(())
 }
 
@@ -210,8 +301,15 @@ pub struct SweepManifest {
     pub header: Vec<String>,
 }
 
-/// Prepare `dir` for `sweep`: create it, or check that it holds the same sweep
+/// Prepare `dir` for `sweep`: claim it, or check that it holds the same sweep
 /// (so a rerun resumes it). Returns the ids of the cases already done.
+///
+/// The claim is atomic: `sweep.json` is written complete into a temporary file
+/// and then linked into place only if no manifest exists yet (create-new
+/// semantics), so of two sweeps started at once into one new directory exactly
+/// one owns it and the other is refused before it runs a case. Two runs of the
+/// *same* sweep at once are allowed: every case is deterministic and written
+/// atomically, so they only duplicate work, never mix rows.
 pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<String>, IoError> {
     let manifest = SweepManifest {
         source: sweep.source.clone(),
@@ -219,25 +317,60 @@ pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<Str
         cases: sweep.cases.len(),
         header: sweep.header(),
     };
-    let path = dir.join("sweep.json");
-    if path.exists() {
-        let old = read_manifest(dir)?;
-        if old.fingerprint != manifest.fingerprint {
-            return Err(IoError::Format {
-                path: path.display().to_string(),
-                reason: format!(
-                    "this directory holds another sweep (fingerprint {} from {}, this one {}); use another --out",
-                    old.fingerprint, old.source, manifest.fingerprint
-                ),
-            });
-        }
-    } else {
-        let json = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
-        fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
-        write_atomic(&path, json.as_bytes())?;
-    }
+    claim_sweep_dir(dir, &manifest)?;
     fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
     Ok(done_cases(dir)?.into_keys().collect())
+}
+
+/// Make `dir` the directory of the sweep `manifest` describes: create its
+/// `sweep.json` if there is none (atomically, create-new), else require the
+/// one there to name the same sweep. A directory that holds case files but no
+/// manifest is refused: its rows could belong to anything.
+fn claim_sweep_dir(dir: &Path, manifest: &SweepManifest) -> Result<(), IoError> {
+    let path = dir.join("sweep.json");
+    fs::create_dir_all(dir).map_err(io_err(dir))?;
+    if !path.exists() && !done_cases(dir)?.is_empty() {
+        return Err(IoError::Format {
+            path: dir.join("cases").display().to_string(),
+            reason: "holds case files but no sweep.json, so they cannot be told apart from this sweep's; use another --out".into(),
+        });
+    }
+    let json = serde_json::to_string_pretty(manifest).expect("manifest serialises");
+    let mut tmp = temp_file_in(dir, ".sweep.json.")?;
+    tmp.write_all(json.as_bytes()).map_err(io_err(tmp.path()))?;
+    tmp.as_file().sync_all().map_err(io_err(tmp.path()))?;
+    match tmp.persist_noclobber(&path) {
+        Ok(_) => {
+            sync_dir(dir);
+            Ok(())
+        }
+        Err(e) if e.error.kind() == std::io::ErrorKind::AlreadyExists => {
+            // The temporary file is removed when `e` drops.
+            let old = read_manifest(dir)?;
+            if old.fingerprint != manifest.fingerprint {
+                return Err(IoError::Format {
+                    path: path.display().to_string(),
+                    reason: format!(
+                        "this directory holds another sweep (fingerprint {} from {}, this one {} from {}); use another --out",
+                        old.fingerprint, old.source, manifest.fingerprint, manifest.source
+                    ),
+                });
+            }
+            Ok(())
+        }
+        Err(e) => Err(IoError::Io {
+            path: path.display().to_string(),
+            source: e.error,
+        }),
+    }
+}
+
+/// Flush a directory's entries (the names of files just renamed or linked
+/// into it) to disk. Best effort: not every platform can open a directory.
+fn sync_dir(dir: &Path) {
+    if let Ok(d) = fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
 }
 
 fn read_manifest(dir: &Path) -> Result<SweepManifest, IoError> {
@@ -277,6 +410,46 @@ pub fn write_case(dir: &Path, header: &[String], id: &str, row: &[String]) -> Re
         &dir.join("cases").join(format!("{id}.csv")),
         text.as_bytes(),
     )
+}
+
+/// A case of a sweep that stopped with an error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedCase {
+    pub id: String,
+    /// The case's inputs as `key=value` words.
+    pub inputs: String,
+    /// The error with its causes, one line.
+    pub error: String,
+}
+
+/// Record the failed cases of a sweep run as `failed.csv` (case, inputs,
+/// error; quoted as CSV needs), or remove a stale one when none failed. The
+/// finished cases stay in `cases/`; `table.csv` is written only when every
+/// case has finished, so a partial table is never named as the complete one.
+pub fn write_failed(dir: &Path, failed: &[FailedCase]) -> Result<(), IoError> {
+    let path = dir.join("failed.csv");
+    if failed.is_empty() {
+        return match fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io_err(&path)(e)),
+            _ => Ok(()),
+        };
+    }
+    let format_err = |e: csv::Error| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(["case", "inputs", "error"])
+        .map_err(format_err)?;
+    for f in failed {
+        w.write_record([&f.id, &f.inputs, &f.error])
+            .map_err(format_err)?;
+    }
+    let bytes = w.into_inner().map_err(|e| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    write_atomic(&path, &bytes)
 }
 
 /// Assemble `table.csv` from the finished cases, in case order. Returns the
@@ -353,9 +526,10 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
     }
     let same_dir = dirs.iter().any(|d| d == out);
     if !same_dir {
+        // `out` must be new, empty or hold this same sweep: never another
+        // sweep's manifest, cases and table mixed with these.
+        claim_sweep_dir(out, &manifest)?;
         fs::create_dir_all(out.join("cases")).map_err(io_err(out))?;
-        let json = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
-        write_atomic(&out.join("sweep.json"), json.as_bytes())?;
         for (id, row) in &rows {
             write_case(out, &manifest.header, id, std::slice::from_ref(row))?;
         }
@@ -457,14 +631,52 @@ fn read_numeric(path: &Path, expect: &[&str]) -> Result<Vec<Vec<f64>>, IoError> 
         .collect()
 }
 
-/// Read a run directory written by [`write_run`].
+/// The summary of `dir` if it holds the finished run of exactly `scene`
+/// (`summary.json` present, `scene.toml` the same text): `--resume` of a
+/// finished run then has nothing to do and must change nothing.
+pub fn finished_run(dir: &Path, scene: &Scene) -> Result<Option<crate::sim::Summary>, IoError> {
+    let summary_path = dir.join("summary.json");
+    let Ok(scene_text) = fs::read_to_string(dir.join("scene.toml")) else {
+        return Ok(None);
+    };
+    if !summary_path.exists() || scene_text != scene.to_toml() {
+        return Ok(None);
+    }
+    let text = fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| IoError::Format {
+            path: summary_path.display().to_string(),
+            reason: e.to_string(),
+        })
+}
+
+/// Read a run directory written by [`write_run`]. A directory without
+/// `summary.json` is an unfinished or failed run and is refused, and so is one
+/// whose summary and scene disagree (files of two different runs).
 pub fn read_run(dir: &Path) -> Result<crate::report::RunData, IoError> {
     let summary_path = dir.join("summary.json");
+    if !summary_path.exists() {
+        return Err(IoError::Format {
+            path: dir.display().to_string(),
+            reason: "no summary.json: the run did not finish (or failed while writing); rerun it"
+                .into(),
+        });
+    }
     let text = fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
-    let summary = serde_json::from_str(&text).map_err(|e| IoError::Format {
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| IoError::Format {
         path: summary_path.display().to_string(),
         reason: e.to_string(),
     })?;
+    let recorded = value
+        .get(SCENE_FINGERPRINT_KEY)
+        .and_then(|v| v.as_str())
+        .map(str::to_string);
+    let summary: crate::sim::Summary =
+        serde_json::from_value(value).map_err(|e| IoError::Format {
+            path: summary_path.display().to_string(),
+            reason: e.to_string(),
+        })?;
     let scene_path = dir.join("scene.toml");
     let scene_text = fs::read_to_string(&scene_path).map_err(io_err(&scene_path))?;
     let scene =
@@ -472,6 +684,34 @@ pub fn read_run(dir: &Path) -> Result<crate::report::RunData, IoError> {
             path: scene_path.display().to_string(),
             reason: e.to_string(),
         })?;
+    let mixed = |what: String| {
+        IoError::Format {
+        path: dir.display().to_string(),
+        reason: format!(
+            "summary.json and scene.toml belong to different runs ({what}); rerun into an empty directory"
+        ),
+    }
+    };
+    if let Some(fp) = recorded {
+        let actual = format!("{:016x}", fnv1a64(scene_text.as_bytes()));
+        if fp != actual {
+            return Err(mixed(format!(
+                "scene fingerprint {fp} in the summary, {actual} of scene.toml"
+            )));
+        }
+    }
+    if summary.seed != scene.numerics.seed {
+        return Err(mixed(format!(
+            "seed {} against numerics.seed = {}",
+            summary.seed, scene.numerics.seed
+        )));
+    }
+    if summary.u_star != scene.forcing.u_star {
+        return Err(mixed(format!(
+            "u* {} against forcing.u_star = {}",
+            summary.u_star, scene.forcing.u_star
+        )));
+    }
     Ok(crate::report::RunData {
         name: dir.display().to_string(),
         scene,
@@ -490,10 +730,7 @@ pub fn read_run(dir: &Path) -> Result<crate::report::RunData, IoError> {
 /// Read a sweep (or merged, or shipped) directory's `table.csv`.
 pub fn read_sweep(dir: &Path) -> Result<crate::report::SweepData, IoError> {
     let path = dir.join("table.csv");
-    let table = crate::fit::read_table(&path).map_err(|e| IoError::Format {
-        path: path.display().to_string(),
-        reason: e.to_string(),
-    })?;
+    let table = crate::fit::read_table(&path)?;
     let (header, rows) = read_csv(&path)?;
     let name = dir
         .file_name()

@@ -5,6 +5,10 @@
 //! beds (groups of keys set together). Every case is an ordinary scene: its
 //! overrides are validated like `--set`, its seed is the sweep seed plus the
 //! case index, so any row can be reproduced alone with `saltation run --set …`.
+//! A seed the user names for the cases is used as given instead: an axis or a
+//! bed key `numerics.seed` gives each case its own value, a `set` (or `--set`)
+//! `numerics.seed=…` gives every case that seed. Naming it that way *and*
+//! with the top-level `seed` is refused as contradictory.
 //!
 //! ```toml
 //! scene = "../scenes/s1.toml"        # optional, relative to this file
@@ -24,13 +28,16 @@ use std::collections::BTreeMap;
 use thiserror::Error;
 use toml::Value;
 
+/// Why a sweep cannot be read or run. Variants that wrap a cause keep it as
+/// `source` only (not in their message): the binary prints the chain, each
+/// cause once.
 #[derive(Debug, Error)]
 pub enum SweepError {
     #[error("sweep file {path}: {reason}")]
     File { path: String, reason: String },
     #[error("sweep {path}: {reason}")]
     Invalid { path: String, reason: String },
-    #[error("sweep {path}, case {case} ({overrides}): {source}")]
+    #[error("sweep {path}, case {case} ({overrides})")]
     Case {
         path: String,
         case: String,
@@ -38,7 +45,7 @@ pub enum SweepError {
         #[source]
         source: Box<SceneError>,
     },
-    #[error("case {case}: {source}")]
+    #[error("case {case}")]
     Run {
         case: String,
         #[source]
@@ -81,6 +88,9 @@ pub struct Sweep {
     pub input_columns: Vec<String>,
 }
 
+/// The scene key of the generator's seed.
+const SEED_KEY: &str = "numerics.seed";
+
 /// Keys always written as inputs (the fit groups beds by them).
 const ALWAYS: &[&str] = &[
     "forcing.u_star",
@@ -90,6 +100,26 @@ const ALWAYS: &[&str] = &[
     "fluid.density",
     "fluid.gravity",
 ];
+
+/// Whether `key` has the `section.key` form of a scene key (both parts
+/// non-empty); which sections and keys exist is the scene's to check.
+fn is_dotted(key: &str) -> bool {
+    key.trim()
+        .split_once('.')
+        .is_some_and(|(s, k)| !s.is_empty() && !k.is_empty())
+}
+
+/// A TOML error of a sweep file on one line; a duplicate key is named (the
+/// parser's one-line form says only "duplicate key", the name is in its span).
+fn toml_message(e: &toml::de::Error, text: &str) -> String {
+    let line = crate::scene::one_line(e);
+    match e.span().and_then(|s| text.get(s)) {
+        Some(key) if e.message().contains("duplicate key") => {
+            format!("{line} `{}`", key.trim().trim_matches('"'))
+        }
+        _ => line,
+    }
+}
 
 fn value_text(v: &Value) -> String {
     match v {
@@ -124,8 +154,34 @@ impl Sweep {
             path: source.to_string(),
             reason,
         };
-        let file: SweepFile =
-            toml::from_str(text).map_err(|e| invalid(crate::scene::one_line(&e)))?;
+        let file: SweepFile = toml::from_str(text).map_err(|e| invalid(toml_message(&e, text)))?;
+        for entry in &file.set {
+            if !entry
+                .split_once('=')
+                .is_some_and(|(k, v)| is_dotted(k) && !v.trim().is_empty())
+            {
+                return Err(invalid(format!(
+                    "set entry `{entry}`: expected section.key=value, e.g. forcing.u_star=0.4"
+                )));
+            }
+        }
+        for k in file.axes.keys() {
+            if !is_dotted(k) {
+                return Err(invalid(format!(
+                    "sweep axis `{k}`: expected a scene key section.key, e.g. forcing.u_star"
+                )));
+            }
+        }
+        for (i, bed) in file.beds.iter().enumerate() {
+            for k in bed.keys() {
+                if !is_dotted(k) {
+                    return Err(invalid(format!(
+                        "bed {} key `{k}`: expected a scene key section.key, e.g. bed.diameter_sd",
+                        i + 1
+                    )));
+                }
+            }
+        }
         let base = match &file.scene {
             Some(p) => Scene::load(Some(&dir.join(p)), &[]).map_err(|e| invalid(e.to_string()))?,
             None => Scene::default(),
@@ -174,12 +230,30 @@ impl Sweep {
                 }
             }
         }
+        let is_seed = |k: &str| k.trim() == SEED_KEY;
+        let seed_in_cases = combos.iter().any(|c| c.iter().any(|(k, _)| is_seed(k)));
+        let seed_fixed = fixed
+            .iter()
+            .any(|o| o.split_once('=').is_some_and(|(k, _)| is_seed(k)));
+        if (seed_in_cases || seed_fixed) && file.seed.is_some() {
+            return Err(invalid(format!(
+                "`seed = {}` and {} both set the seed: keep one (the top-level seed numbers the cases from it; a {SEED_KEY} key is used as given)",
+                file.seed.unwrap_or_default(),
+                if seed_in_cases {
+                    format!("a sweep axis or bed key `{SEED_KEY}`")
+                } else {
+                    format!("`set` {SEED_KEY}")
+                }
+            )));
+        }
         let base_seed = file.seed.unwrap_or(base.numerics.seed);
         let width = combos.len().to_string().len().max(4);
         let mut cases = Vec::with_capacity(combos.len());
         for (index, c) in combos.iter().enumerate() {
             let mut overrides: Vec<String> = c.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            overrides.push(format!("numerics.seed={}", base_seed + index as i64));
+            if !seed_in_cases && !seed_fixed {
+                overrides.push(format!("{SEED_KEY}={}", base_seed + index as i64));
+            }
             let id = format!("c{index:0width$}");
             let scene = base
                 .with_overrides(&overrides)

@@ -29,6 +29,7 @@ pub mod grains;
 pub mod io;
 pub mod les;
 pub mod models;
+pub mod numerics;
 pub mod report;
 pub mod scene;
 pub mod sim;

@@ -125,9 +125,15 @@ fn precursor_files_are_checked() {
     let e = Precursor::from_bytes(&flipped).unwrap_err();
     assert!(e.contains("checksum"), "{e}");
     let mut digit = bytes.clone();
-    let at = 24 + digit[24..].iter().position(|&b| b.is_ascii_digit()).unwrap();
+    let at = 24
+        + digit[24..]
+            .iter()
+            .position(|&b| b.is_ascii_digit())
+            .unwrap();
     digit[at] = if digit[at] == b'1' { b'2' } else { b'1' };
-    assert!(Precursor::from_bytes(&digit).unwrap_err().contains("checksum"));
+    assert!(Precursor::from_bytes(&digit)
+        .unwrap_err()
+        .contains("checksum"));
     let e = Precursor::from_bytes(&bytes[..bytes.len() / 2]).unwrap_err();
     assert!(e.contains("checksum") || e.contains("truncated"), "{e}");
     assert!(Precursor::from_bytes(b"not a file at all, no")
@@ -156,7 +162,10 @@ fn a_precursor_started_les_needs_no_spin_up() {
         let dt = f.max_stable_dt();
         f.step(dt).unwrap();
     }
-    assert!(f.resolved_tke() > 0.5 * tke0, "turbulence survives the restart");
+    assert!(
+        f.resolved_tke() > 0.5 * tke0,
+        "turbulence survives the restart"
+    );
 }
 
 fn saltation() -> Command {
@@ -255,7 +264,8 @@ fn the_les_is_stable_at_the_edge_of_its_accepted_steps() {
     let e0 = f.kinetic_energy();
     for _ in 0..1500 {
         let dt = f.max_stable_dt();
-        f.step(dt).expect("stable at the edge of the accepted range");
+        f.step(dt)
+            .expect("stable at the edge of the accepted range");
     }
     let e1 = f.kinetic_energy();
     assert!(e1.is_finite() && e1 < 4.0 * e0, "energy {e0} -> {e1}");
@@ -271,7 +281,10 @@ fn a_step_beyond_the_stable_range_stops_with_a_diagnosis() {
     }
     let advective = 1.0 / f.cfl_rate();
     let diffusive = 1.0 / f.diffusion_rate();
-    let e = f.step(1.5 * advective.max(diffusive)).unwrap_err().to_string();
+    let e = f
+        .step(1.5 * advective.max(diffusive))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("exceeds 1") && (e.contains("CFL") || e.contains("diffusion")),
         "{e}"

@@ -126,13 +126,7 @@ pub fn csv_text(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Str
     out
 }
 
-/// FNV-1a, 64 bits: a fingerprint of bytes (no cryptographic claim; it tells
-/// one scene text from another).
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
+pub use crate::numerics::fnv1a64;
 
 /// The key of `summary.json` that holds the fingerprint of the `scene.toml`
 /// written beside it, so a reader can tell whether the two belong together.

@@ -18,6 +18,7 @@
 
 use super::{LesConfig, LesFlow};
 use crate::flow::{Flow, FlowError};
+use crate::numerics::fnv1a64;
 use crate::scene::Closure;
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
@@ -158,17 +159,6 @@ pub struct Precursor {
     pub u: Vec<Complex64>,
     pub v: Vec<Complex64>,
     pub w: Vec<Complex64>,
-}
-
-/// FNV-1a, 64 bit (Fowler, Noll & Vo): a checksum that one flipped bit or one
-/// changed digit anywhere in a file changes.
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
 }
 
 impl Precursor {

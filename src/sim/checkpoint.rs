@@ -17,6 +17,7 @@
 
 use super::SimState;
 use crate::flow::Flow;
+use crate::numerics::fnv1a64;
 use crate::stats::Statistics;
 use thiserror::Error;
 
@@ -60,13 +61,6 @@ const MAGIC_V1: &[u8; 8] = b"SALTCKP1";
 const FORMAT_VERSION: u64 = 2;
 const HEADER: usize = 32;
 const TRAILER: usize = 8;
-
-/// FNV-1a, 64 bits.
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
 
 fn word(bytes: &[u8], at: usize) -> u64 {
     u64::from_le_bytes(bytes[at..at + 8].try_into().expect("8 bytes"))

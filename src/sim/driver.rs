@@ -219,9 +219,7 @@ pub const PRIMING_MIN_DURATION: f64 = 60.0;
 /// Run the column model of `scene` (no spin-up, stop when steady, at least
 /// [`PRIMING_MIN_DURATION`], no checkpoints) and return its final simulation
 /// and whether it was steady.
-pub fn column_steady_state(
-    scene: &Scene,
-) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
+pub fn column_steady_state(scene: &Scene) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
     let mut s = scene.clone();
     s.flow.model = FlowModel::Column;
     s.run.spinup = 0.0;
@@ -229,7 +227,8 @@ pub fn column_steady_state(
     s.run.stop_when_steady = true;
     s.run.checkpoint_interval = 0.0;
     let flow = ColumnFlow::from_scene(&s);
-    let (out, sim) = run_simulation_primed(&s, Simulation::new(&s, flow)?, &mut |_| {}, None, None)?;
+    let (out, sim) =
+        run_simulation_primed(&s, Simulation::new(&s, flow)?, &mut |_| {}, None, None)?;
     Ok((sim, out.summary.steady))
 }
 

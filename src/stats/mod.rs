@@ -298,8 +298,7 @@ impl Statistics {
         }
         let mut u_ref = [0.0];
         sim.flow.mean_wind(&[self.log_law_height], &mut u_ref);
-        let u_star_log =
-            crate::flow::KARMAN * u_ref[0] / (self.log_law_height / self.z0).ln();
+        let u_star_log = crate::flow::KARMAN * u_ref[0] / (self.log_law_height / self.z0).ln();
         let totals = Self::totals(sim);
         let span = (t - self.last_sample_time).max(f64::MIN_POSITIVE);
         let rate = |k: usize| (totals[k] - self.last_totals[k]) / (area * span);

@@ -291,13 +291,12 @@ impl Sweep {
 
     /// A fingerprint of the sweep's cases: shards and resumed runs must agree on it.
     pub fn fingerprint(&self) -> String {
-        let mut h: u64 = 0xcbf29ce484222325;
-        for c in &self.cases {
-            for b in c.scene.to_toml().bytes() {
-                h ^= b as u64;
-                h = h.wrapping_mul(0x100000001b3);
-            }
-        }
+        let h = self
+            .cases
+            .iter()
+            .fold(crate::numerics::fnv1a64(b""), |h, c| {
+                crate::numerics::fnv1a64_continue(h, c.scene.to_toml().as_bytes())
+            });
         format!("{h:016x}")
     }
 }

@@ -145,6 +145,10 @@ enum Command {
         /// Precursor file to write; omitted: the user cache, where `auto` looks.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Build nothing: describe this precursor file (grid, the name `auto`
+        /// looks for, how its turbulence equilibrated).
+        #[arg(long, value_name = "FILE", conflicts_with_all = ["scene", "out", "set"])]
+        inspect: Option<PathBuf>,
     },
     /// Print the default scene as commented TOML (every key, unit, default, range).
     Scene {
@@ -384,28 +388,38 @@ fn cmd_precursor(
     saltation::io::precursor::write(&path, &p)?;
     let record = path.with_extension("spinup.csv");
     saltation::io::precursor::write_spinup(&record, &p)?;
-    let eq = saltation::les::precursor::equilibration(&p.spinup);
-    say!("steps              {}", p.steps);
-    say!(
-        "resolved TKE       {:.4e} m2 s-2, within 10 % of its final level from t = {:.0} s",
-        eq.final_tke,
-        eq.tke_time
-    );
-    say!(
-        "stress profile     RMS deviation from u*^2 (1 - z/lz) {:.3}, within 0.05 of it from t = {:.0} s",
-        eq.final_stress_deviation,
-        eq.stress_time
-    );
+    describe_precursor(&p);
     say!(
         "wall time          {:.1} s",
         started.elapsed().as_secs_f64()
     );
-    say!(
-        "written            {} and {}",
-        path.display(),
-        record.display()
-    );
+    say!("written            {} and {}", path.display(), record.display());
     Ok(())
+}
+
+fn cmd_inspect_precursor(file: PathBuf) -> Result<()> {
+    let p = saltation::io::precursor::read(&file)?;
+    say!("grid               {}", p.key.describe());
+    say!("auto looks for     {}", p.key.file_name());
+    say!("u*,ref             {} m s-1", p.u_star_ref);
+    describe_precursor(&p);
+    Ok(())
+}
+
+/// How a precursor's turbulence equilibrated from noise.
+fn describe_precursor(p: &saltation::les::precursor::Precursor) {
+    let eq = saltation::les::precursor::equilibration(&p.spinup);
+    say!("steps              {}", p.steps);
+    say!(
+        "resolved TKE       {:.4e} m2 s-2 (last quarter); 10 s running mean within 15 % of it from t = {:.0} s",
+        eq.final_tke,
+        eq.tke_time
+    );
+    say!(
+        "stress profile     RMS deviation from u*^2 (1 - z/lz) {:.3} (last quarter); 10 s running mean within 0.1 of it from t = {:.0} s",
+        eq.final_stress_deviation,
+        eq.stress_time
+    );
 }
 
 fn cmd_tradeoff(
@@ -755,7 +769,18 @@ fn main() -> ExitCode {
             non_uniform,
             doorschot_lehning,
         } => cmd_models(u_star, u_star_it, diameter, non_uniform, doorschot_lehning),
-        Command::Precursor { scene, set, out } => cmd_precursor(scene, set, out),
+        Command::Precursor {
+            scene,
+            set,
+            out,
+            inspect: Some(file),
+        } => {
+            let _ = (scene, set, out);
+            cmd_inspect_precursor(file)
+        }
+        Command::Precursor {
+            scene, set, out, ..
+        } => cmd_precursor(scene, set, out),
         Command::Scene { set } => {
             if set.is_empty() {
                 say_raw!("{}", scene::documented_default());

@@ -408,16 +408,20 @@ impl PrecursorChoice {
 pub struct Equilibration {
     /// Mean resolved TKE over the last quarter of the record [m² s⁻²].
     pub final_tke: f64,
-    /// First time after which TKE stays within 10 % of `final_tke` [s].
+    /// First time after which the smoothed TKE stays within 15 % of `final_tke` [s].
     pub tke_time: f64,
     /// Mean stress deviation over the last quarter.
     pub final_stress_deviation: f64,
-    /// First time after which the stress deviation stays within 0.05 of its final mean [s].
+    /// First time after which the smoothed stress deviation stays within 0.1 of its final mean [s].
     pub stress_time: f64,
 }
 
-/// Equilibration times of a spin-up record (the last quarter of the record
-/// is taken as the equilibrium; a record that never settles reports its end).
+/// Equilibration times of a spin-up record. The last quarter of the record is
+/// taken as the equilibrium; each quantity is smoothed by a running mean over
+/// [`SMOOTHING`] records (turbulence in a small box fluctuates by 10–20 %), and
+/// its time is the first after which the smoothed value stays within 15 % of
+/// the final TKE, or within 0.1 of the final stress deviation. A record that
+/// never settles reports its end.
 pub fn equilibration(record: &[SpinupSample]) -> Equilibration {
     let n = record.len();
     let tail = &record[(3 * n / 4).min(n.saturating_sub(1))..];
@@ -426,17 +430,29 @@ pub fn equilibration(record: &[SpinupSample]) -> Equilibration {
     };
     let final_tke = mean(&|s| s.resolved_tke);
     let final_dev = mean(&|s| s.stress_deviation);
-    let settled_from = |ok: &dyn Fn(&SpinupSample) -> bool| {
-        let last_bad = record.iter().rposition(|s| !ok(s));
-        match last_bad {
+    let smoothed = |f: &dyn Fn(&SpinupSample) -> f64| -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let lo = i.saturating_sub(SMOOTHING - 1);
+                record[lo..=i].iter().map(f).sum::<f64>() / (i - lo + 1) as f64
+            })
+            .collect()
+    };
+    let settled_from = |values: &[f64], ok: &dyn Fn(f64) -> bool| {
+        match values.iter().rposition(|v| !ok(*v)) {
             None => record.first().map_or(0.0, |s| s.time),
             Some(i) => record.get(i + 1).map_or(record[i].time, |s| s.time),
         }
     };
+    let tke = smoothed(&|s| s.resolved_tke);
+    let dev = smoothed(&|s| s.stress_deviation);
     Equilibration {
         final_tke,
-        tke_time: settled_from(&|s| (s.resolved_tke - final_tke).abs() <= 0.1 * final_tke),
+        tke_time: settled_from(&tke, &|v| (v - final_tke).abs() <= 0.15 * final_tke),
         final_stress_deviation: final_dev,
-        stress_time: settled_from(&|s| (s.stress_deviation - final_dev).abs() <= 0.05),
+        stress_time: settled_from(&dev, &|v| (v - final_dev).abs() <= 0.1),
     }
 }
+
+/// Records in the running mean of [`equilibration`] (10 s at one record a second).
+pub const SMOOTHING: usize = 10;

@@ -393,7 +393,11 @@ fn cmd_precursor(
         "wall time          {:.1} s",
         started.elapsed().as_secs_f64()
     );
-    say!("written            {} and {}", path.display(), record.display());
+    say!(
+        "written            {} and {}",
+        path.display(),
+        record.display()
+    );
     Ok(())
 }
 

@@ -438,12 +438,11 @@ pub fn equilibration(record: &[SpinupSample]) -> Equilibration {
             })
             .collect()
     };
-    let settled_from = |values: &[f64], ok: &dyn Fn(f64) -> bool| {
-        match values.iter().rposition(|v| !ok(*v)) {
+    let settled_from =
+        |values: &[f64], ok: &dyn Fn(f64) -> bool| match values.iter().rposition(|v| !ok(*v)) {
             None => record.first().map_or(0.0, |s| s.time),
             Some(i) => record.get(i + 1).map_or(record[i].time, |s| s.time),
-        }
-    };
+        };
     let tke = smoothed(&|s| s.resolved_tke);
     let dev = smoothed(&|s| s.stress_deviation);
     Equilibration {

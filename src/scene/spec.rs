@@ -564,7 +564,7 @@ pub const KEYS: &[KeySpec] = &[
         Float(0.05),
         "-",
         positive(10.0),
-        "steady: over the last two windows, the straight-line drift of mass aloft, Q and u*,s (block means, 10 blocks a window) is within this fraction of the mean plus 2 standard errors of the drift, and the bed momentum balance closes to this fraction"
+        "steady: over the last two windows, the straight-line drift of mass aloft, Q and u*,s (block means, 10 blocks a window) plus one standard error of it is within this fraction of the mean, and the bed momentum balance closes to this fraction"
     ),
     key!(
         "run.checkpoint_interval",

@@ -353,9 +353,9 @@ impl Statistics {
     }
 
     /// The steady test, on the block means of mass aloft, Q and u*,s over the
-    /// last [`STEADY_WINDOWS`] windows: the linear drift fitted over that span
-    /// must be within tolerance × the mean, allowing two standard errors of
-    /// the fitted drift (see [`drift_is_within`]). A straight-line fit sees a
+    /// last [`STEADY_WINDOWS`] windows: the linear drift fitted over that span,
+    /// plus one standard error of it, must be within tolerance × the mean
+    /// (see [`drift_is_within`]). A straight-line fit sees a
     /// slow drift that a comparison of window halves halves, and the longer
     /// span sees drifts slower than one window.
     fn window_is_flat(&self) -> bool {
@@ -511,12 +511,15 @@ pub fn log_law_height(scene: &crate::scene::Scene) -> f64 {
 }
 
 /// Whether equally spaced block means `y` are free of drift: the ordinary
-/// least-squares line through them changes by |D| over the span, with standard
+/// least-squares line through them changes by D over the span, with standard
 /// error s_D from the residuals (n − 2 degrees of freedom); the series passes
-/// when |D| ≤ tolerance × |mean| + 2 s_D. Block means longer than the
-/// correlation time are nearly independent, so s_D is honest; a drift of more
-/// than the tolerance plus twice its uncertainty fails. Fewer than three
-/// blocks never pass.
+/// when |D| + s_D ≤ tolerance × |mean|, i.e. when the drift is below the
+/// tolerance with about 84 % one-sided confidence. Noise does not excuse a
+/// drift: a series too noisy for its tolerance is never called steady (the
+/// window must grow or the tolerance loosen), and a drift of more than the
+/// tolerance fails however noisy. Block means longer than the correlation
+/// time are nearly independent, so s_D is honest. Fewer than three blocks
+/// never pass.
 pub fn drift_is_within(y: &[f64], tolerance: f64) -> bool {
     let n = y.len();
     if n < 3 || y.iter().any(|v| !v.is_finite()) {
@@ -540,7 +543,7 @@ pub fn drift_is_within(y: &[f64], tolerance: f64) -> bool {
     let se_slope = (rss / (nf - 2.0) / sxx).sqrt();
     // Drift and its standard error over the span (n − 1 block spacings).
     let span = nf - 1.0;
-    (slope * span).abs() <= tolerance * y_mean.abs() + 2.0 * se_slope * span
+    (slope * span).abs() + se_slope * span <= tolerance * y_mean.abs()
 }
 
 /// Heights below which `fraction` of the integrated profile lies, by linear
@@ -584,11 +587,28 @@ mod tests {
 
     #[test]
     fn a_stationary_noisy_series_is_steady() {
-        // 5 % block noise, no drift: passes in nearly every realisation.
+        // 2 % block noise, no drift: the drift's standard error over 20 blocks
+        // is 1.5 %, so nearly every realisation passes a 5 % tolerance…
+        let passed = (0..200)
+            .filter(|&s| drift_is_within(&series(20, 0.0, 0.02, s), 0.05))
+            .count();
+        assert!(passed >= 190, "{passed} of 200 stationary series passed");
+        // …while noise too large for the tolerance (5 %) never earns the verdict
+        // by accident more often than a drift within 0.35 standard errors would.
         let passed = (0..200)
             .filter(|&s| drift_is_within(&series(20, 0.0, 0.05, s), 0.05))
             .count();
-        assert!(passed >= 195, "{passed} of 200 stationary series passed");
+        assert!(passed < 80, "{passed} of 200 too-noisy series passed");
+    }
+
+    #[test]
+    fn a_slow_drift_that_noise_would_hide_is_not_steady() {
+        // The column's 100 um grains at u* = 0.8: mass aloft rising 9 % over
+        // the two windows with 2.5 % block noise, 5 % tolerance.
+        let failed = (0..200)
+            .filter(|&s| !drift_is_within(&series(20, 0.09, 0.025, s), 0.05))
+            .count();
+        assert!(failed >= 195, "{failed} of 200 drifting series refused");
     }
 
     #[test]

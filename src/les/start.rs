@@ -138,13 +138,12 @@ impl LesFlow {
         let total = self.stress.total();
         let us2 = self.cfg.u_star * self.cfg.u_star;
         let (mut s, mut n) = (0.0, 0.0);
-        for k in 1..g.nz {
-            let z = g.z_w[k];
+        for (&z, &t) in g.z_w.iter().zip(&total).skip(1).take(g.nz - 1) {
             if z > 0.5 * g.lz {
                 break;
             }
             let target = us2 * (1.0 - z / g.lz);
-            s += ((total[k] - target) / target).powi(2);
+            s += ((t - target) / target).powi(2);
             n += 1.0;
         }
         if n > 0.0 {

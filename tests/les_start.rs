@@ -23,7 +23,6 @@ fn small_les(extra: &[&str]) -> Scene {
         "les.ny=8",
         "les.nz=16",
         "les.precursor=none",
-        "run.window=2",
     ];
     o.extend_from_slice(extra);
     scene(&o)
@@ -232,8 +231,6 @@ fn bad_precursors_and_unprimable_scenes_are_one_line_errors() {
             "les.precursor=none",
             "--set",
             "run.steady_tolerance=1e-9",
-            "--set",
-            "run.window=2",
         ],
         "les.initial",
     );
@@ -291,4 +288,13 @@ fn a_step_beyond_the_stable_range_stops_with_a_diagnosis() {
     );
     let e = f.step(1.5 * diffusive).unwrap_err().to_string();
     assert!(e.contains("exceeds 1"), "{e}");
+}
+
+#[test]
+fn the_primed_state_does_not_depend_on_the_les_window_or_duration() {
+    let (a, _) = driver::column_steady_state(&small_les(&["run.window=20"])).unwrap();
+    let (b, _) =
+        driver::column_steady_state(&small_les(&["run.window=60", "run.duration=360"])).unwrap();
+    assert_eq!(a.parcels.x, b.parcels.x);
+    assert_eq!(a.flow.wind(), b.flow.wind());
 }

@@ -191,8 +191,7 @@ pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result
     let (column, steady) = column_steady_state(scene)?;
     if !steady {
         return Err(SimError::Setup(format!(
-            "les.initial = \"column\": the column model of this scene did not reach steady state within {} s (run.duration, at least {PRIMING_MIN_DURATION} s; run.steady_tolerance = {}); lengthen run.duration, loosen run.steady_tolerance or use les.initial = \"log-law\"",
-            scene.run.duration.max(PRIMING_MIN_DURATION),
+            "les.initial = \"column\": the column model of this scene did not reach steady state within {PRIMING_MAX_DURATION} s (window {PRIMING_WINDOW} s, run.steady_tolerance = {}); loosen run.steady_tolerance or use les.initial = \"log-law\"",
             scene.run.steady_tolerance
         )));
     }
@@ -211,19 +210,25 @@ pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result
     Ok(())
 }
 
-/// Shortest simulated time the column of a primed LES may take to reach
-/// steady state [s]: a short LES (a test, a quick look) still gets a steady
-/// column (the default column is steady after about 10 s).
-pub const PRIMING_MIN_DURATION: f64 = 60.0;
+/// The column run that primes an LES: its averaging window and longest
+/// duration [s]. Fixed, not the LES's own `run.window` and `run.duration`, so
+/// that the primed state (and so the LES) does not depend on how long the
+/// LES averages; the default column is steady after about 11 s with a 5 s
+/// window.
+pub const PRIMING_WINDOW: f64 = 5.0;
+pub const PRIMING_MAX_DURATION: f64 = 120.0;
 
-/// Run the column model of `scene` (no spin-up, stop when steady, at least
-/// [`PRIMING_MIN_DURATION`], no checkpoints) and return its final simulation
-/// and whether it was steady.
-pub fn column_steady_state(scene: &Scene) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
+/// Run the column model of `scene` (no spin-up, the priming window and
+/// duration, stop when steady, no checkpoints) and return its final
+/// simulation and whether it was steady.
+pub fn column_steady_state(
+    scene: &Scene,
+) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
     let mut s = scene.clone();
     s.flow.model = FlowModel::Column;
     s.run.spinup = 0.0;
-    s.run.duration = s.run.duration.max(PRIMING_MIN_DURATION);
+    s.run.window = PRIMING_WINDOW;
+    s.run.duration = PRIMING_MAX_DURATION;
     s.run.stop_when_steady = true;
     s.run.checkpoint_interval = 0.0;
     let flow = ColumnFlow::from_scene(&s);

@@ -22,7 +22,10 @@ fn a_rerun_reproduces_shipped_column_rows_bit_for_bit() {
     // S1 at u* = 0.4 (case 1) and a cohesive, poly-disperse bed (case 40).
     for index in [1usize, 40] {
         let case = &sweep.cases[index];
-        let row = rows.iter().find(|r| r[0] == case.id).expect("row of the case");
+        let row = rows
+            .iter()
+            .find(|r| r[0] == case.id)
+            .expect("row of the case");
         let s = saltation::sim::run_scene(&case.scene, &mut |_| {}).unwrap();
         for (name, value) in [
             ("Q_kg_m_s", s.summary.q),
@@ -53,6 +56,9 @@ fn fit_on_the_shipped_table_reproduces_the_shipped_coefficients() {
     for file in ["coefficients.csv", "coefficients.json"] {
         let made = std::fs::read_to_string(out.path().join(file)).unwrap();
         let shipped = std::fs::read_to_string(root().join("data/column-fit").join(file)).unwrap();
-        assert!(made == shipped, "{file} differs from data/column-fit/{file}");
+        assert!(
+            made == shipped,
+            "{file} differs from data/column-fit/{file}"
+        );
     }
 }

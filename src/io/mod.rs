@@ -187,6 +187,8 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
             "grain_stress_Pa",
             "parcels",
             "u_star_log_m_s",
+            "Q_total_kg_m_s",
+            "mass_above_flux_top_kg_m2",
         ],
         out.series.iter().map(|s| {
             vec![
@@ -201,6 +203,8 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
                 num(s.grain_stress),
                 s.parcels.to_string(),
                 num(s.u_star_log),
+                num(s.q_total),
+                num(s.mass_above_flux_top),
             ]
         }),
     );

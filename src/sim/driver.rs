@@ -43,6 +43,13 @@ pub struct Summary {
     /// Mass aloft per unit bed area, window mean [kg m⁻²].
     pub mass_aloft: f64,
     pub mass_aloft_sd: f64,
+    /// Integrated mass flux of all grains aloft, up to the domain top (Q counts
+    /// only those below H_Q = output.flux_top), window mean [kg m⁻¹ s⁻¹].
+    #[serde(default)]
+    pub q_total: f64,
+    /// Fraction of the mass aloft above H_Q (suspended rather than saltating).
+    #[serde(default)]
+    pub suspended_fraction: f64,
     /// Whether the window was steady (its halves agree in mass aloft, Q and u*,s).
     pub steady: bool,
     /// Time after erosion began at which the window was first steady [s]; null if never.
@@ -221,9 +228,7 @@ pub const PRIMING_MAX_DURATION: f64 = 120.0;
 /// Run the column model of `scene` (no spin-up, the priming window and
 /// duration, stop when steady, no checkpoints) and return its final
 /// simulation and whether it was steady.
-pub fn column_steady_state(
-    scene: &Scene,
-) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
+pub fn column_steady_state(scene: &Scene) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
     let mut s = scene.clone();
     s.flow.model = FlowModel::Column;
     s.run.spinup = 0.0;
@@ -427,6 +432,12 @@ fn run_simulation_primed<F: Flow>(
         u_star_ft: sim.bed.threshold_u_star,
         mass_aloft: window.mass_aloft.mean,
         mass_aloft_sd: window.mass_aloft.sd,
+        q_total: window.q_total,
+        suspended_fraction: if window.mass_aloft.mean > 0.0 {
+            window.mass_above_flux_top / window.mass_aloft.mean
+        } else {
+            0.0
+        },
         steady: window.steady,
         time_to_steady_s: stats.steady_since,
         simulated_s: sim.time_since_erosion(),

@@ -51,6 +51,11 @@ pub struct Sample {
     pub mass_aloft: f64,
     /// Integrated mass flux up to H_Q [kg m⁻¹ s⁻¹].
     pub q_integrated: f64,
+    /// Integrated mass flux of every grain aloft, up to the domain top [kg m⁻¹ s⁻¹].
+    pub q_total: f64,
+    /// Mass aloft above H_Q per unit bed area [kg m⁻²] (grains in suspension
+    /// rather than saltation).
+    pub mass_above_flux_top: f64,
     /// Bed-averaged surface friction velocity [m s⁻¹].
     pub u_star_s: f64,
     /// Log-law friction velocity κ U(z_r) / ln(z_r/z₀) of the mean wind at the
@@ -78,6 +83,8 @@ struct Block {
     us2: f64,
     ul: f64,
     ul2: f64,
+    q_total: f64,
+    mass_above: f64,
     grain_stress: f64,
     parcels: f64,
     /// Per layer: Σ m n and Σ m n u_p (summed over samples).
@@ -150,6 +157,10 @@ pub struct WindowStats {
     pub grain_stress: f64,
     pub parcels: f64,
     pub near_bed_speed: f64,
+    /// Window means of the flux up to the domain top [kg m⁻¹ s⁻¹] and of the
+    /// mass aloft above H_Q [kg m⁻²].
+    pub q_total: f64,
+    pub mass_above_flux_top: f64,
     pub steady: bool,
     pub profiles: Profiles,
 }
@@ -274,12 +285,17 @@ impl Statistics {
         let area = sim.flow.domain().bed_area();
         let p = &sim.parcels;
         let mut q = CompensatedSum::default();
+        let mut q_total = CompensatedSum::default();
+        let mut mass_above = CompensatedSum::default();
         let block = &mut self.blocks[self.current];
         for i in 0..p.len() {
             let m = p.mass(i);
             let z = p.z[i];
+            q_total.add(m * p.u[i]);
             if z < self.flux_top {
                 q.add(m * p.u[i]);
+            } else {
+                mass_above.add(m);
             }
             let k = (z / self.layer_thickness) as usize;
             if k < self.layers {
@@ -306,6 +322,8 @@ impl Statistics {
             time: t,
             mass_aloft: p.total_mass() / area,
             q_integrated: q.value() / area,
+            q_total: q_total.value() / area,
+            mass_above_flux_top: mass_above.value() / area,
             u_star_s: sim.flow.mean_surface_friction_velocity(),
             u_star_log,
             entrainment_flux: rate(0),
@@ -337,6 +355,8 @@ impl Statistics {
         block.ul2 += dl * dl;
         block.grain_stress += sample.grain_stress;
         block.parcels += sample.parcels as f64;
+        block.q_total += sample.q_total;
+        block.mass_above += sample.mass_above_flux_top;
         self.series.push(sample);
         self.last_totals = totals;
         self.last_sample_time = t;
@@ -416,6 +436,8 @@ impl Statistics {
             acc.us2 += b.us2;
             acc.ul += b.ul;
             acc.ul2 += b.ul2;
+            acc.q_total += b.q_total;
+            acc.mass_above += b.mass_above;
             acc.grain_stress += b.grain_stress;
             acc.parcels += b.parcels;
             acc.near_bed_mass += b.near_bed_mass;
@@ -458,6 +480,8 @@ impl Statistics {
             mass_aloft: shifted(acc.mass, acc.mass2, m0),
             grain_stress: acc.grain_stress / n,
             parcels: acc.parcels / n,
+            q_total: acc.q_total / n,
+            mass_above_flux_top: acc.mass_above / n,
             near_bed_speed: if acc.near_bed_mass > 0.0 {
                 acc.near_bed_momentum / acc.near_bed_mass
             } else {

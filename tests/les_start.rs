@@ -6,14 +6,9 @@ use saltation::les::precursor::{self, Precursor};
 use saltation::les::{LesConfig, LesFlow};
 use saltation::scene::Scene;
 use saltation::sim::{driver, Simulation};
-use std::process::Command;
 
-fn scene(overrides: &[&str]) -> Scene {
-    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scene::default()
-        .with_overrides(&o)
-        .expect("valid test scene")
-}
+mod common;
+use common::{saltation, scene};
 
 /// A small saltation LES: 8 × 8 × 16 cells over the default 6.4 m cube.
 fn small_les(extra: &[&str]) -> Scene {
@@ -165,10 +160,6 @@ fn a_precursor_started_les_needs_no_spin_up() {
         f.resolved_tke() > 0.5 * tke0,
         "turbulence survives the restart"
     );
-}
-
-fn saltation() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_saltation"))
 }
 
 #[test]

@@ -7,12 +7,8 @@ use saltation::les::LesFlow;
 use saltation::scene::Scene;
 use saltation::sim::Simulation;
 
-fn scene(overrides: &[&str]) -> Scene {
-    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scene::default()
-        .with_overrides(&o)
-        .expect("valid test scene")
-}
+mod common;
+use common::scene;
 
 fn leaves_through_the_top<F: saltation::flow::Flow>(s: &Scene, flow: F) {
     let mut sim = Simulation::new(s, flow).unwrap();

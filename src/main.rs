@@ -87,6 +87,10 @@ enum Command {
         table: PathBuf,
         #[arg(long, default_value = "out/fit")]
         out: PathBuf,
+        /// Fit a bed whose rows mix flow models or column turbulence on and off
+        /// (refused otherwise: its points come from two models).
+        #[arg(long)]
+        allow_mixed: bool,
     },
     /// Tabulate the literature mass-flux laws (CSV on standard output).
     Models {
@@ -593,9 +597,10 @@ fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {
     Ok(())
 }
 
-fn cmd_fit(table: PathBuf, out: PathBuf) -> Result<()> {
+fn cmd_fit(table: PathBuf, out: PathBuf, allow_mixed: bool) -> Result<()> {
     let t = saltation::fit::read_table(&table)?;
-    let report = saltation::fit::fit_table(&t, &table.display().to_string())?;
+    let options = saltation::fit::FitOptions { allow_mixed };
+    let report = saltation::fit::fit_table_with(&t, &table.display().to_string(), options)?;
     saltation::io::write_atomic(
         &out.join("coefficients.csv"),
         saltation::fit::coefficients_csv(&report).as_bytes(),
@@ -763,7 +768,11 @@ fn main() -> ExitCode {
             quiet,
         } => cmd_sweep(sweep, out, shard, set, quiet),
         Command::Merge { dirs, out, partial } => cmd_merge(dirs, out, partial),
-        Command::Fit { table, out } => cmd_fit(table, out),
+        Command::Fit {
+            table,
+            out,
+            allow_mixed,
+        } => cmd_fit(table, out, allow_mixed),
         Command::Report { dirs, out } => cmd_report(dirs, out),
         Command::CheckExtremes { out } => cmd_check_extremes(out),
         Command::Models {

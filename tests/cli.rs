@@ -268,3 +268,36 @@ fn scene_command_prints_a_documented_scene_that_runs() {
     let (ok, _, err) = run(&["scene", "--set", "forcing.u_star=0.55"]);
     assert!(ok, "{err}");
 }
+
+#[test]
+fn fit_refuses_a_bed_of_mixed_turbulence_unless_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let table = dir.path().join("table.csv");
+    let mut text = String::from(
+        "case,forcing.u_star,bed.mean_diameter,Q_kg_m_s,u_star_eq_m_s,model,turbulence\n",
+    );
+    for (i, u) in [0.3, 0.4, 0.5, 0.6, 0.7, 0.8].iter().enumerate() {
+        let on = *u >= 0.5;
+        text.push_str(&format!(
+            "c{i},{u},2e-4,{},0.15,column,{on}\n",
+            0.09 * u * u - 0.005
+        ));
+    }
+    std::fs::write(&table, text).unwrap();
+    let out = dir.path().join("fit");
+    let (t, o) = (table.to_str().unwrap(), out.to_str().unwrap());
+    let (ok, _, err) = run(&["fit", t, "--out", o]);
+    assert!(!ok, "a mixed bed was fitted");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    for w in ["mixes turbulence", "false (line(s) 2, 3)", "--allow-mixed"] {
+        assert!(err.contains(w), "{err} lacks {w}");
+    }
+    assert!(!out.join("coefficients.csv").exists());
+    let (ok, _, err) = run(&["fit", t, "--out", o, "--allow-mixed"]);
+    assert!(ok, "{err}");
+    let csv = std::fs::read_to_string(out.join("coefficients.csv")).unwrap();
+    assert!(
+        csv.lines().nth(1).unwrap().ends_with(",false;true"),
+        "{csv}"
+    );
+}

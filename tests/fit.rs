@@ -9,8 +9,9 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use saltation::fit::{
-    closed_form, coefficients_csv, coefficients_json, fit_law, fit_table, parse_table, read_table,
-    FitError, FitLaw, FitReport, KeyValue, Observations, ThresholdSource,
+    closed_form, coefficients_csv, coefficients_json, fit_law, fit_table, fit_table_with,
+    parse_table, read_table, FitError, FitLaw, FitOptions, FitReport, KeyValue, Observations,
+    ThresholdSource,
 };
 use saltation::models::FluxConditions;
 
@@ -775,4 +776,107 @@ fn garbage_tables_give_errors_not_panics() {
             }
         }
     }
+}
+
+/// `exact_table` with a `turbulence` column at the end: `on(u*)` per row.
+fn table_with_turbulence(on: impl Fn(f64) -> bool) -> String {
+    let mut lines: Vec<String> = exact_table(|u| 0.09 * u * u - 0.005)
+        .lines()
+        .map(str::to_string)
+        .collect();
+    lines[0].push_str(",turbulence");
+    for (l, u) in lines[1..].iter_mut().zip(U_STARS) {
+        l.push_str(if on(u) { ",true" } else { ",false" });
+    }
+    lines.join("\n") + "\n"
+}
+
+#[test]
+fn a_bed_that_mixes_turbulence_on_and_off_is_refused_unless_allowed() {
+    // What `flow.turbulence = "auto"` wrote before a sweep resolved it once:
+    // off below u* = 0.5, on above, in one bed.
+    let text = table_with_turbulence(|u| u >= 0.5);
+    let e = error_of(&text);
+    assert!(matches!(e, FitError::Mixed { .. }), "{e:?}");
+    assert_one_line(
+        &e,
+        &[
+            "bed [bed.mean_diameter=0.0002",
+            "mixes turbulence",
+            "false (line(s) 2, 3, 4, 5)",
+            "true (line(s) 6, 7, 8, 9, 10, 11, ...)",
+            "--allow-mixed",
+        ],
+    );
+    let table = parse_table(&text, "mixed.csv").unwrap();
+    let report = fit_table_with(&table, "mixed.csv", FitOptions { allow_mixed: true }).unwrap();
+    assert_eq!(report.beds[0].turbulence.as_deref(), Some("false;true"));
+    assert!(coefficients_json(&report).contains("\"turbulence\": \"false;true\""));
+    // One value in the bed is no mixture; it is carried as provenance, last
+    // in the CSV.
+    let report = fit_text(&table_with_turbulence(|_| true));
+    assert_eq!(report.beds[0].turbulence.as_deref(), Some("true"));
+    let csv = coefficients_csv(&report);
+    let mut lines = csv.lines();
+    assert!(
+        lines.next().unwrap().ends_with(",source,turbulence"),
+        "{csv}"
+    );
+    assert!(
+        lines.next().unwrap().ends_with(",synthetic.csv,true"),
+        "{csv}"
+    );
+    // A table without the column (written before it existed) reads as before,
+    // and its coefficients are written as before: no turbulence anywhere.
+    let report = fit_text(&exact_table(|u| 0.09 * u * u - 0.005));
+    assert_eq!(report.beds[0].turbulence, None);
+    assert!(coefficients_csv(&report)
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",source"));
+    assert!(!coefficients_json(&report).contains("turbulence"));
+}
+
+#[test]
+fn a_bed_that_mixes_models_is_refused_but_beds_may_differ() {
+    let mut lines: Vec<String> = exact_table(|u| 0.09 * u * u - 0.005)
+        .lines()
+        .map(str::to_string)
+        .collect();
+    lines[11] = lines[11].replace(",column,", ",les,");
+    let e = error_of(&lines.join("\n"));
+    assert_one_line(
+        &e,
+        &["mixes model", "column (line(s) 2, 3", "les (line(s) 12)"],
+    );
+    // Two beds, each of one turbulence: nothing mixed within a bed.
+    let mut t = String::from(HEADER) + ",turbulence";
+    for (d, on) in [(200e-6, "false"), (100e-6, "true")] {
+        for u in U_STARS {
+            t.push('\n');
+            t.push_str(&row("c", u, d, 0.0, 0.09 * u * u - 0.005, 0.001));
+            t.push(',');
+            t.push_str(on);
+        }
+    }
+    let report = fit_text(&t);
+    assert_eq!(report.beds.len(), 2);
+    assert_eq!(report.beds[1].turbulence.as_deref(), Some("true"));
+}
+
+#[test]
+fn a_turbulence_that_is_not_a_boolean_is_named() {
+    let text = table_with_turbulence(|_| true).replacen(",true\n", ",maybe\n", 1);
+    let e = error_of(&text);
+    assert!(matches!(e, FitError::NotABoolean { line: 2, .. }), "{e:?}");
+    assert_one_line(
+        &e,
+        &[
+            "line 2",
+            "column \"turbulence\"",
+            "\"maybe\"",
+            "true or false",
+        ],
+    );
 }

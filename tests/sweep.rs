@@ -59,6 +59,12 @@ fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let reference = table_without_wall_time(&full);
     assert_eq!(reference.len(), 1 + 6);
+    // `auto` would run 200 um at u* = 0.55 with the column's turbulence and
+    // the rest without: the sweep runs them all with it, and says so per row.
+    assert_eq!(reference[0].last().unwrap(), "turbulence");
+    for r in &reference[1..] {
+        assert_eq!(r.last().unwrap(), "true", "{r:?}");
+    }
     // Start, wait for the first finished case, SIGKILL, rerun.
     let killed = dir.path().join("killed");
     let mut child = saltation()
@@ -185,6 +191,15 @@ fn malformed_sweeps_get_clear_errors() {
         (
             "set = [\"bed.mean_diameter=0\"]\n[axes]\n\"forcing.u_star\" = [0.4]\n",
             &["bed.mean_diameter", "(0, 0.01]"],
+        ),
+        (
+            "set = [\"flow.model=auto\", \"bed.mean_diameter=100e-6\"]\n[axes]\n\"forcing.u_star\" = [0.4, 0.8]\n",
+            &[
+                "flow.model = \"auto\"",
+                "c0001 (u* = 0.8 m/s, <d> = 0.0001 m) with the LES",
+                "c0000 (u* = 0.4 m/s, <d> = 0.0001 m) with the column",
+                "set flow.model",
+            ],
         ),
     ];
     for (i, (text, words)) in cases.iter().enumerate() {
@@ -452,4 +467,76 @@ fn a_failing_case_is_listed_and_the_finished_ones_are_kept() {
     let rows = table_without_wall_time(&merged);
     let case: Vec<&str> = rows[1..].iter().map(|r| r[0].as_str()).collect();
     assert_eq!(case, ["c0000", "c0001"]);
+}
+
+/// What the column's stochastic turbulence is in a case's run, as the
+/// simulation decides it from the case's scene alone.
+fn turbulence_of(scene: &saltation::scene::Scene) -> bool {
+    use saltation::scene::Switch;
+    match scene.flow.turbulence {
+        Switch::On => true,
+        Switch::Off => false,
+        Switch::Auto => saltation::sim::turbulence_needed(
+            scene,
+            &saltation::grains::DragParams::from_scene(scene),
+        ),
+    }
+}
+
+fn parse(text: &str) -> Result<saltation::sweep::Sweep, saltation::sweep::SweepError> {
+    saltation::sweep::Sweep::parse(text, "t.toml", Path::new("."), &[])
+}
+
+#[test]
+fn auto_turbulence_is_resolved_once_per_sweep() {
+    use saltation::scene::Switch;
+    // 200 um grains settle at 0.68 m/s: `auto` says off at u* = 0.3 (below
+    // 0.68 / 1.4) and on at 0.8. One sweep runs one model: all on.
+    let s = parse("[axes]\n\"forcing.u_star\" = [0.3, 0.4, 0.8]\n").unwrap();
+    let on: Vec<bool> = s.cases.iter().map(|c| turbulence_of(&c.scene)).collect();
+    assert_eq!(on, [true, true, true]);
+    assert!(s
+        .cases
+        .iter()
+        .all(|c| c.scene.flow.turbulence == Switch::On));
+    assert!(s
+        .cases
+        .iter()
+        .all(|c| saltation::sweep::turbulence_in_run(&c.scene)));
+    let note = s.resolution.expect("the resolution is recorded");
+    for w in [
+        "flow.turbulence = \"auto\" resolved to \"on\" for all 3",
+        "on for c0002 (u* = 0.8 m/s",
+        "off for c0000 (u* = 0.3 m/s, <d> = 0.0002 m), c0001",
+        "flow.turbulence to \"off\"",
+    ] {
+        assert!(note.contains(w), "{note} lacks {w}");
+    }
+    assert!(!note.contains('\n'), "{note}");
+    // Where `auto` agrees for every case, nothing is resolved.
+    let s = parse("[axes]\n\"forcing.u_star\" = [0.3, 0.4]\n").unwrap();
+    assert!(s.resolution.is_none());
+    assert!(s
+        .cases
+        .iter()
+        .all(|c| c.scene.flow.turbulence == Switch::Auto));
+    assert!(s.cases.iter().all(|c| !turbulence_of(&c.scene)));
+    // A value the user names is kept.
+    let s = parse("set = [\"flow.turbulence=off\"]\n[axes]\n\"forcing.u_star\" = [0.3, 0.8]\n")
+        .unwrap();
+    assert!(s.resolution.is_none());
+    assert!(s.cases.iter().all(|c| !turbulence_of(&c.scene)));
+    // The LES resolves its own turbulence: `auto` there switches nothing.
+    let s = parse("set = [\"flow.model=les\"]\n[axes]\n\"forcing.u_star\" = [0.3, 0.8]\n").unwrap();
+    assert!(s.resolution.is_none());
+    assert!(s
+        .cases
+        .iter()
+        .all(|c| !saltation::sweep::turbulence_in_run(&c.scene)));
+    // The resolved scenes are the cases' scenes: the same sweep as one that
+    // names flow.turbulence = on itself.
+    let a = parse("[axes]\n\"forcing.u_star\" = [0.3, 0.8]\n").unwrap();
+    let b =
+        parse("set = [\"flow.turbulence=on\"]\n[axes]\n\"forcing.u_star\" = [0.3, 0.8]\n").unwrap();
+    assert_eq!(a.fingerprint(), b.fingerprint());
 }

@@ -139,6 +139,34 @@ pub enum FitError {
         /// The field as written.
         value: String,
     },
+    /// A field that must be `true` or `false` is not.
+    #[error(
+        "{path}: line {line}, column \"{column}\": {} is not true or false",
+        describe(value)
+    )]
+    NotABoolean {
+        /// The file.
+        path: String,
+        /// Line in the file.
+        line: u64,
+        /// The column.
+        column: String,
+        /// The field as written.
+        value: String,
+    },
+    /// One bed's rows come from runs of different physics (flow model, or
+    /// column turbulence on and off): a fit would blend two models.
+    #[error("{path}: bed [{bed}] mixes {column} {detail} in one bed, so a fit would blend two models; rerun the sweep with one (flow.model, flow.turbulence set explicitly), or pass --allow-mixed to fit it anyway")]
+    Mixed {
+        /// The file.
+        path: String,
+        /// The bed, as `column=value` pairs.
+        bed: String,
+        /// The column whose values differ (`model` or `turbulence`).
+        column: String,
+        /// Each value with the lines that hold it.
+        detail: String,
+    },
     /// A number outside its range (u\* ≤ 0, Q_sd < 0, ...).
     #[error(
         "{path}: line {line}, column \"{column}\": {} is out of range: expected {expected}",
@@ -262,6 +290,9 @@ pub struct BedFit {
     pub model: Option<String>,
     /// Distinct values of the table's `version` column in this bed, joined by `;`.
     pub version: Option<String>,
+    /// Distinct values of the table's `turbulence` column in this bed, joined
+    /// by `;` (two only when fitted with [`FitOptions::allow_mixed`]).
+    pub turbulence: Option<String>,
 }
 
 impl BedFit {
@@ -297,9 +328,58 @@ pub struct FitReport {
     pub beds: Vec<BedFit>,
 }
 
+/// How [`fit_table_with`] treats a table.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FitOptions {
+    /// Fit a bed whose rows mix flow models (`model`) or column turbulence on
+    /// and off (`turbulence`) instead of refusing it. Such a bed's points come
+    /// from two models (the turbulence switch alone moves Q by 16–20 %), so
+    /// its coefficients describe neither; the report's provenance lists both.
+    pub allow_mixed: bool,
+}
+
 /// Fit every law to every bed of `table`; `source` names the table in errors
-/// and in the report.
+/// and in the report. A bed whose rows mix models or turbulence is refused
+/// ([`FitError::Mixed`]); see [`fit_table_with`].
 pub fn fit_table(table: &Table, source: &str) -> Result<FitReport, FitError> {
+    fit_table_with(table, source, FitOptions::default())
+}
+
+/// The values of one provenance column within a bed and the lines holding
+/// each, as `value (line(s) …); value (line(s) …)`, when there is more than
+/// one value. Empty fields and absent columns are unknown and never count.
+fn mixed_values(rows: &[&TableRow], value: impl Fn(&TableRow) -> Option<String>) -> Option<String> {
+    let mut seen: Vec<(String, Vec<u64>)> = Vec::new();
+    for r in rows {
+        let Some(v) = value(r).filter(|v| !v.is_empty()) else {
+            continue;
+        };
+        match seen.iter_mut().find(|(s, _)| *s == v) {
+            Some((_, lines)) => lines.push(r.line),
+            None => seen.push((v, vec![r.line])),
+        }
+    }
+    (seen.len() > 1).then(|| {
+        seen.iter()
+            .map(|(v, lines)| {
+                let shown: Vec<String> = lines.iter().take(6).map(u64::to_string).collect();
+                let more = if lines.len() > 6 { ", ..." } else { "" };
+                format!("{v} (line(s) {}{more})", shown.join(", "))
+            })
+            .collect::<Vec<_>>()
+            .join(" and ")
+    })
+}
+
+/// [`fit_table`] with `options`. Unless `options.allow_mixed`, every bed's
+/// rows must agree on `model` and on `turbulence` (where the table has those
+/// columns): a sweep that switched physics along u\* would otherwise be fitted
+/// as if one model had made every point.
+pub fn fit_table_with(
+    table: &Table,
+    source: &str,
+    options: FitOptions,
+) -> Result<FitReport, FitError> {
     if table.rows.is_empty() {
         return Err(FitError::Empty {
             path: source.to_string(),
@@ -318,6 +398,20 @@ pub fn fit_table(table: &Table, source: &str) -> Result<FitReport, FitError> {
         .into_iter()
         .map(|(key, rows)| {
             let key: Vec<(String, KeyValue)> = table.key_columns.iter().cloned().zip(key).collect();
+            if !options.allow_mixed {
+                let model = mixed_values(&rows, |r| r.model.clone());
+                let turbulence = mixed_values(&rows, |r| r.turbulence.map(|t| t.to_string()));
+                for (column, detail) in [("model", model), ("turbulence", turbulence)] {
+                    if let Some(detail) = detail {
+                        return Err(FitError::Mixed {
+                            path: source.to_string(),
+                            bed: describe_key(&key),
+                            column: column.to_string(),
+                            detail,
+                        });
+                    }
+                }
+            }
             fit_bed(key, rows, table.has_q_sd, source)
         })
         .collect::<Result<Vec<_>, _>>()?;
@@ -441,6 +535,10 @@ fn fit_bed(
             Err(LawFitError::Degenerate(reason)) => failures.push(LawFailure { law, reason }),
         }
     }
+    let turbulence: Vec<Option<String>> = rows
+        .iter()
+        .map(|r| r.turbulence.map(|t| t.to_string()))
+        .collect();
     let power = |l: FitLaw| fits.iter().find(|f| f.law == l).map(|f| f.fitted);
     let power_comparison = match (power(FitLaw::Quadratic), power(FitLaw::Cubic)) {
         (Some(quadratic), Some(cubic)) => Some(PowerComparison {
@@ -469,5 +567,6 @@ fn fit_bed(
         power_comparison,
         model: distinct_joined(rows.iter().map(|r| r.model.as_ref())),
         version: distinct_joined(rows.iter().map(|r| r.version.as_ref())),
+        turbulence: distinct_joined(turbulence.iter().map(Option::as_ref)),
     })
 }

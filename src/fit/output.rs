@@ -1,7 +1,8 @@
 //! The coefficient tables a mesoscale model reads: CSV (one row per bed) and
 //! JSON (the whole report). Units are in the column and field names; each row
 //! carries the bed's key values and the provenance (the table's `model` and
-//! `version` columns and the source path).
+//! `version` columns, the source path and, last, the `turbulence` column when
+//! the table has one).
 
 use serde_json::{json, Map, Value};
 
@@ -84,7 +85,14 @@ pub fn coefficients_csv(report: &FitReport) -> String {
     let mut w = csv::WriterBuilder::new()
         .terminator(csv::Terminator::Any(b'\n'))
         .from_writer(Vec::new());
-    let mut rows: Vec<Vec<String>> = vec![csv_header(&report.key_columns)];
+    // The `turbulence` column only for tables that have one: the coefficients
+    // of a table written before it existed stay as they were, byte for byte.
+    let turbulence = report.beds.iter().any(|b| b.turbulence.is_some());
+    let mut header = csv_header(&report.key_columns);
+    if turbulence {
+        header.push("turbulence".to_string());
+    }
+    let mut rows: Vec<Vec<String>> = vec![header];
     for bed in &report.beds {
         let mut r: Vec<String> = bed.key.iter().map(|(_, v)| key_text(v)).collect();
         r.push(bed.points.to_string());
@@ -129,6 +137,9 @@ pub fn coefficients_csv(report: &FitReport) -> String {
         r.push(bed.model.clone().unwrap_or_default());
         r.push(bed.version.clone().unwrap_or_default());
         r.push(report.source.clone());
+        if turbulence {
+            r.push(bed.turbulence.clone().unwrap_or_default());
+        }
         rows.push(r);
     }
     for r in rows {
@@ -154,7 +165,8 @@ fn key_value(v: &KeyValue) -> Value {
 /// (column → value), conditions, `u_star_it_m_s` with its source, `fits` (law →
 /// coefficients with `name`, `unit`, `value`, `standard_error`, `literature`;
 /// `fitted` and `literature` misfits in kg m⁻¹ s⁻¹; `solver`), `failures`,
-/// `power_comparison`, and the provenance `model`, `version`, `source`.
+/// `power_comparison`, and the provenance `model`, `version`, `source` and,
+/// when the table has the column, `turbulence`.
 /// Unavailable numbers are `null`.
 pub fn coefficients_json(report: &FitReport) -> String {
     let beds: Vec<Value> = report
@@ -176,6 +188,14 @@ pub fn coefficients_json(report: &FitReport) -> String {
                     )
                 })
                 .collect();
+            let mut provenance = json!({
+                "model": bed.model,
+                "version": bed.version,
+                "source": report.source,
+            });
+            if let (Some(t), Some(p)) = (&bed.turbulence, provenance.as_object_mut()) {
+                p.insert("turbulence".into(), json!(t));
+            }
             json!({
                 "key": key,
                 "n_points": bed.points,
@@ -189,11 +209,7 @@ pub fn coefficients_json(report: &FitReport) -> String {
                 "fits": fits,
                 "failures": bed.failures,
                 "power_comparison": bed.power_comparison,
-                "provenance": {
-                    "model": bed.model,
-                    "version": bed.version,
-                    "source": report.source,
-                },
+                "provenance": provenance,
             })
         })
         .collect();

@@ -2,8 +2,9 @@
 //!
 //! Columns used: `case` (optional string id), every *dotted* column (scene keys
 //! such as `bed.mean_diameter`: the inputs), `Q_kg_m_s`, `Q_sd_kg_m_s`
-//! (optional), `u_star_eq_m_s`, and the provenance columns `model` and `version`
-//! (optional). Every other column is ignored and never parsed.
+//! (optional), `u_star_eq_m_s`, and the provenance columns `model`, `version`
+//! and `turbulence` (optional; `true` or `false`, tables written before it
+//! existed lack it). Every other column is ignored and never parsed.
 
 use std::fmt;
 use std::path::Path;
@@ -29,6 +30,8 @@ pub const DIAMETER_SD: &str = "bed.diameter_sd";
 pub const AIR_DENSITY: &str = "fluid.density";
 /// Column of gravity g [m s⁻²].
 pub const GRAVITY: &str = "fluid.gravity";
+/// Column of whether the run's grains felt the column's stochastic turbulence.
+pub const TURBULENCE: &str = "turbulence";
 
 /// The value of one input (dotted) column in one row.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -79,6 +82,9 @@ pub struct TableRow {
     pub model: Option<String>,
     /// The `version` column (provenance).
     pub version: Option<String>,
+    /// The `turbulence` column: whether the run's grains felt the column's
+    /// stochastic turbulence (`None` when the table has no such column).
+    pub turbulence: Option<bool>,
 }
 
 /// A validated sweep table.
@@ -121,6 +127,7 @@ struct Columns {
     gravity: Option<usize>,
     model: Option<usize>,
     version: Option<usize>,
+    turbulence: Option<usize>,
     keys: Vec<usize>,
 }
 
@@ -167,6 +174,7 @@ pub fn parse_table(text: &str, source: &str) -> Result<Table, FitError> {
         gravity: find(GRAVITY),
         model: find("model"),
         version: find("version"),
+        turbulence: find(TURBULENCE),
         keys: names
             .iter()
             .enumerate()
@@ -322,5 +330,17 @@ fn parse_row(
         gravity: opt_num(cols.gravity, Range::Positive, DEFAULT_GRAVITY)?,
         model: text(cols.model),
         version: text(cols.version),
+        turbulence: match cols.turbulence {
+            Some(i) => {
+                let field = record.get(i).unwrap_or("");
+                Some(field.parse::<bool>().map_err(|_| FitError::NotABoolean {
+                    path: path.to_string(),
+                    line,
+                    column: names[i].clone(),
+                    value: field.to_string(),
+                })?)
+            }
+            None => None,
+        },
     })
 }

@@ -10,6 +10,15 @@
 //! `numerics.seed=…` gives every case that seed. Naming it that way *and*
 //! with the top-level `seed` is refused as contradictory.
 //!
+//! One sweep is one model: where `flow.turbulence = "auto"` (the default)
+//! would switch the column's stochastic turbulence on for some cases and off
+//! for others, every such case runs with it on; a `flow.model = "auto"` that
+//! would pick the column for some cases and the LES for others is refused
+//! (see [`Sweep::parse`]). Every row records the turbulence its run used
+//! (`turbulence`, the last column) beside its `model`; a row whose scene said
+//! `auto` and whose `turbulence` is `true` is reproduced alone with
+//! `--set flow.turbulence=on`.
+//!
 //! ```toml
 //! scene = "../scenes/s1.toml"        # optional, relative to this file
 //! set = ["run.window=5"]             # optional fixed overrides
@@ -21,7 +30,8 @@
 //! "bed.cohesion_energy" = 1e-10
 //! ```
 
-use crate::scene::{Scene, SceneError};
+use crate::scene::{FlowModel, Scene, SceneError, Switch};
+use crate::sim::driver::resolve_model;
 use crate::sim::{run_scene, SimError, Summary};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -86,6 +96,10 @@ pub struct Sweep {
     pub cases: Vec<Case>,
     /// The input columns of the table (dotted scene keys).
     pub input_columns: Vec<String>,
+    /// What [`Sweep::parse`] resolved so that every case runs one model (one
+    /// line), when it resolved anything: `flow.turbulence = "auto"` that
+    /// would have switched along the sweep.
+    pub resolution: Option<String>,
 }
 
 /// The scene key of the generator's seed.
@@ -141,9 +155,109 @@ fn scene_value(scene: &Scene, key: &str) -> String {
         .unwrap_or_default()
 }
 
+/// The stochastic turbulence a case's run will use, decided as
+/// `Simulation::new` decides it: `flow.turbulence` (`auto` by
+/// [`crate::sim::turbulence_needed`]), and only ever on in the column model
+/// (the LES resolves its turbulence, the prescribed flow has none).
+pub fn turbulence_in_run(scene: &Scene) -> bool {
+    let on = match scene.flow.turbulence {
+        Switch::On => true,
+        Switch::Off => false,
+        Switch::Auto => {
+            crate::sim::turbulence_needed(scene, &crate::grains::DragParams::from_scene(scene))
+        }
+    };
+    on && resolve_model(scene) == FlowModel::Column
+}
+
+/// The cases of one side of a switch, for a message: at most four, as
+/// `id (u* = …, <d> = …)`, then how many more.
+fn list_cases(cases: &[&Case]) -> String {
+    const SHOWN: usize = 4;
+    let mut parts: Vec<String> = cases
+        .iter()
+        .take(SHOWN)
+        .map(|c| {
+            format!(
+                "{} (u* = {} m/s, <d> = {} m)",
+                c.id, c.scene.forcing.u_star, c.scene.bed.mean_diameter
+            )
+        })
+        .collect();
+    if cases.len() > SHOWN {
+        parts.push(format!("{} more", cases.len() - SHOWN));
+    }
+    parts.join(", ")
+}
+
+/// Make a sweep one model, or say why it cannot be.
+///
+/// `flow.turbulence = "auto"` decides per scene (on when a mean grain settles
+/// slower than σ_w = 1.4 u*, [`crate::sim::turbulence_needed`]), so a sweep
+/// over u* or ⟨d⟩ would run some cases with the column's stochastic
+/// turbulence and some without. The switch alone moves Q by 16–20 %, so such
+/// a table, and any fit of it, would blend two models along its axes. A sweep
+/// therefore resolves `auto` once for all its cases: when the rule would say
+/// *on* for any of its column cases, every column case whose scene says
+/// `auto` runs with `on`. On is the choice valid for every case: the
+/// fluctuations model turbulence that every grain feels (Panofsky & Dutton
+/// 1984 variances, see [`crate::grains::turbulence`]); `auto`'s *off* is an
+/// economy for grains that turbulence cannot hold up, and no economy is worth
+/// a table of two models. The resolved scenes are the cases' scenes (so the
+/// fingerprint, and `scene.toml` of a rerun, name `on`), every row's
+/// `turbulence` column says what ran, and [`Sweep::resolution`] says what
+/// was resolved. Cases that name `on` or `off` are the user's choice and kept.
+///
+/// `flow.model = "auto"` (column, or LES below Rouse number 1) is not resolved
+/// the same way — running every case as an LES would turn seconds into hours —
+/// so a sweep in which it would pick both is refused, naming cases of each
+/// side and the key to set.
+fn resolve_physics(cases: &mut [Case]) -> Result<Option<String>, String> {
+    let auto_model: Vec<&Case> = cases
+        .iter()
+        .filter(|c| c.scene.flow.model == FlowModel::Auto)
+        .collect();
+    let (les, column): (Vec<&Case>, Vec<&Case>) = auto_model
+        .iter()
+        .partition(|c| resolve_model(&c.scene) == FlowModel::Les);
+    if !les.is_empty() && !column.is_empty() {
+        return Err(format!(
+            "flow.model = \"auto\" would run {} with the LES and {} with the column model, mixing two models in one table; set flow.model to \"column\" or \"les\" in the sweep's set = [...]",
+            list_cases(&les),
+            list_cases(&column)
+        ));
+    }
+    let auto = |c: &Case| {
+        c.scene.flow.turbulence == Switch::Auto && resolve_model(&c.scene) == FlowModel::Column
+    };
+    let (on, off): (Vec<&Case>, Vec<&Case>) = cases
+        .iter()
+        .filter(|c| auto(c))
+        .partition(|c| turbulence_in_run(&c.scene));
+    if on.is_empty() || off.is_empty() {
+        return Ok(None);
+    }
+    let note = format!(
+        "flow.turbulence = \"auto\" resolved to \"on\" for all {} auto case(s) of this sweep: the rule (on where a mean grain settles slower than 1.4 u*) says on for {} but off for {}, and one table runs one model; set flow.turbulence to \"off\" in the sweep's set = [...] to run them all without",
+        on.len() + off.len(),
+        list_cases(&on),
+        list_cases(&off)
+    );
+    for c in cases.iter_mut().filter(|c| auto(c)) {
+        c.scene.flow.turbulence = Switch::On;
+    }
+    Ok(Some(note))
+}
+
 impl Sweep {
     /// Parse sweep text; `base` is the scene the sweep starts from when the
     /// file names none; `dir` resolves a relative `scene` path.
+    ///
+    /// One table, one model: a `flow.turbulence = "auto"` that would switch
+    /// the column's turbulence along the sweep is resolved to `on` for every
+    /// such case (recorded in [`Sweep::resolution`]); a `flow.model = "auto"`
+    /// that would pick the column for some cases and the LES for others is
+    /// refused with one line naming cases of each side and the key to set.
     pub fn parse(
         text: &str,
         source: &str,
@@ -274,10 +388,12 @@ impl Sweep {
                 scene,
             });
         }
+        let resolution = resolve_physics(&mut cases).map_err(invalid)?;
         Ok(Sweep {
             source: source.to_string(),
             cases,
             input_columns,
+            resolution,
         })
     }
 
@@ -301,7 +417,10 @@ impl Sweep {
     }
 }
 
-/// Output columns of a sweep table, after the inputs.
+/// Output columns of a sweep table, after the inputs. New columns go at the
+/// end, so readers of older tables (which lack them) keep working; the last,
+/// `turbulence`, is whether the run's grains felt the column's stochastic
+/// turbulence (`true`/`false`, [`Summary::turbulence`]).
 pub const OUTPUT_COLUMNS: &[&str] = &[
     "Q_kg_m_s",
     "Q_sd_kg_m_s",
@@ -321,6 +440,7 @@ pub const OUTPUT_COLUMNS: &[&str] = &[
     "u_star_eq_log_m_s",
     "u_star_eq_log_sd_m_s",
     "log_law_height_m",
+    "turbulence",
 ];
 
 /// The table row of a finished case.
@@ -348,6 +468,7 @@ pub fn row(case: &Case, s: &Summary) -> Vec<String> {
         format!("{:e}", s.u_star_eq_log),
         format!("{:e}", s.u_star_eq_log_sd),
         format!("{:e}", s.log_law_height_m),
+        s.turbulence.to_string(),
     ]);
     r
 }

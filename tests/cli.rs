@@ -51,6 +51,17 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
             vec!["bed.diameter_sd", "-1e-5", "[0, 0.01]"],
         ),
         (
+            // Inside the key's own range, but a spread no snow bed has: refused
+            // before the run (it used to run 112 s to Q = 95 kg m-1 s-1).
+            vec!["--set".into(), "bed.diameter_sd=0.01".into()],
+            vec![
+                "bed.diameter_sd = 0.01",
+                "bed.mean_diameter = 2e-4 m",
+                "sigma_d/<d> <= 1.5",
+                "ratio is 50",
+            ],
+        ),
+        (
             vec!["--set".into(), "forcing.u_star=nan".into()],
             vec!["forcing.u_star", "NaN", "(0, 5]"],
         ),

@@ -206,6 +206,86 @@ fn truncated_lognormal_moments_match_monte_carlo() {
     assert!((0..100_000).all(|_| bed.law.sample(&mut rng) >= 50e-6));
 }
 
+/// The truncated law's CDF, P(d ≤ x | d ≥ d_min), from its parameters.
+fn truncated_cdf(law: &SizeLaw, x: f64) -> f64 {
+    let SizeLaw::TruncatedLognormal { mu, s, d_min } = *law else {
+        panic!("not a lognormal law");
+    };
+    let phi = |d: f64| saltation::bed::normal_cdf((d.ln() - mu) / s);
+    ((phi(x) - phi(d_min)) / (1.0 - phi(d_min))).max(0.0)
+}
+
+#[test]
+fn sampled_diameters_follow_the_truncated_law_and_stay_inside_it() {
+    // The study's beds (sigma_d/<d> = 0.5 and 1), the widest accepted (1.5)
+    // and a hard truncation (d_min at 80 % of <d>), 1e5 draws each.
+    for (mean, sd, d_min) in [
+        (200e-6, 100e-6, 50e-6),
+        (200e-6, 200e-6, 50e-6),
+        (200e-6, 300e-6, 50e-6),
+        (100e-6, 100e-6, 80e-6),
+    ] {
+        let scene = Scene::default()
+            .with_overrides(&[
+                format!("bed.mean_diameter={mean}"),
+                format!("bed.diameter_sd={sd}"),
+                format!("bed.min_diameter={d_min}"),
+            ])
+            .unwrap();
+        let bed = Bed::from_scene(&scene).unwrap();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+        let n = 100_000;
+        let mut d: Vec<f64> = (0..n).map(|_| bed.law.sample(&mut rng)).collect();
+        assert!(
+            d.iter().all(|x| x.is_finite() && *x >= d_min),
+            "a draw below d_min = {d_min} (sd {sd})"
+        );
+        d.sort_by(f64::total_cmp);
+        // The lower edge is populated (the truncation cuts, it does not shift)
+        // and the empirical CDF is the truncated law's, within 4.5 binomial
+        // standard errors, at the edge and through the body and tail.
+        for x in [1.02 * d_min, 0.5 * mean, mean, 2.0 * mean, 4.0 * mean] {
+            let p = truncated_cdf(&bed.law, x);
+            let got = d.partition_point(|y| *y <= x) as f64 / n as f64;
+            let se = (p * (1.0 - p) / n as f64).sqrt().max(1.0 / n as f64);
+            assert!(
+                (got - p).abs() < 4.5 * se,
+                "sd {sd}, d_min {d_min}: P(d <= {x:e}) = {got}, law {p} ± {se}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_spread_beyond_any_snow_bed_is_refused_naming_both_keys() {
+    let bed = |sd: &str, mean: &str| {
+        Scene::default()
+            .with_overrides(&[
+                format!("bed.diameter_sd={sd}"),
+                format!("bed.mean_diameter={mean}"),
+            ])
+            .map(|s| Bed::from_scene(&s))
+            .unwrap()
+    };
+    // Inside bed.diameter_sd's own range [0, 0.01] m, 50 times <d>.
+    let e = bed("0.01", "200e-6").unwrap_err().to_string();
+    for w in [
+        "bed.diameter_sd = 0.01",
+        "bed.mean_diameter = 2e-4 m",
+        "sigma_d/<d> <= 1.5",
+        "bed.diameter_sd <= 3e-4 m",
+        "ratio is 50",
+    ] {
+        assert!(e.contains(w), "{e} lacks {w}");
+    }
+    assert!(!e.contains('\n'), "{e}");
+    // The bound itself, in other digits, and the study's beds are accepted.
+    assert!(bed("3e-4", "2e-4").is_ok());
+    assert!(bed("1.5e-4", "1e-4").is_ok());
+    assert!(bed("200e-6", "200e-6").is_ok());
+    assert!(bed("3.01e-4", "2e-4").is_err());
+}
+
 #[test]
 fn uniform_bed_and_fluid_threshold() {
     let bed = Bed::from_scene(&Scene::default()).unwrap();

@@ -193,6 +193,16 @@ fn malformed_sweeps_get_clear_errors() {
             &["bed.mean_diameter", "(0, 0.01]"],
         ),
         (
+            "set = [\"bed.diameter_sd=0.01\"]\n[axes]\n\"forcing.u_star\" = [0.4]\n",
+            &[
+                "case c0000",
+                "bed.diameter_sd = 0.01",
+                "bed.mean_diameter = 2e-4 m",
+                "sigma_d/<d> <= 1.5",
+                "snow beds reach about 1",
+            ],
+        ),
+        (
             "set = [\"flow.model=auto\", \"bed.mean_diameter=100e-6\"]\n[axes]\n\"forcing.u_star\" = [0.4, 0.8]\n",
             &[
                 "flow.model = \"auto\"",

@@ -4,6 +4,9 @@
 //! mean ⟨d⟩ and standard deviation σ_d, truncated below d_min. The *same*
 //! truncated law is used to sample grains and to compute ⟨m⟩ and σ_m for the
 //! splash law, so the two cannot disagree.
+//!
+//! The law has no upper truncation: the spread σ_d/⟨d⟩ is bounded instead
+//! ([`MAX_SIZE_SPREAD`]), which bounds its tail.
 
 use crate::scene::{spec::fmt_num, Scene, SceneError};
 use rand::Rng;
@@ -13,6 +16,47 @@ use std::f64::consts::PI;
 /// Standard normal cumulative distribution function Φ.
 pub fn normal_cdf(x: f64) -> f64 {
     0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// The widest bed accepted, as σ_d/⟨d⟩.
+///
+/// Measured snow size distributions are narrower: drifting snow is gamma
+/// distributed with σ_d/⟨d⟩ ≈ 0.3–0.6 (Budd 1966; Nishimura & Nemoto 2005),
+/// and snow beds reach about 1; the reference study's beds are 0.5 and 1
+/// (σ_d = 100 and 200 µm around 200 µm). The lognormal's tail grows fast with
+/// the spread, and the mass of a grain with d³: the fraction of the bed's
+/// mass in grains above 10⟨d⟩, Φ((s²(3 − ½) − ln 10)/s) with
+/// s² = ln(1 + (σ_d/⟨d⟩)²), is 10⁻⁴ at 0.5, 0.25 at 1, 0.72 at 1.5 and 0.99
+/// at 3; at σ_d/⟨d⟩ = 50 the law reaches grains of centimetres to metres,
+/// and a 200 µm bed ran 112 s to a Q of 95 kg m⁻¹ s⁻¹. 1.5 keeps a margin
+/// above the widest measured bed for sensitivity studies (and the stability
+/// matrix's widest 200 µm bed, σ_d = 300 µm); beyond it the bed is no snow
+/// bed.
+pub const MAX_SIZE_SPREAD: f64 = 1.5;
+
+/// Refuse a spread σ_d/⟨d⟩ above [`MAX_SIZE_SPREAD`], naming both keys.
+pub fn check_size_spread(mean_diameter: f64, diameter_sd: f64) -> Result<(), SceneError> {
+    // A relative slack of 1e-12 so that a bound given in other decimal
+    // digits (3e-4 against 2e-4) is not refused by its last bit.
+    if diameter_sd <= MAX_SIZE_SPREAD * mean_diameter * (1.0 + 1e-12) {
+        return Ok(());
+    }
+    Err(SceneError::Invalid {
+        key: "bed.diameter_sd".into(),
+        value: fmt_num(diameter_sd),
+        expected: format!(
+            "sigma_d/<d> <= {MAX_SIZE_SPREAD} with bed.mean_diameter = {} m, i.e. bed.diameter_sd <= {} m (this bed's ratio is {}; snow beds reach about 1)",
+            fmt_num(mean_diameter),
+            fmt_num(six_digits(MAX_SIZE_SPREAD * mean_diameter)),
+            fmt_num(six_digits(diameter_sd / mean_diameter))
+        ),
+    })
+}
+
+/// `x` rounded to six significant digits, for messages (3e-4, not
+/// 3.0000000000000003e-4).
+fn six_digits(x: f64) -> f64 {
+    format!("{x:.5e}").parse().unwrap_or(x)
 }
 
 /// Grain-size law of the bed.
@@ -97,6 +141,7 @@ pub struct Bed {
 impl Bed {
     pub fn from_scene(scene: &Scene) -> Result<Bed, SceneError> {
         let b = &scene.bed;
+        check_size_spread(b.mean_diameter, b.diameter_sd)?;
         let law = if b.diameter_sd > 0.0 {
             SizeLaw::lognormal(b.mean_diameter, b.diameter_sd, b.min_diameter)
         } else {

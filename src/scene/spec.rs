@@ -173,7 +173,7 @@ pub const KEYS: &[KeySpec] = &[
         Float(0.0),
         "m",
         closed(0.0, 0.01),
-        "standard deviation of d (0: uniform bed; > 0: lognormal bed truncated below min_diameter)"
+        "standard deviation of d (0: uniform bed; > 0: lognormal bed truncated below min_diameter); at most 1.5 mean_diameter (snow beds reach about 1; wider lognormal beds carry most of their mass in grains above 10 mean_diameter)"
     ),
     key!(
         "bed.min_diameter",

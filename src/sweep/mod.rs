@@ -369,8 +369,11 @@ impl Sweep {
                 overrides.push(format!("{SEED_KEY}={}", base_seed + index as i64));
             }
             let id = format!("c{index:0width$}");
+            // The bed's own checks too (they need more than one key), so that
+            // a bad bed stops the sweep here and not case by case at run time.
             let scene = base
                 .with_overrides(&overrides)
+                .and_then(|s| crate::bed::Bed::from_scene(&s).map(|_| s))
                 .map_err(|e| SweepError::Case {
                     path: source.to_string(),
                     case: id.clone(),

@@ -270,14 +270,51 @@ fn a_run_directory_holds_the_product_outputs_with_units() {
 
 #[test]
 fn scene_command_prints_a_documented_scene_that_runs() {
+    use saltation::scene::Scene;
     let (ok, text, _) = run(&["scene"]);
     assert!(ok);
     assert!(text.contains("u_star = 0.4") && text.contains("[m s-1]"));
-    let dir = tempfile::tempdir().unwrap();
-    let f = dir.path().join("default.toml");
-    std::fs::write(&f, &text).unwrap();
-    let (ok, _, err) = run(&["scene", "--set", "forcing.u_star=0.55"]);
+    // The printed scene, comments and all, is the built-in default.
+    assert_eq!(Scene::from_toml_str(&text, &[]).unwrap(), Scene::default());
+    // `--set` lands in the printed scene, and that scene runs with it.
+    let (ok, text, err) = run(&["scene", "--set", "forcing.u_star=0.55"]);
     assert!(ok, "{err}");
+    let printed = Scene::from_toml_str(&text, &[]).unwrap();
+    assert_eq!(printed.forcing.u_star, 0.55);
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("printed.toml");
+    std::fs::write(&f, &text).unwrap();
+    let out = dir.path().join("out");
+    let (ok, _, err) = run(&[
+        "run",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "run.duration=2",
+        "--set",
+        "run.window=0.5",
+    ]);
+    assert!(ok, "{err}");
+    let ran = Scene::from_toml_str(
+        &std::fs::read_to_string(out.join("scene.toml")).unwrap(),
+        &[],
+    )
+    .unwrap();
+    assert_eq!(ran.forcing.u_star, 0.55, "the printed file's value");
+    assert_eq!(
+        (ran.run.duration, ran.run.window),
+        (2.0, 0.5),
+        "the --set values"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["u_star"], 0.55);
+    let simulated = summary["simulated_s"].as_f64().unwrap();
+    assert!(
+        (simulated - 2.0).abs() < 0.01,
+        "simulated {simulated} s, run.duration = 2"
+    );
 }
 
 #[test]

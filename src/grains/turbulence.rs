@@ -58,28 +58,107 @@ pub fn update_fluctuations<F: Flow, R: Rng + ?Sized>(
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::flow::{Domain, PrescribedFlow};
+    use crate::grains::{DragParams, Launch};
     use rand::SeedableRng;
+
+    const U_STAR: f64 = 0.4;
+    const Z: f64 = 0.01;
+
+    /// `n` parcels at height `Z` in a prescribed log-law wind of `U_STAR`.
+    fn parcels(n: usize) -> (PrescribedFlow, Parcels) {
+        let flow = PrescribedFlow::new(
+            Domain {
+                lx: 1.0,
+                ly: 1.0,
+                lz: 1.0,
+            },
+            U_STAR,
+            1e-5,
+        );
+        let drag = DragParams {
+            fluid_density: 1.34,
+            viscosity: 1.24e-5,
+            grain_density: 918.4,
+            gravity: 9.81,
+        };
+        let mut p = Parcels::default();
+        for i in 0..n {
+            let l = Launch {
+                position: [i as f64 / n as f64, 0.5, Z],
+                velocity: [0.0; 3],
+                diameter: 200e-6,
+                count: 1.0,
+            };
+            p.push(&l, 1e-9, &drag);
+        }
+        (flow, p)
+    }
+
+    /// Steps of `h` = `ratio` T through [`update_fluctuations`], each parcel
+    /// moving vertically with the air it sees (no crossing trajectory, so
+    /// T = T_L = κ z u* / σ_w² exactly): after a burn-in of 10 T from rest,
+    /// the variance of each component across the parcels must be σ² (σ_u,
+    /// σ_v, σ_w = 2.5, 1.9, 1.4 u*) and the correlation of w′ over one step
+    /// e^{−h/T}. An update that is exact only for h ≪ T (Euler–Maruyama)
+    /// grows without bound at h/T ≫ 1; one with the wrong time scale gets the
+    /// correlation wrong at h/T ≪ 1.
+    fn check(ratio: f64) {
+        let n = 20_000;
+        let (flow, mut p) = parcels(n);
+        let sw = SIGMA_W * U_STAR;
+        let t = KARMAN * Z * U_STAR / (sw * sw);
+        let h = ratio * t;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let burn_in = (10.0 / ratio).ceil().max(2.0) as usize;
+        let mut before = Vec::new();
+        for step in 0..=burn_in {
+            p.w.clone_from(&p.turb_w);
+            if step == burn_in {
+                before = p.turb_w.clone();
+            }
+            update_fluctuations(&flow, &mut p, h, &mut rng);
+        }
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let var = |x: &[f64]| {
+            let m = mean(x);
+            x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / x.len() as f64
+        };
+        // The variance estimate of n Gaussian draws has relative SE √(2/n) = 1 %.
+        for (name, x, sigma) in [
+            ("u", &p.turb_u, SIGMA_U),
+            ("v", &p.turb_v, SIGMA_V),
+            ("w", &p.turb_w, SIGMA_W),
+        ] {
+            let rel = var(x) / (sigma * U_STAR).powi(2);
+            assert!(
+                (rel - 1.0).abs() < 0.05,
+                "h/T = {ratio}: var({name}') / sigma^2 = {rel}"
+            );
+        }
+        let (mb, ma) = (mean(&before), mean(&p.turb_w));
+        let cov = before
+            .iter()
+            .zip(&p.turb_w)
+            .map(|(b, a)| (b - mb) * (a - ma))
+            .sum::<f64>()
+            / n as f64;
+        let corr = cov / (var(&before) * var(&p.turb_w)).sqrt();
+        let want = (-ratio).exp();
+        // SE of a correlation ρ from n pairs: (1 − ρ²)/√n.
+        let se = (1.0 - want * want).max(1e-3) / (n as f64).sqrt();
+        assert!(
+            (corr - want).abs() < 5.0 * se,
+            "h/T = {ratio}: one-step correlation {corr}, want {want} ± {se}"
+        );
+    }
 
     /// The exact OU update keeps the stationary variance for any h/T.
     #[test]
     fn exact_update_keeps_variance_for_large_steps() {
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
-        for ratio in [0.1f64, 1.0, 50.0] {
-            let decay: f64 = (-ratio).exp();
-            let kick = (1.0 - decay * decay).sqrt();
-            let mut x = 0.0;
-            let (mut s, mut s2, mut n) = (0.0, 0.0, 0.0);
-            for i in 0..200_000 {
-                let xi: f64 = rand::Rng::sample(&mut rng, rand_distr::StandardNormal);
-                x = x * decay + kick * xi;
-                if i > 1000 {
-                    s += x;
-                    s2 += x * x;
-                    n += 1.0;
-                }
-            }
-            let var = s2 / n - (s / n).powi(2);
-            assert!((var - 1.0).abs() < 0.05, "h/T = {ratio}: variance {var}");
+        for ratio in [50.0, 1.0, 0.01] {
+            check(ratio);
         }
     }
 }

@@ -31,6 +31,12 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
     std::fs::write(&unknown_in_file, "[bed]\ncolour = 3\n").unwrap();
     let wrong_type_in_file = dir.path().join("type.toml");
     std::fs::write(&wrong_type_in_file, "[forcing]\nu_star = \"fast\"\n").unwrap();
+    let duplicate_in_file = dir.path().join("duplicate.toml");
+    std::fs::write(
+        &duplicate_in_file,
+        "[bed]\nmean_diameter = 2e-4\ndiameter_sd = 0.0\nmean_diameter = 3e-4\n",
+    )
+    .unwrap();
     let bad_section_in_file = dir.path().join("section.toml");
     std::fs::write(&bad_section_in_file, "[wind]\nspeed = 3.0\n").unwrap();
     let out = dir.path().join("out");
@@ -134,6 +140,10 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
         (
             vec![p(&wrong_type_in_file)],
             vec!["forcing.u_star", "fast", "a number"],
+        ),
+        (
+            vec![p(&duplicate_in_file)],
+            vec!["line 4", "duplicate key `bed.mean_diameter`"],
         ),
         (
             vec![p(&bad_section_in_file)],

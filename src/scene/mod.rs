@@ -270,6 +270,59 @@ pub fn one_line(e: &toml::de::Error) -> String {
     }
 }
 
+/// A TOML error of a scene file on one line, naming a duplicate key. The
+/// parser says only "duplicate key" (with its line); the key is in the
+/// error's span. It is named as the scene key `section.key`: the span's own
+/// text, qualified by a dotted key on its line or by the `[section]` above
+/// it (a section given twice is named by its header).
+fn toml_message(e: &toml::de::Error, text: &str) -> String {
+    let line = one_line(e);
+    if !e.message().contains("duplicate key") {
+        return line;
+    }
+    let Some(span) = e.span() else {
+        return line;
+    };
+    let Some(name) = text.get(span.clone()) else {
+        return line;
+    };
+    let unquote = |k: &str| {
+        k.split('.')
+            .map(|p| p.trim().trim_matches(|c| c == '"' || c == '\''))
+            .collect::<Vec<_>>()
+            .join(".")
+    };
+    let name = unquote(name);
+    let line_start = text
+        .get(..span.start)
+        .and_then(|b| b.rfind('\n'))
+        .map_or(0, |i| i + 1);
+    let above = text.get(..line_start).unwrap_or("");
+    let source_line = text
+        .get(line_start..)
+        .and_then(|l| l.lines().next())
+        .unwrap_or("")
+        .trim();
+    let key = if source_line.starts_with('[') {
+        name
+    } else {
+        let dotted = source_line.split_once('=').map(|(k, _)| unquote(k));
+        let section = above
+            .lines()
+            .rev()
+            .map(str::trim)
+            .find(|l| l.starts_with('[') && !l.starts_with("[["))
+            .map(|l| unquote(l.trim_start_matches('[').split(']').next().unwrap_or("")));
+        match (dotted, section) {
+            (Some(d), Some(s)) if d.ends_with(&name) => format!("{s}.{d}"),
+            (Some(d), None) if d.ends_with(&name) => d,
+            (_, Some(s)) => format!("{s}.{name}"),
+            _ => name,
+        }
+    };
+    format!("{line} `{key}`")
+}
+
 fn default_value(d: DefaultValue) -> Value {
     match d {
         DefaultValue::Float(x) => Value::Float(x),
@@ -412,7 +465,8 @@ impl Default for Scene {
 impl Scene {
     /// Read a scene from TOML text, apply `overrides` (`section.key=value`), validate.
     pub fn from_toml_str(text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
-        let given: Table = toml::from_str(text).map_err(|e| SceneError::Syntax(one_line(&e)))?;
+        let given: Table =
+            toml::from_str(text).map_err(|e| SceneError::Syntax(toml_message(&e, text)))?;
         let mut tree = default_tree();
         for (section, body) in &given {
             let Value::Table(body) = body else {
@@ -680,5 +734,44 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("NaN") && e.contains("bed.mean_diameter"), "{e}");
+    }
+
+    #[test]
+    fn a_duplicate_key_is_named_with_its_line() {
+        let cases = [
+            (
+                "[forcing]\nu_star = 0.4\n\n[bed]\nmean_diameter = 2e-4\nmean_diameter = 3e-4\n",
+                "line 6",
+                "`bed.mean_diameter`",
+            ),
+            (
+                "[bed]\n\"mean_diameter\" = 2e-4\n  mean_diameter = 3e-4\n",
+                "line 3",
+                "`bed.mean_diameter`",
+            ),
+            (
+                "bed.mean_diameter = 2e-4\nbed.mean_diameter = 3e-4\n",
+                "line 2",
+                "`bed.mean_diameter`",
+            ),
+            (
+                "[bed]\nmean_diameter = 2e-4\n[bed.extra]\nx = 1\nx = 2\n",
+                "line 5",
+                "`bed.extra.x`",
+            ),
+            (
+                "[forcing]\nu_star = 0.4\n[forcing]\nu_star = 0.5\n",
+                "line 3",
+                "`forcing`",
+            ),
+        ];
+        for (text, line, key) in cases {
+            let e = Scene::from_toml_str(text, &[]).unwrap_err().to_string();
+            assert!(!e.contains('\n'), "{e}");
+            assert!(
+                e.contains(line) && e.contains(&format!("duplicate key {key}")),
+                "{text:?}: {e}"
+            );
+        }
     }
 }

@@ -171,10 +171,10 @@ pub fn turbulence_in_run(scene: &Scene) -> bool {
 }
 
 /// The cases of one side of a switch, for a message: at most four, as
-/// `id (u* = …, <d> = …)`, then how many more.
+/// `id (u* = …, <d> = …)`, then `and N more`.
 fn list_cases(cases: &[&Case]) -> String {
     const SHOWN: usize = 4;
-    let mut parts: Vec<String> = cases
+    let shown: Vec<String> = cases
         .iter()
         .take(SHOWN)
         .map(|c| {
@@ -184,10 +184,10 @@ fn list_cases(cases: &[&Case]) -> String {
             )
         })
         .collect();
-    if cases.len() > SHOWN {
-        parts.push(format!("{} more", cases.len() - SHOWN));
+    match cases.len().checked_sub(SHOWN) {
+        Some(more) if more > 0 => format!("{} and {more} more", shown.join(", ")),
+        _ => shown.join(", "),
     }
-    parts.join(", ")
 }
 
 /// Make a sweep one model, or say why it cannot be.
@@ -238,7 +238,7 @@ fn resolve_physics(cases: &mut [Case]) -> Result<Option<String>, String> {
         return Ok(None);
     }
     let note = format!(
-        "flow.turbulence = \"auto\" resolved to \"on\" for all {} auto case(s) of this sweep: the rule (on where a mean grain settles slower than 1.4 u*) says on for {} but off for {}, and one table runs one model; set flow.turbulence to \"off\" in the sweep's set = [...] to run them all without",
+        "flow.turbulence = \"auto\" resolved to \"on\" for all {} auto case(s) of this sweep: the rule (on where a mean grain settles slower than 1.4 u*) says on for {}, but off for {}, and one table runs one model; set flow.turbulence to \"off\" in the sweep's set = [...] to run them all without",
         on.len() + off.len(),
         list_cases(&on),
         list_cases(&off)

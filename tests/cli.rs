@@ -31,6 +31,12 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
     std::fs::write(&unknown_in_file, "[bed]\ncolour = 3\n").unwrap();
     let wrong_type_in_file = dir.path().join("type.toml");
     std::fs::write(&wrong_type_in_file, "[forcing]\nu_star = \"fast\"\n").unwrap();
+    let duplicate_in_file = dir.path().join("duplicate.toml");
+    std::fs::write(
+        &duplicate_in_file,
+        "[bed]\nmean_diameter = 2e-4\ndiameter_sd = 0.0\nmean_diameter = 3e-4\n",
+    )
+    .unwrap();
     let bad_section_in_file = dir.path().join("section.toml");
     std::fs::write(&bad_section_in_file, "[wind]\nspeed = 3.0\n").unwrap();
     let out = dir.path().join("out");
@@ -49,6 +55,17 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
         (
             vec!["--set".into(), "bed.diameter_sd=-1e-5".into()],
             vec!["bed.diameter_sd", "-1e-5", "[0, 0.01]"],
+        ),
+        (
+            // Inside the key's own range, but a spread no snow bed has: refused
+            // before the run (it used to run 112 s to Q = 95 kg m-1 s-1).
+            vec!["--set".into(), "bed.diameter_sd=0.01".into()],
+            vec![
+                "bed.diameter_sd = 0.01",
+                "bed.mean_diameter = 2e-4 m",
+                "sigma_d/<d> <= 1.5",
+                "ratio is 50",
+            ],
         ),
         (
             vec!["--set".into(), "forcing.u_star=nan".into()],
@@ -123,6 +140,10 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
         (
             vec![p(&wrong_type_in_file)],
             vec!["forcing.u_star", "fast", "a number"],
+        ),
+        (
+            vec![p(&duplicate_in_file)],
+            vec!["line 4", "duplicate key `bed.mean_diameter`"],
         ),
         (
             vec![p(&bad_section_in_file)],
@@ -259,12 +280,82 @@ fn a_run_directory_holds_the_product_outputs_with_units() {
 
 #[test]
 fn scene_command_prints_a_documented_scene_that_runs() {
+    use saltation::scene::Scene;
     let (ok, text, _) = run(&["scene"]);
     assert!(ok);
     assert!(text.contains("u_star = 0.4") && text.contains("[m s-1]"));
-    let dir = tempfile::tempdir().unwrap();
-    let f = dir.path().join("default.toml");
-    std::fs::write(&f, &text).unwrap();
-    let (ok, _, err) = run(&["scene", "--set", "forcing.u_star=0.55"]);
+    // The printed scene, comments and all, is the built-in default.
+    assert_eq!(Scene::from_toml_str(&text, &[]).unwrap(), Scene::default());
+    // `--set` lands in the printed scene, and that scene runs with it.
+    let (ok, text, err) = run(&["scene", "--set", "forcing.u_star=0.55"]);
     assert!(ok, "{err}");
+    let printed = Scene::from_toml_str(&text, &[]).unwrap();
+    assert_eq!(printed.forcing.u_star, 0.55);
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("printed.toml");
+    std::fs::write(&f, &text).unwrap();
+    let out = dir.path().join("out");
+    let (ok, _, err) = run(&[
+        "run",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "run.duration=2",
+        "--set",
+        "run.window=0.5",
+    ]);
+    assert!(ok, "{err}");
+    let ran = Scene::from_toml_str(
+        &std::fs::read_to_string(out.join("scene.toml")).unwrap(),
+        &[],
+    )
+    .unwrap();
+    assert_eq!(ran.forcing.u_star, 0.55, "the printed file's value");
+    assert_eq!(
+        (ran.run.duration, ran.run.window),
+        (2.0, 0.5),
+        "the --set values"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["u_star"], 0.55);
+    let simulated = summary["simulated_s"].as_f64().unwrap();
+    assert!(
+        (simulated - 2.0).abs() < 0.01,
+        "simulated {simulated} s, run.duration = 2"
+    );
+}
+
+#[test]
+fn fit_refuses_a_bed_of_mixed_turbulence_unless_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let table = dir.path().join("table.csv");
+    let mut text = String::from(
+        "case,forcing.u_star,bed.mean_diameter,Q_kg_m_s,u_star_eq_m_s,model,turbulence\n",
+    );
+    for (i, u) in [0.3, 0.4, 0.5, 0.6, 0.7, 0.8].iter().enumerate() {
+        let on = *u >= 0.5;
+        text.push_str(&format!(
+            "c{i},{u},2e-4,{},0.15,column,{on}\n",
+            0.09 * u * u - 0.005
+        ));
+    }
+    std::fs::write(&table, text).unwrap();
+    let out = dir.path().join("fit");
+    let (t, o) = (table.to_str().unwrap(), out.to_str().unwrap());
+    let (ok, _, err) = run(&["fit", t, "--out", o]);
+    assert!(!ok, "a mixed bed was fitted");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    for w in ["mixes turbulence", "false (line(s) 2, 3)", "--allow-mixed"] {
+        assert!(err.contains(w), "{err} lacks {w}");
+    }
+    assert!(!out.join("coefficients.csv").exists());
+    let (ok, _, err) = run(&["fit", t, "--out", o, "--allow-mixed"]);
+    assert!(ok, "{err}");
+    let csv = std::fs::read_to_string(out.join("coefficients.csv")).unwrap();
+    assert!(
+        csv.lines().nth(1).unwrap().ends_with(",false;true"),
+        "{csv}"
+    );
 }

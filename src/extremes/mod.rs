@@ -92,10 +92,10 @@ pub fn matrix() -> Vec<ExtremeCase> {
         ),
         case("sd=300um", &["bed.diameter_sd=300e-6"], Bounded),
         case(
-            "sd=300um d=100um",
+            "sd=150um d=100um (the largest accepted spread)",
             &[
                 "bed.mean_diameter=100e-6",
-                "bed.diameter_sd=300e-6",
+                "bed.diameter_sd=150e-6",
                 "bed.min_diameter=20e-6",
             ],
             Bounded,

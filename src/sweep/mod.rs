@@ -15,7 +15,7 @@
 //! for others, every such case runs with it on; a `flow.model = "auto"` that
 //! would pick the column for some cases and the LES for others is refused
 //! (see [`Sweep::parse`]). Every row records the turbulence its run used
-//! (`turbulence`, the last column) beside its `model`; a row whose scene said
+//! (`turbulence`) beside its `model`; a row whose scene said
 //! `auto` and whose `turbulence` is `true` is reproduced alone with
 //! `--set flow.turbulence=on`.
 //!
@@ -444,6 +444,8 @@ pub const OUTPUT_COLUMNS: &[&str] = &[
     "u_star_eq_log_sd_m_s",
     "log_law_height_m",
     "turbulence",
+    "Q_total_kg_m_s",
+    "suspended_fraction",
 ];
 
 /// The table row of a finished case.
@@ -472,6 +474,8 @@ pub fn row(case: &Case, s: &Summary) -> Vec<String> {
         format!("{:e}", s.u_star_eq_log_sd),
         format!("{:e}", s.log_law_height_m),
         s.turbulence.to_string(),
+        format!("{:e}", s.q_total),
+        format!("{:e}", s.suspended_fraction),
     ]);
     r
 }

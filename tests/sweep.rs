@@ -61,9 +61,12 @@ fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
     assert_eq!(reference.len(), 1 + 6);
     // `auto` would run 200 um at u* = 0.55 with the column's turbulence and
     // the rest without: the sweep runs them all with it, and says so per row.
-    assert_eq!(reference[0].last().unwrap(), "turbulence");
+    let turbulence = reference[0]
+        .iter()
+        .position(|h| h == "turbulence")
+        .expect("a turbulence column");
     for r in &reference[1..] {
-        assert_eq!(r.last().unwrap(), "true", "{r:?}");
+        assert_eq!(r[turbulence], "true", "{r:?}");
     }
     // Start, wait for the first finished case, SIGKILL, rerun.
     let killed = dir.path().join("killed");

@@ -441,6 +441,11 @@ fn cmd_tradeoff(
     let levels =
         saltation::tradeoff::levels(&scene, saltation::tradeoff::LevelSet { column: true, les });
     let n = levels.len();
+    // LES levels need their grids' precursors: load or build (and cache) them
+    // now, with a message, rather than silently inside each level's run.
+    for l in &levels {
+        prepare_precursor(&scene.with_overrides(&l.overrides)?, false)?;
+    }
     let results = saltation::tradeoff::run_levels(&scene, &levels, &mut |i, l| {
         eprintln!("[{}/{n}] {}", i + 1, l.name);
     })?;

@@ -487,7 +487,7 @@ pub const KEYS: &[KeySpec] = &[
         Str("auto"),
         "-",
         Text,
-        "turbulence at the start: auto (a particle-free turbulent LES field for this grid, rescaled to forcing.u_star; read from the shipped data or the user cache, built once on first use), none (the log profile plus les.noise), or the path of a file written by `saltation precursor`"
+        "turbulence at the start: auto (a particle-free turbulent LES field for this grid, rescaled to forcing.u_star; read from the shipped data or the user cache, built once on first use), none (the log profile plus les.noise), or the path of a file written by `saltation precursor` (relative to the working directory)"
     ),
     key!(
         "les.precursor_time",

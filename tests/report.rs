@@ -71,3 +71,53 @@ fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("neither a run directory"));
 }
+
+#[test]
+fn the_report_compares_every_les_case_with_the_column_case_of_its_bed_and_u_star() {
+    // An LES table made from the shipped column table's S1 rows with Q and
+    // u*,log scaled by 0.8: the report must pair each of them with its column
+    // row and show the column 25 % above the LES.
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("data/column-sweep/table.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let mut les = vec![header.join(",")];
+    for line in lines.take(6) {
+        let mut r: Vec<String> = line.split(',').map(String::from).collect();
+        for name in ["Q_kg_m_s", "u_star_eq_log_m_s"] {
+            let v: f64 = r[col(name)].parse().unwrap();
+            r[col(name)] = format!("{:e}", 0.8 * v);
+        }
+        r[col("model")] = "les".into();
+        les.push(r.join(","));
+    }
+    let les_dir = dir.path().join("les-sweep");
+    std::fs::create_dir_all(&les_dir).unwrap();
+    std::fs::write(les_dir.join("table.csv"), les.join("\n") + "\n").unwrap();
+    let out = dir.path().join("report");
+    let o = saltation(&[
+        "report",
+        les_dir.to_str().unwrap(),
+        root.join("data/column-sweep").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let section = md
+        .split("## LES against column, every case")
+        .nth(1)
+        .expect("the case-by-case section")
+        .split("\n## ")
+        .next()
+        .unwrap();
+    let rows: Vec<&str> = section.lines().filter(|l| l.starts_with("| 0.")).collect();
+    assert_eq!(rows.len(), 6, "{section}");
+    for r in &rows {
+        assert_eq!(r.matches("+25.0 %").count(), 2, "ΔQ and Δu*,log: {r}");
+    }
+    assert!(section.contains("RMS over 6 cases: ΔQ 25.0 %"), "{section}");
+    assert!(out.join("plots/les_vs_column_cases.svg").exists());
+}

@@ -114,22 +114,14 @@ pub fn prepare(
     Ok(())
 }
 
-/// Fail now, not after a long build, if `path` cannot be written: its
-/// directory is created and a probe file written and removed.
+/// Fail now, not after a long build, if `path` cannot be written (its
+/// directory is created and probed, as for a run directory).
 pub fn check_writable(path: &Path) -> Result<(), PrecursorIoError> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let fail = |e: std::io::Error| PrecursorIoError::Unreadable {
-        path: path.display().to_string(),
-        reason: format!("its directory is not writable: {e}"),
-    };
-    std::fs::create_dir_all(dir).map_err(fail)?;
-    let probe = dir.join(format!(".probe.{}", std::process::id()));
-    std::fs::write(&probe, b"").map_err(fail)?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
+    Ok(super::check_writable(dir)?)
 }
 
 /// The spin-up record of a precursor as CSV (time, resolved TKE, stress

@@ -22,6 +22,19 @@
 
 use std::f64::consts::PI;
 
+/// Height of face `k` of an `nz`-cell column of height `lz` with stretching
+/// `s` (the tanh law of the module documentation; uniform for s ≈ 0).
+pub fn face_height(k: usize, nz: usize, lz: f64, s: f64) -> f64 {
+    let xi = k as f64 / nz as f64;
+    if k == nz {
+        lz
+    } else if s <= 1e-8 {
+        lz * xi
+    } else {
+        lz * (1.0 + (s * (xi - 1.0)).tanh() / s.tanh())
+    }
+}
+
 /// The geometry of the staggered grid and its wavenumbers.
 #[derive(Debug, Clone)]
 pub struct Grid {
@@ -55,18 +68,7 @@ impl Grid {
     /// A grid of `nx × ny × nz` cells over `lx × ly × lz` with stretching `s`.
     pub fn new(nx: usize, ny: usize, nz: usize, lx: f64, ly: f64, lz: f64, s: f64) -> Grid {
         assert!(nx >= 4 && ny >= 4 && nz >= 2 && nx.is_multiple_of(2) && ny.is_multiple_of(2));
-        let z_w: Vec<f64> = (0..=nz)
-            .map(|k| {
-                let xi = k as f64 / nz as f64;
-                if k == nz {
-                    lz
-                } else if s <= 1e-8 {
-                    lz * xi
-                } else {
-                    lz * (1.0 + (s * (xi - 1.0)).tanh() / s.tanh())
-                }
-            })
-            .collect();
+        let z_w: Vec<f64> = (0..=nz).map(|k| face_height(k, nz, lz, s)).collect();
         let z_c: Vec<f64> = (0..nz).map(|k| 0.5 * (z_w[k] + z_w[k + 1])).collect();
         let dz_c: Vec<f64> = (0..nz).map(|k| z_w[k + 1] - z_w[k]).collect();
         let mut dz_w = vec![0.0; nz + 1];

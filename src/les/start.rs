@@ -102,31 +102,23 @@ impl LesFlow {
     }
 
     /// Resolved turbulent kinetic energy, the volume mean of ½(u'² + v'² + w'²)
-    /// over the domain (fluctuations about the horizontal means) [m² s⁻²].
+    /// over the domain (fluctuations about the horizontal means) [m² s⁻²]:
+    /// the kinetic energy less that of the mean modes, per unit volume.
     pub fn resolved_tke(&self) -> f64 {
         let g = &self.grid;
-        let (ns, ny) = (g.splane(), g.ny);
-        let mut total = 0.0;
+        let ns = g.splane();
+        let mut mean = 0.0;
         for k in 0..g.nz {
-            let mut plane = [0.0; 3];
-            for (c, f) in [&self.u, &self.v, &self.w].into_iter().enumerate() {
-                if c == 2 && k == 0 {
-                    continue;
-                }
-                let f = &f[k * ns..(k + 1) * ns];
-                for ix in 0..g.nxh() {
-                    let m = if ix == 0 { 1.0 } else { 2.0 };
-                    for jy in 0..ny {
-                        if ix == 0 && jy == 0 {
-                            continue; // the mean mode
-                        }
-                        plane[c] += m * f[ix * ny + jy].norm_sqr();
-                    }
-                }
-            }
-            total += g.dz_c[k] * (plane[0] + plane[1]) + g.dz_w[k] * plane[2];
+            let (u, v) = (self.u[k * ns].norm_sqr(), self.v[k * ns].norm_sqr());
+            let w = if k == 0 {
+                0.0
+            } else {
+                self.w[k * ns].norm_sqr()
+            };
+            mean += g.dz_c[k] * (u + v) + g.dz_w[k] * w;
         }
-        0.5 * total / g.lz
+        let area = g.lx * g.ly;
+        (self.kinetic_energy() - 0.5 * area * mean) / (area * g.lz)
     }
 
     /// Root-mean-square relative deviation of the total (resolved + SGS) shear

@@ -261,6 +261,18 @@ pub fn resolve_model(scene: &Scene) -> FlowModel {
     }
 }
 
+/// The reference height of the log-law friction velocity: the scene's
+/// `output.log_law_height`, or (0) the first u-node of the scene's LES grid,
+/// where the LES's wall model evaluates u*,s — for every model, so that the
+/// column reports the LES's definition too.
+pub fn log_law_height(scene: &Scene) -> f64 {
+    if scene.output.log_law_height > 0.0 {
+        return scene.output.log_law_height;
+    }
+    let nz = scene.les.nz.max(1) as usize;
+    0.5 * crate::les::grid::face_height(1, nz, scene.domain.lz, scene.les.stretching)
+}
+
 /// Heights at which the full wind profile is written: logarithmic from just
 /// above z₀ to the domain top.
 fn profile_heights(scene: &Scene) -> Vec<f64> {
@@ -301,7 +313,7 @@ fn run_simulation_primed<F: Flow>(
     mut prime: Option<Prime<F>>,
 ) -> Result<(RunOutput, Simulation<F>), SimError> {
     let started = Instant::now();
-    let mut stats = Statistics::new(scene);
+    let mut stats = Statistics::new(scene, log_law_height(scene));
     let heights = profile_heights(scene);
     let mut wind_before = vec![0.0; heights.len()];
     let mut initial_mass = 0.0;

@@ -214,7 +214,9 @@ pub struct Statistics {
 }
 
 impl Statistics {
-    pub fn new(scene: &crate::scene::Scene) -> Statistics {
+    /// Statistics of `scene`, with the log-law friction velocity taken at
+    /// `log_law_height` [m].
+    pub fn new(scene: &crate::scene::Scene, log_law_height: f64) -> Statistics {
         let o = &scene.output;
         let layers = (o.profile_top / o.layer_thickness).round().max(1.0) as usize;
         let layer_thickness = o.profile_top / layers as f64;
@@ -232,7 +234,7 @@ impl Statistics {
             air_density: scene.fluid.density,
             check_momentum_balance: scene.flow.model != crate::scene::FlowModel::Prescribed,
             area: scene.domain.lx * scene.domain.ly,
-            log_law_height: log_law_height(scene),
+            log_law_height,
             z0: scene.bed.roughness_length,
             series: Vec::new(),
             blocks: (0..RING).map(|_| Block::new(layers)).collect(),
@@ -515,23 +517,6 @@ impl<F: Flow> Observer<F> for Statistics {
             }
         }
     }
-}
-
-/// The reference height of the log-law friction velocity: the scene's
-/// `output.log_law_height`, or (0) the first u-node of the scene's LES grid.
-pub fn log_law_height(scene: &crate::scene::Scene) -> f64 {
-    if scene.output.log_law_height > 0.0 {
-        return scene.output.log_law_height;
-    }
-    let l = &scene.les;
-    let (nz, s, lz) = (l.nz.max(1) as f64, l.stretching, scene.domain.lz);
-    // The first cell face of the LES's tanh-stretched grid (les::grid), halved.
-    let first_face = if s > 0.0 {
-        lz * (1.0 + (s * (1.0 / nz - 1.0)).tanh() / s.tanh())
-    } else {
-        lz / nz
-    };
-    0.5 * first_face
 }
 
 /// Whether equally spaced block means `y` are free of drift: the ordinary

@@ -523,8 +523,8 @@ fn cmd_sweep(
     // A case that fails does not stop the others: it is recorded, and the
     // sweep ends with the list of failures instead of a table.
     let failures = std::sync::Mutex::new(Vec::<saltation::io::FailedCase>::new());
-    sweep::run_parallel(&pending, &|case, result| -> Result<()> {
-        match result {
+    sweep::run_parallel(&pending, &|case| -> Result<()> {
+        match run_sweep_case(&out, case) {
             Ok(summary) => {
                 saltation::io::write_case(&out, &header, &case.id, &sweep::row(case, &summary))?
             }
@@ -581,6 +581,45 @@ fn cmd_sweep(
         out.join("table.csv").display()
     );
     Ok(())
+}
+
+/// Run one case of the sweep in `out`. When its scene asks for checkpoints
+/// (`run.checkpoint_interval` > 0) they go to `cases/<id>.checkpoint.bin`, and
+/// a case interrupted earlier resumes from there and ends exactly as an
+/// uninterrupted one; a damaged checkpoint fails the case with its diagnosis.
+fn run_sweep_case(
+    out: &std::path::Path,
+    case: &saltation::sweep::Case,
+) -> Result<sim::Summary, saltation::sweep::SweepError> {
+    let path = saltation::io::case_checkpoint_path(out, &case.id);
+    if case.scene.run.checkpoint_interval <= 0.0 {
+        return saltation::sweep::run_case(case, None);
+    }
+    let failed = |reason: String| saltation::sweep::SweepError::Run {
+        case: case.id.clone(),
+        source: Box::new(sim::SimError::Checkpoint(format!(
+            "{}: {reason}; remove it to rerun the case from its start",
+            path.display()
+        ))),
+    };
+    let resume = match std::fs::read(&path) {
+        Ok(bytes) => {
+            sim::checkpoint::verify(&bytes).map_err(|e| failed(e.to_string()))?;
+            Some(bytes)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(failed(e.to_string())),
+    };
+    let mut sink = |bytes: &[u8]| {
+        saltation::io::write_atomic(&path, bytes)
+            .map_err(|e| format!("{:#}", anyhow::Error::from(e)))
+    };
+    let checkpoints = sim::Checkpointing {
+        interval: case.scene.run.checkpoint_interval,
+        resume,
+        sink: &mut sink,
+    };
+    saltation::sweep::run_case(case, Some(checkpoints))
 }
 
 fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {

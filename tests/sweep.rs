@@ -89,7 +89,7 @@ fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
                         .unwrap()
                         .file_name()
                         .to_string_lossy()
-                        .starts_with('c')
+                        .ends_with(".csv")
                 })
                 .count()
             })
@@ -147,6 +147,70 @@ fn a_killed_sweep_resumes_to_the_same_table_and_shards_merge_to_it() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(fit.join("coefficients.csv").exists() && fit.join("coefficients.json").exists());
+}
+
+/// One long case (no steady stop) that checkpoints every simulated second.
+const CHECKPOINTED: &str = r#"
+set = ["run.window=2", "run.duration=30", "run.stop_when_steady=false", "run.checkpoint_interval=1", "numerics.parcel_mass=5e-4", "numerics.dt=2e-3"]
+seed = 5
+[axes]
+"forcing.u_star" = [0.45]
+"#;
+
+#[test]
+fn a_case_killed_mid_run_resumes_from_its_checkpoint_to_the_uninterrupted_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(&file, CHECKPOINTED).unwrap();
+    let full = dir.path().join("full");
+    let o = sweep(&file, &full, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let reference = table_without_wall_time(&full);
+    let checkpoint = |d: &Path| d.join("cases").join("c0000.checkpoint.bin");
+    assert!(
+        !checkpoint(&full).exists(),
+        "a finished case leaves no checkpoint"
+    );
+    // Kill the case once it has written a checkpoint, before it finishes.
+    let killed = dir.path().join("killed");
+    let mut child = saltation()
+        .arg("sweep")
+        .arg(&file)
+        .arg("--out")
+        .arg(&killed)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !checkpoint(&killed).exists() && start.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let still_running = child.try_wait().unwrap().is_none();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(still_running, "the case finished before it could be killed");
+    assert!(checkpoint(&killed).exists());
+    assert!(!killed.join("cases").join("c0000.csv").exists());
+    // A damaged checkpoint fails the case with a diagnosis naming the file.
+    let good = std::fs::read(checkpoint(&killed)).unwrap();
+    let mut bad = good.clone();
+    let middle = bad.len() / 2;
+    bad[middle] ^= 1;
+    std::fs::write(checkpoint(&killed), &bad).unwrap();
+    let o = sweep(&file, &killed, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("c0000.checkpoint.bin") && err.contains("remove it"),
+        "{err}"
+    );
+    // The intact one resumes to the row of the uninterrupted case.
+    std::fs::write(checkpoint(&killed), &good).unwrap();
+    let o = sweep(&file, &killed, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(table_without_wall_time(&killed), reference);
+    assert!(!checkpoint(&killed).exists());
 }
 
 #[test]

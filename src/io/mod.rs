@@ -401,13 +401,27 @@ fn done_cases(dir: &Path) -> Result<std::collections::BTreeMap<String, String>, 
     Ok(out)
 }
 
-/// Record a finished case atomically (header and one row).
+/// Record a finished case atomically (header and one row), then remove the
+/// checkpoint it may have left while in progress: once the row is on disk the
+/// checkpoint can only mislead.
 pub fn write_case(dir: &Path, header: &[String], id: &str, row: &[String]) -> Result<(), IoError> {
     let text = format!("{}\n{}\n", header.join(","), row.join(","));
     write_atomic(
         &dir.join("cases").join(format!("{id}.csv")),
         text.as_bytes(),
-    )
+    )?;
+    let checkpoint = case_checkpoint_path(dir, id);
+    match fs::remove_file(&checkpoint) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io_err(&checkpoint)(e)),
+        _ => Ok(()),
+    }
+}
+
+/// Where a sweep in `dir` keeps the checkpoint of case `id` while it runs
+/// (its scene's `run.checkpoint_interval` > 0): a rerun of the sweep resumes
+/// the case from it. Not a `.csv`, so never counted as a finished case.
+pub fn case_checkpoint_path(dir: &Path, id: &str) -> PathBuf {
+    dir.join("cases").join(format!("{id}.checkpoint.bin"))
 }
 
 /// A case of a sweep that stopped with an error.

@@ -32,7 +32,7 @@
 
 use crate::scene::{FlowModel, Scene, SceneError, Switch};
 use crate::sim::driver::resolve_model;
-use crate::sim::{run_scene, SimError, Summary};
+use crate::sim::{SimError, Summary};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use thiserror::Error;
@@ -492,27 +492,28 @@ pub fn parse_shard(text: &str) -> Result<(usize, usize), SweepError> {
     Ok((i, n))
 }
 
-/// Run one case.
-pub fn run_case(case: &Case) -> Result<Summary, SweepError> {
-    run_scene(&case.scene, &mut |_| {})
-        .map(|o| o.summary)
+/// Run one case; with `checkpoints`, writing (and resuming from) checkpoints
+/// of it, so that an interrupted sweep of long cases loses at most one
+/// checkpoint interval per case in progress.
+pub fn run_case(
+    case: &Case,
+    checkpoints: Option<crate::sim::Checkpointing>,
+) -> Result<Summary, SweepError> {
+    crate::sim::run_scene_with_checkpoints(&case.scene, &mut |_| {}, checkpoints)
         .map_err(|e| SweepError::Run {
             case: case.id.clone(),
             source: Box::new(e),
         })
+        .map(|o| o.summary)
 }
 
-/// Run `cases` in parallel (rayon; each case is deterministic from its own
-/// seed, so the result does not depend on scheduling). `on_done` is called
-/// from worker threads as each case finishes; an error from it stops the sweep.
-/// What [`run_parallel`] calls as each case finishes.
-pub type OnCaseDone<'a, E> =
-    dyn Fn(&Case, Result<Summary, SweepError>) -> Result<(), E> + Sync + 'a;
-
-pub fn run_parallel<E: Send>(cases: &[&Case], on_done: &OnCaseDone<'_, E>) -> Result<(), E> {
+/// Run `each` on every case in parallel (rayon; each case is deterministic
+/// from its own seed, so the result does not depend on scheduling); an error
+/// from `each` stops the sweep.
+pub fn run_parallel<E: Send>(
+    cases: &[&Case],
+    each: &(dyn Fn(&Case) -> Result<(), E> + Sync),
+) -> Result<(), E> {
     use rayon::prelude::*;
-    cases
-        .par_iter()
-        .with_max_len(1)
-        .try_for_each(|c| on_done(c, run_case(c)))
+    cases.par_iter().with_max_len(1).try_for_each(|c| each(c))
 }

@@ -31,6 +31,7 @@ pub mod les;
 pub mod models;
 pub mod numerics;
 pub mod report;
+pub mod run_files;
 pub mod scene;
 pub mod sim;
 pub mod stats;

@@ -181,10 +181,10 @@ fn cmd_run(
     quiet: bool,
     resume: bool,
 ) -> Result<()> {
-    let scene = Scene::load(scene_path.as_deref(), &set)?;
+    let scene = saltation::run_files::load_scene(scene_path.as_deref(), &set)?;
     let checkpoint_path = out.join("checkpoint.bin");
     if resume {
-        if let Some(s) = saltation::io::finished_run(&out, &scene)? {
+        if let Some(s) = saltation::run_files::finished_run(&out, &scene)? {
             say!(
                 "complete           {} already holds this finished run; nothing to resume, nothing changed",
                 out.display()
@@ -248,7 +248,7 @@ fn cmd_run(
     };
     let output = sim::run_scene_with_checkpoints(&scene, &mut on_progress, checkpoints)?;
     bar.finish_and_clear();
-    saltation::io::write_run(&out, &scene, &output)
+    saltation::run_files::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;
     print_summary(&output.summary, &out);
     Ok(())
@@ -333,7 +333,7 @@ fn prepare_precursor(scene: &Scene, quiet: bool) -> Result<()> {
     // Shown only once a build starts (the bar is hidden until then).
     let bar = progress_bar(quiet, scene.les.precursor_time);
     let shown = std::cell::Cell::new(false);
-    saltation::io::precursor::prepare(
+    saltation::run_files::precursor::prepare(
         scene,
         &mut |msg| {
             eprintln!("{msg}");
@@ -360,16 +360,16 @@ fn cmd_precursor(
     if scene_path.is_none() {
         set.insert(0, "flow.model=les".to_string());
     }
-    let scene = Scene::load(scene_path.as_deref(), &set)?;
+    let scene = saltation::run_files::load_scene(scene_path.as_deref(), &set)?;
     let cfg = saltation::les::LesConfig::from_scene(&scene).map_err(anyhow::Error::msg)?;
     let key = PrecursorKey::of(&cfg, scene.les.precursor_time);
     let path = match out {
         Some(p) => p,
-        None => saltation::io::precursor::cache_dir()
+        None => saltation::run_files::precursor::cache_dir()
             .context("no cache directory: give --out or set SALTATION_CACHE_DIR")?
             .join(key.file_name()),
     };
-    saltation::io::precursor::check_writable(&path)?;
+    saltation::run_files::precursor::check_writable(&path)?;
     eprintln!(
         "building the LES precursor for {} into {}",
         key.describe(),
@@ -389,9 +389,9 @@ fn cmd_precursor(
         }
     })?;
     bar.finish_and_clear();
-    saltation::io::precursor::write(&path, &p)?;
+    saltation::run_files::precursor::write(&path, &p)?;
     let record = path.with_extension("spinup.csv");
-    saltation::io::precursor::write_spinup(&record, &p)?;
+    saltation::run_files::precursor::write_spinup(&record, &p)?;
     describe_precursor(&p);
     say!(
         "wall time          {:.1} s",
@@ -406,7 +406,7 @@ fn cmd_precursor(
 }
 
 fn cmd_inspect_precursor(file: PathBuf) -> Result<()> {
-    let p = saltation::io::precursor::read(&file)?;
+    let p = saltation::run_files::precursor::read(&file)?;
     say!("grid               {}", p.key.describe());
     say!("auto looks for     {}", p.key.file_name());
     say!("u*,ref             {} m s-1", p.u_star_ref);
@@ -436,7 +436,7 @@ fn cmd_tradeoff(
     set: Vec<String>,
     les: bool,
 ) -> Result<()> {
-    let scene = Scene::load(scene_path.as_deref(), &set)?;
+    let scene = saltation::run_files::load_scene(scene_path.as_deref(), &set)?;
     saltation::io::check_writable(&out)?;
     let levels =
         saltation::tradeoff::levels(&scene, saltation::tradeoff::LevelSet { column: true, les });
@@ -449,7 +449,7 @@ fn cmd_tradeoff(
     let results = saltation::tradeoff::run_levels(&scene, &levels, &mut |i, l| {
         eprintln!("[{}/{n}] {}", i + 1, l.name);
     })?;
-    saltation::io::write_tradeoff(&out, &results)?;
+    saltation::tradeoff::write_study(&out, &results)?;
     let reference = results.last().expect("at least one level");
     say!(
         "{:<38} {:>9} {:>11} {:>9} {:>9} {:>9}",
@@ -493,7 +493,7 @@ fn cmd_sweep(
         Some(s) => sweep::parse_shard(s)?,
         None => (0, 1),
     };
-    let done = saltation::io::open_sweep_dir(&out, &sweep)?;
+    let done = saltation::sweep::dir::open_sweep_dir(&out, &sweep)?;
     let mine: Vec<&sweep::Case> = sweep
         .cases
         .iter()
@@ -522,27 +522,27 @@ fn cmd_sweep(
     let started = std::time::Instant::now();
     // A case that fails does not stop the others: it is recorded, and the
     // sweep ends with the list of failures instead of a table.
-    let failures = std::sync::Mutex::new(Vec::<saltation::io::FailedCase>::new());
+    let failures = std::sync::Mutex::new(Vec::<saltation::sweep::dir::FailedCase>::new());
     sweep::run_parallel(&pending, &|case| -> Result<()> {
         match run_sweep_case(&out, case) {
-            Ok(summary) => {
-                saltation::io::write_case(&out, &header, &case.id, &sweep::row(case, &summary))?
-            }
-            Err(e) => {
-                failures
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .push(saltation::io::FailedCase {
-                        id: case.id.clone(),
-                        inputs: case
-                            .inputs
-                            .iter()
-                            .map(|(k, v)| format!("{k}={v}"))
-                            .collect::<Vec<_>>()
-                            .join(" "),
-                        error: format!("{:#}", anyhow::Error::from(e)),
-                    })
-            }
+            Ok(summary) => saltation::sweep::dir::write_case(
+                &out,
+                &header,
+                &case.id,
+                &sweep::row(case, &summary),
+            )?,
+            Err(e) => failures.lock().unwrap_or_else(|p| p.into_inner()).push(
+                saltation::sweep::dir::FailedCase {
+                    id: case.id.clone(),
+                    inputs: case
+                        .inputs
+                        .iter()
+                        .map(|(k, v)| format!("{k}={v}"))
+                        .collect::<Vec<_>>()
+                        .join(" "),
+                    error: format!("{:#}", anyhow::Error::from(e)),
+                },
+            ),
         }
         bar.inc(1);
         bar.set_message(case.id.clone());
@@ -551,7 +551,7 @@ fn cmd_sweep(
     bar.finish_and_clear();
     let mut failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
     failures.sort_by(|a, b| a.id.cmp(&b.id));
-    saltation::io::write_failed(&out, &failures)?;
+    saltation::sweep::dir::write_failed(&out, &failures)?;
     if let Some(first) = failures.first() {
         anyhow::bail!(
             "{} of {} case(s) failed (first: {}{}); all failures in {}; the {} finished case(s) are kept in {}: rerun to retry the failed ones, or `saltation merge {} --out DIR --partial` for a table of the finished cases",
@@ -566,7 +566,7 @@ fn cmd_sweep(
         );
     }
     let ids: Vec<String> = mine.iter().map(|c| c.id.clone()).collect();
-    let missing = saltation::io::write_sweep_table(&out, &header, &ids)?;
+    let missing = saltation::sweep::dir::write_sweep_table(&out, &header, &ids)?;
     anyhow::ensure!(
         missing.is_empty(),
         "cases {} did not finish",
@@ -591,7 +591,7 @@ fn run_sweep_case(
     out: &std::path::Path,
     case: &saltation::sweep::Case,
 ) -> Result<sim::Summary, saltation::sweep::SweepError> {
-    let path = saltation::io::case_checkpoint_path(out, &case.id);
+    let path = saltation::sweep::dir::case_checkpoint_path(out, &case.id);
     if case.scene.run.checkpoint_interval <= 0.0 {
         return saltation::sweep::run_case(case, None);
     }
@@ -623,7 +623,7 @@ fn run_sweep_case(
 }
 
 fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {
-    let (n, missing) = saltation::io::merge_sweeps(&dirs, &out)?;
+    let (n, missing) = saltation::sweep::dir::merge_sweeps(&dirs, &out)?;
     if !missing.is_empty() && !partial {
         anyhow::bail!(
             "{} case(s) missing ({}{}): run their shards, or pass --partial",
@@ -720,7 +720,7 @@ fn cmd_check_extremes(out: PathBuf) -> Result<()> {
         .with_max_len(1)
         .map(saltation::extremes::check)
         .collect();
-    saltation::io::write_extremes(&out, &verdicts)?;
+    saltation::extremes::write_table(&out, &verdicts)?;
     let failed = verdicts.iter().filter(|v| !v.pass).count();
     for v in &verdicts {
         let q = v
@@ -757,14 +757,16 @@ fn cmd_report(dirs: Vec<PathBuf>, out: PathBuf) -> Result<()> {
         }
         if d.join("summary.json").exists() || d.join("scene.toml").exists() {
             // A run directory; one without summary.json is refused as unfinished.
-            runs.push(saltation::io::read_run(d)?);
+            runs.push(saltation::report::read_run(d)?);
         } else if d.join("table.csv").exists() && !d.join("level00").exists() {
-            sweeps.push(saltation::io::read_sweep(d)?);
+            sweeps.push(saltation::report::read_sweep(d)?);
         } else if d.join("level00").exists() {
             // A trade-off study: its levels are run directories.
             let mut k = 0;
             while d.join(format!("level{k:02}")).exists() {
-                runs.push(saltation::io::read_run(&d.join(format!("level{k:02}")))?);
+                runs.push(saltation::report::read_run(
+                    &d.join(format!("level{k:02}")),
+                )?);
                 k += 1;
             }
         } else {
@@ -775,7 +777,7 @@ fn cmd_report(dirs: Vec<PathBuf>, out: PathBuf) -> Result<()> {
         }
     }
     let report = saltation::report::build(&runs, &sweeps);
-    saltation::io::write_report(&out, &report)?;
+    saltation::report::write_report(&out, &report)?;
     for c in saltation::report::reference_checks(&runs, &sweeps) {
         let verdict = match c.reproduced {
             Some(true) => "reproduced    ",

@@ -1,5 +1,7 @@
 //! Small numerical primitives every layer may use (a leaf module: it imports
-//! nothing of the crate).
+//! nothing of the crate): compensated sums, FNV-1a checksums.
+
+use serde::{Deserialize, Serialize};
 
 /// The FNV-1a 64-bit offset basis (Fowler, Noll & Vo).
 const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
@@ -20,6 +22,31 @@ pub fn fnv1a64_continue(h: u64, bytes: &[u8]) -> u64 {
 /// FNV-1a, 64 bits, of `bytes`.
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
     fnv1a64_continue(FNV_OFFSET, bytes)
+}
+
+/// Neumaier's compensated sum (Neumaier 1974, an improved Kahan summation):
+/// budgets close to round-off over millions of terms.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CompensatedSum {
+    sum: f64,
+    compensation: f64,
+}
+
+impl CompensatedSum {
+    #[inline]
+    pub fn add(&mut self, x: f64) {
+        let t = self.sum + x;
+        if self.sum.abs() >= x.abs() {
+            self.compensation += (self.sum - t) + x;
+        } else {
+            self.compensation += (x - t) + self.sum;
+        }
+        self.sum = t;
+    }
+    #[inline]
+    pub fn value(&self) -> f64 {
+        self.sum + self.compensation
+    }
 }
 
 #[cfg(test)]

@@ -1,7 +1,6 @@
 //! Every shipped scene and sweep parses and validates, and the shipped table
 //! is one the fit reads.
 
-use saltation::scene::Scene;
 use saltation::sweep::Sweep;
 use std::path::Path;
 
@@ -12,7 +11,8 @@ fn shipped_scenes_and_sweeps_are_valid() {
     for e in std::fs::read_dir(root.join("validation/scenes")).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
-            Scene::load(Some(&p), &[]).unwrap_or_else(|err| panic!("{}: {err}", p.display()));
+            saltation::run_files::load_scene(Some(&p), &[])
+                .unwrap_or_else(|err| panic!("{}: {err}", p.display()));
             scenes += 1;
         }
     }

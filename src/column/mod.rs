@@ -416,7 +416,7 @@ impl Flow for ColumnFlow {
     }
 
     fn particle_force_total(&self) -> [f64; 3] {
-        let mut s = crate::stats::CompensatedSum::default();
+        let mut s = crate::numerics::CompensatedSum::default();
         for f in &self.pending_force {
             s.add(*f);
         }
@@ -482,6 +482,14 @@ impl Flow for ColumnFlow {
 
     fn model_name(&self) -> &'static str {
         "column"
+    }
+
+    fn two_way(&self) -> bool {
+        true
+    }
+
+    fn needs_grain_turbulence_model(&self) -> bool {
+        true
     }
 
     fn save_state(&self) -> Vec<u8> {

@@ -5,8 +5,10 @@
 //! or, where the numerics cannot hold (forward Euler far above its stability
 //! limit), stop with a diagnosis that says so.
 
+use crate::io::{csv_text, num, write_atomic, IoError};
 use crate::scene::Scene;
 use crate::sim::{run_scene, SimError, Summary};
+use std::path::Path;
 
 /// What a case must do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -336,4 +338,42 @@ pub fn check(case: &ExtremeCase) -> Verdict {
             summary: None,
         },
     }
+}
+/// Write the extremes matrix summary `table.csv`.
+pub fn write_table(dir: &Path, verdicts: &[Verdict]) -> Result<(), IoError> {
+    let quote = |s: &str| format!("\"{}\"", s.replace('"', "'"));
+    let text = csv_text(
+        &[
+            "case",
+            "expect",
+            "pass",
+            "Q_kg_m_s",
+            "u_star_m_s",
+            "u_star_eq_m_s",
+            "mass_aloft_kg_m2",
+            "steady",
+            "wall_time_s",
+            "note",
+            "overrides",
+        ],
+        verdicts.iter().map(|v| {
+            let s = v.summary.as_ref();
+            let f = |g: fn(&Summary) -> f64| s.map(|s| num(g(s))).unwrap_or_default();
+            vec![
+                quote(&v.case.name),
+                format!("{:?}", v.case.expect).to_lowercase(),
+                v.pass.to_string(),
+                f(|s| s.q),
+                f(|s| s.u_star),
+                f(|s| s.u_star_eq),
+                f(|s| s.mass_aloft),
+                s.map(|s| s.steady.to_string()).unwrap_or_default(),
+                s.map(|s| format!("{:.3}", s.wall_time_s))
+                    .unwrap_or_default(),
+                quote(&v.note),
+                quote(&v.case.overrides.join(" ")),
+            ]
+        }),
+    );
+    write_atomic(&dir.join("table.csv"), text.as_bytes())
 }

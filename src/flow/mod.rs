@@ -117,7 +117,18 @@ pub trait Flow: Sync {
     fn step(&mut self, dt: f64) -> Result<(), FlowError>;
 
     /// Short name written into summaries (`prescribed`, `column`, `les`).
+    /// A label only: what the physics depends on is asked of the methods below.
     fn model_name(&self) -> &'static str;
+
+    /// Whether the air feels the grains (two-way coupling): only then can the
+    /// stress at the bed balance the imposed u*² (the steady test checks it).
+    fn two_way(&self) -> bool;
+
+    /// Whether the flow is a horizontally averaged mean wind whose turbulence
+    /// the grains must be given by a model (the Ornstein–Uhlenbeck velocities
+    /// of `grains::turbulence`, when the scene asks for them). The LES resolves
+    /// its turbulence; the prescribed log law is a fixed test flow.
+    fn needs_grain_turbulence_model(&self) -> bool;
 
     /// Everything about the flow that affects its future, as bytes (checkpoints).
     fn save_state(&self) -> Vec<u8>;
@@ -261,6 +272,14 @@ impl Flow for PrescribedFlow {
 
     fn model_name(&self) -> &'static str {
         "prescribed"
+    }
+
+    fn two_way(&self) -> bool {
+        false
+    }
+
+    fn needs_grain_turbulence_model(&self) -> bool {
+        false
     }
 
     fn save_state(&self) -> Vec<u8> {

@@ -198,7 +198,7 @@ impl Parcels {
 
     /// Total mass aloft [kg], compensated summation.
     pub fn total_mass(&self) -> f64 {
-        let mut s = crate::stats::CompensatedSum::default();
+        let mut s = crate::numerics::CompensatedSum::default();
         for i in 0..self.len() {
             s.add(self.mass(i));
         }

@@ -1169,6 +1169,14 @@ impl Flow for LesFlow {
         "les"
     }
 
+    fn two_way(&self) -> bool {
+        true
+    }
+
+    fn needs_grain_turbulence_model(&self) -> bool {
+        false
+    }
+
     fn save_state(&self) -> Vec<u8> {
         LesFlow::save_state(self)
     }

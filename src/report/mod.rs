@@ -6,6 +6,9 @@
 //! It checks the reference study's known results (PHYSICS §7) against what the
 //! outputs show and marks each reproduced or not, with the numbers.
 
+mod files;
+pub use files::{read_run, read_sweep, write_report, ReadError};
+
 use crate::fit::{self, FitLaw, Table};
 use crate::scene::Scene;
 use crate::sim::Summary;

@@ -235,7 +235,7 @@ pub struct OutputSection {
 }
 
 /// A complete, validated scene. Build it with [`Scene::default`],
-/// [`Scene::from_toml_str`] or [`Scene::load`]; then every value is in range.
+/// [`Scene::from_toml_str`] (or `run_files::load_scene`); then every value is in range.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
@@ -488,20 +488,6 @@ impl Scene {
         }
         Self::apply_overrides(&mut tree, overrides)?;
         Scene::from_tree(tree)
-    }
-
-    /// Read a scene file (or the default scene when `path` is `None`), apply overrides.
-    pub fn load(path: Option<&std::path::Path>, overrides: &[String]) -> Result<Scene, SceneError> {
-        match path {
-            None => Scene::from_toml_str("", overrides),
-            Some(p) => {
-                let text = std::fs::read_to_string(p).map_err(|e| SceneError::File {
-                    path: p.display().to_string(),
-                    reason: e.to_string(),
-                })?;
-                Scene::from_toml_str(&text, overrides)
-            }
-        }
     }
 
     /// A copy of this scene with overrides applied and validated.

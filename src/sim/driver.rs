@@ -313,7 +313,7 @@ fn run_simulation_primed<F: Flow>(
     mut prime: Option<Prime<F>>,
 ) -> Result<(RunOutput, Simulation<F>), SimError> {
     let started = Instant::now();
-    let mut stats = Statistics::new(scene, log_law_height(scene));
+    let mut stats = Statistics::new(scene, log_law_height(scene), sim.flow.two_way());
     let heights = profile_heights(scene);
     let mut wind_before = vec![0.0; heights.len()];
     let mut initial_mass = 0.0;
@@ -406,7 +406,7 @@ fn run_simulation_primed<F: Flow>(
     let mut over = eroding && run_is_over(scene, &sim, &stats);
     while !over {
         sim.step()?;
-        stats.observe(&sim);
+        stats.observe(&sim.view());
         report(&sim, &mut next_report, false);
         save(
             &sim,

@@ -13,8 +13,8 @@ pub mod memory;
 use crate::bed::Bed;
 use crate::flow::{Flow, FlowError};
 use crate::grains::{self, DragParams, GrainStep, Launch, Parcels, StepEvents, StepScratch};
+use crate::numerics::CompensatedSum;
 use crate::scene::{Scene, SceneError, Switch};
-use crate::stats::CompensatedSum;
 use crate::surface::{Surface, SurfaceTally};
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -83,7 +83,7 @@ impl<F: Flow> Simulation<F> {
             Switch::On => true,
             Switch::Off => false,
             Switch::Auto => turbulence_needed(scene, &drag),
-        } && flow.model_name() == "column";
+        } && flow.needs_grain_turbulence_model();
         Ok(Simulation {
             flow,
             parcels: Parcels::default(),
@@ -224,6 +224,18 @@ impl<F: Flow> Simulation<F> {
             });
         }
         Ok(())
+    }
+
+    /// What observers see of the simulation now.
+    pub fn view(&self) -> crate::stats::StepView<'_, F> {
+        crate::stats::StepView {
+            flow: &self.flow,
+            parcels: &self.parcels,
+            tally: &self.tally,
+            exited_mass: self.exited_mass.value(),
+            time_since_erosion: self.time_since_erosion(),
+            last_dt: self.last_dt(),
+        }
     }
 
     /// Δ(mass aloft) − (entrained + splashed − deposited − exited) [kg], given the

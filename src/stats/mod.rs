@@ -9,37 +9,31 @@
 //! and Q = Σ over parcels below H_Q of m_n u_n / (L_x L_y) = ∫₀^{H_Q} q dz.
 
 use crate::flow::Flow;
-use crate::sim::Simulation;
+use crate::grains::Parcels;
+use crate::numerics::CompensatedSum;
+use crate::surface::SurfaceTally;
 use serde::{Deserialize, Serialize};
 
-/// Neumaier's compensated sum: budgets close to round-off over millions of terms.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CompensatedSum {
-    sum: f64,
-    compensation: f64,
-}
-
-impl CompensatedSum {
-    #[inline]
-    pub fn add(&mut self, x: f64) {
-        let t = self.sum + x;
-        if self.sum.abs() >= x.abs() {
-            self.compensation += (self.sum - t) + x;
-        } else {
-            self.compensation += (x - t) + self.sum;
-        }
-        self.sum = t;
-    }
-    #[inline]
-    pub fn value(&self) -> f64 {
-        self.sum + self.compensation
-    }
+/// What an observer sees of a running simulation after a step: the flow, the
+/// parcels aloft, the surface accounts and the clock. A narrow, read-only view
+/// (the simulation hands it out), so observers depend on the physics layers
+/// and not on the simulation that owns them.
+pub struct StepView<'a, F: Flow> {
+    pub flow: &'a F,
+    pub parcels: &'a Parcels,
+    pub tally: &'a SurfaceTally,
+    /// Mass that left through the top so far [kg].
+    pub exited_mass: f64,
+    /// Time since the bed became erodible [s] (negative during spin-up).
+    pub time_since_erosion: f64,
+    /// The step just taken [s].
+    pub last_dt: f64,
 }
 
 /// Something that watches the simulation after every step (statistics,
 /// writers, stop rules). It may read the simulation but not change it.
 pub trait Observer<F: Flow> {
-    fn observe(&mut self, sim: &Simulation<F>);
+    fn observe(&mut self, view: &StepView<F>);
 }
 
 /// One sample of the time series.
@@ -215,8 +209,9 @@ pub struct Statistics {
 
 impl Statistics {
     /// Statistics of `scene`, with the log-law friction velocity taken at
-    /// `log_law_height` [m].
-    pub fn new(scene: &crate::scene::Scene, log_law_height: f64) -> Statistics {
+    /// `log_law_height` [m]; `two_way`: the flow feels the grains, so the
+    /// steady test also requires the bed momentum balance to close.
+    pub fn new(scene: &crate::scene::Scene, log_law_height: f64, two_way: bool) -> Statistics {
         let o = &scene.output;
         let layers = (o.profile_top / o.layer_thickness).round().max(1.0) as usize;
         let layer_thickness = o.profile_top / layers as f64;
@@ -232,7 +227,7 @@ impl Statistics {
             tolerance: scene.run.steady_tolerance,
             imposed_stress: scene.forcing.u_star.powi(2),
             air_density: scene.fluid.density,
-            check_momentum_balance: scene.flow.model != crate::scene::FlowModel::Prescribed,
+            check_momentum_balance: two_way,
             area: scene.domain.lx * scene.domain.ly,
             log_law_height,
             z0: scene.bed.roughness_length,
@@ -272,20 +267,20 @@ impl Statistics {
         self.completed
     }
 
-    fn totals<F: Flow>(sim: &Simulation<F>) -> [f64; 5] {
-        let t = &sim.tally;
+    fn totals<F: Flow>(sim: &StepView<F>) -> [f64; 5] {
+        let t = sim.tally;
         [
             t.entrained_mass.value(),
             t.splashed_mass.value(),
             t.deposited_mass.value(),
-            sim.exited_mass.value(),
+            sim.exited_mass,
             t.impact_momentum_x.value() - t.launch_momentum_x.value(),
         ]
     }
 
-    fn take_sample<F: Flow>(&mut self, sim: &Simulation<F>, t: f64) {
+    fn take_sample<F: Flow>(&mut self, sim: &StepView<F>, t: f64) {
         let area = sim.flow.domain().bed_area();
-        let p = &sim.parcels;
+        let p = sim.parcels;
         let mut q = CompensatedSum::default();
         let mut q_total = CompensatedSum::default();
         let mut mass_above = CompensatedSum::default();
@@ -496,10 +491,10 @@ impl Statistics {
 }
 
 impl<F: Flow> Observer<F> for Statistics {
-    fn observe(&mut self, sim: &Simulation<F>) {
-        let t = sim.time_since_erosion();
+    fn observe(&mut self, sim: &StepView<F>) {
+        let t = sim.time_since_erosion;
         // Half a step of slack: boundaries fall on steps despite rounding of t.
-        let slack = 0.5 * sim.last_dt();
+        let slack = 0.5 * sim.last_dt;
         if t + slack < 0.0 {
             return;
         }

@@ -15,8 +15,8 @@ pub mod splash;
 use crate::bed::Bed;
 use crate::flow::Flow;
 use crate::grains::{Impact, Launch};
+use crate::numerics::CompensatedSum;
 use crate::scene::{Scene, SceneError};
-use crate::stats::CompensatedSum;
 use rand::Rng;
 
 pub use entrainment::Entrainment;

@@ -30,6 +30,8 @@
 //! "bed.cohesion_energy" = 1e-10
 //! ```
 
+pub mod dir;
+
 use crate::scene::{FlowModel, Scene, SceneError, Switch};
 use crate::sim::driver::resolve_model;
 use crate::sim::{SimError, Summary};
@@ -297,7 +299,8 @@ impl Sweep {
             }
         }
         let base = match &file.scene {
-            Some(p) => Scene::load(Some(&dir.join(p)), &[]).map_err(|e| invalid(e.to_string()))?,
+            Some(p) => crate::run_files::load_scene(Some(&dir.join(p)), &[])
+                .map_err(|e| invalid(e.to_string()))?,
             None => Scene::default(),
         };
         let mut fixed = file.set.clone();

@@ -8,8 +8,10 @@
 //! `parcels×2` are the default scene with the time step halved and with twice
 //! as many parcels.
 
+use crate::io::{csv_text, io_err, num, write_atomic, IoError};
 use crate::scene::{Scene, SceneError};
 use crate::sim::{run_scene, RunOutput, SimError};
+use std::path::Path;
 
 /// One fidelity level: a name and the overrides that make it from the scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -184,4 +186,60 @@ pub fn run_levels(
         });
     }
     Ok(out)
+}
+/// Write the speed–accuracy table `table.csv` of a trade-off study: one row per
+/// level, deviations relative to the last (reference) level.
+pub fn write_study(dir: &Path, results: &[LevelResult]) -> Result<(), IoError> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let Some(reference) = results.last() else {
+        return Ok(());
+    };
+    let text = csv_text(
+        &[
+            "level",
+            "model",
+            "scheme",
+            "dt_s",
+            "parcel_mass_kg",
+            "turbulence",
+            "wall_time_s",
+            "Q_kg_m_s",
+            "Q_sd_kg_m_s",
+            "u_star_eq_m_s",
+            "parcels",
+            "steady",
+            "rel_err_Q",
+            "rel_err_u_star_eq",
+            "rel_err_q_profile",
+        ],
+        results.iter().map(|r| {
+            let d = deviation(&r.output, &reference.output);
+            let s = &r.output.summary;
+            vec![
+                format!("\"{}\"", r.level.name),
+                s.model.clone(),
+                match r.scene.column.scheme {
+                    crate::scene::ColumnScheme::Transient => "transient".into(),
+                    crate::scene::ColumnScheme::QuasiSteady => "quasi-steady".into(),
+                },
+                num(r.scene.numerics.dt),
+                num(r.scene.numerics.parcel_mass),
+                s.turbulence.to_string(),
+                format!("{:.3}", s.wall_time_s),
+                num(s.q),
+                num(s.q_sd),
+                num(s.u_star_eq),
+                format!("{:.0}", s.parcels),
+                s.steady.to_string(),
+                num(d.q),
+                num(d.u_star_eq),
+                num(d.q_profile),
+            ]
+        }),
+    );
+    write_atomic(&dir.join("table.csv"), text.as_bytes())?;
+    for (i, r) in results.iter().enumerate() {
+        crate::run_files::write_run(&dir.join(format!("level{i:02}")), &r.scene, &r.output)?;
+    }
+    Ok(())
 }

@@ -22,7 +22,7 @@ pub enum PrecursorIoError {
     #[error("no cache directory for precursors: set SALTATION_CACHE_DIR (or HOME)")]
     NoCache,
     #[error(transparent)]
-    Write(#[from] super::IoError),
+    Write(#[from] crate::io::IoError),
 }
 
 /// The directory of the precursors shipped with the source (read only).
@@ -121,7 +121,7 @@ pub fn check_writable(path: &Path) -> Result<(), PrecursorIoError> {
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    Ok(super::check_writable(dir)?)
+    Ok(crate::io::check_writable(dir)?)
 }
 
 /// The spin-up record of a precursor as CSV (time, resolved TKE, stress

@@ -1,0 +1,123 @@
+//! The report's files: run and sweep directories read back, the report written.
+
+use super::{Report, RunData, SweepData};
+use crate::io::{io_err, read_csv, read_numeric, write_atomic, IoError};
+use crate::numerics::fnv1a64;
+use crate::run_files::SCENE_FINGERPRINT_KEY;
+use std::fs;
+use std::path::Path;
+use thiserror::Error;
+
+/// Why a sweep directory could not be read.
+///
+/// Each variant's message names the file.
+#[derive(Debug, Error)]
+pub enum ReadError {
+    #[error(transparent)]
+    Io(#[from] IoError),
+    /// A sweep table that the fit's reader refuses.
+    #[error(transparent)]
+    Table(#[from] crate::fit::FitError),
+}
+
+/// Read a run directory written by [`crate::run_files::write_run`]. A directory without
+/// `summary.json` is an unfinished or failed run and is refused, and so is one
+/// whose summary and scene disagree (files of two different runs).
+pub fn read_run(dir: &Path) -> Result<RunData, IoError> {
+    let summary_path = dir.join("summary.json");
+    if !summary_path.exists() {
+        return Err(IoError::Format {
+            path: dir.display().to_string(),
+            reason: "no summary.json: the run did not finish (or failed while writing); rerun it"
+                .into(),
+        });
+    }
+    let text = fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| IoError::Format {
+        path: summary_path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let recorded = value
+        .get(SCENE_FINGERPRINT_KEY)
+        .and_then(|v| v.as_str())
+        .map(str::to_string);
+    let summary: crate::sim::Summary =
+        serde_json::from_value(value).map_err(|e| IoError::Format {
+            path: summary_path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    let scene_path = dir.join("scene.toml");
+    let scene_text = fs::read_to_string(&scene_path).map_err(io_err(&scene_path))?;
+    let scene =
+        crate::scene::Scene::from_toml_str(&scene_text, &[]).map_err(|e| IoError::Format {
+            path: scene_path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    let mixed = |what: String| {
+        IoError::Format {
+        path: dir.display().to_string(),
+        reason: format!(
+            "summary.json and scene.toml belong to different runs ({what}); rerun into an empty directory"
+        ),
+    }
+    };
+    if let Some(fp) = recorded {
+        let actual = format!("{:016x}", fnv1a64(scene_text.as_bytes()));
+        if fp != actual {
+            return Err(mixed(format!(
+                "scene fingerprint {fp} in the summary, {actual} of scene.toml"
+            )));
+        }
+    }
+    if summary.seed != scene.numerics.seed {
+        return Err(mixed(format!(
+            "seed {} against numerics.seed = {}",
+            summary.seed, scene.numerics.seed
+        )));
+    }
+    if summary.u_star != scene.forcing.u_star {
+        return Err(mixed(format!(
+            "u* {} against forcing.u_star = {}",
+            summary.u_star, scene.forcing.u_star
+        )));
+    }
+    Ok(RunData {
+        name: dir.display().to_string(),
+        scene,
+        summary,
+        profiles: read_numeric(
+            &dir.join("profiles.csv"),
+            &["z_m", "dz_m", "concentration_kg_m3"],
+        )?,
+        series: read_numeric(
+            &dir.join("timeseries.csv"),
+            &["t_s", "mass_aloft_kg_m2", "Q_kg_m_s"],
+        )?,
+    })
+}
+
+/// Read a sweep (or merged, or shipped) directory's `table.csv`.
+pub fn read_sweep(dir: &Path) -> Result<SweepData, ReadError> {
+    let path = dir.join("table.csv");
+    let table = crate::fit::read_table(&path)?;
+    let (header, rows) = read_csv(&path)?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "sweep".into());
+    Ok(SweepData {
+        name,
+        table,
+        header,
+        rows,
+    })
+}
+
+/// Write `index.html`, `report.md` and `plots/*.svg`.
+pub fn write_report(dir: &Path, report: &Report) -> Result<(), IoError> {
+    for (file, svg) in &report.plots {
+        write_atomic(&dir.join("plots").join(file), svg.as_bytes())?;
+    }
+    write_atomic(&dir.join("report.md"), report.markdown.as_bytes())?;
+    write_atomic(&dir.join("index.html"), report.html.as_bytes())
+}

@@ -1,0 +1,264 @@
+//! A sweep directory: its manifest (`sweep.json`, claimed atomically), one
+//! file per finished case (`cases/<id>.csv`, plus the checkpoint of a case in
+//! progress), failures, the assembled `table.csv`, and the merge of shards.
+
+use crate::io::{io_err, sync_dir, temp_file_in, write_atomic, IoError};
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// What a sweep directory records about its sweep (`sweep.json`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct SweepManifest {
+    pub source: String,
+    pub fingerprint: String,
+    pub cases: usize,
+    pub header: Vec<String>,
+}
+
+/// Prepare `dir` for `sweep`: claim it, or check that it holds the same sweep
+/// (so a rerun resumes it). Returns the ids of the cases already done.
+///
+/// The claim is atomic: `sweep.json` is written complete into a temporary file
+/// and then linked into place only if no manifest exists yet (create-new
+/// semantics), so of two sweeps started at once into one new directory exactly
+/// one owns it and the other is refused before it runs a case. Two runs of the
+/// *same* sweep at once are allowed: every case is deterministic and written
+/// atomically, so they only duplicate work, never mix rows.
+pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<String>, IoError> {
+    let manifest = SweepManifest {
+        source: sweep.source.clone(),
+        fingerprint: sweep.fingerprint(),
+        cases: sweep.cases.len(),
+        header: sweep.header(),
+    };
+    claim_sweep_dir(dir, &manifest)?;
+    fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
+    Ok(done_cases(dir)?.into_keys().collect())
+}
+
+/// Make `dir` the directory of the sweep `manifest` describes: create its
+/// `sweep.json` if there is none (atomically, create-new), else require the
+/// one there to name the same sweep. A directory that holds case files but no
+/// manifest is refused: its rows could belong to anything.
+fn claim_sweep_dir(dir: &Path, manifest: &SweepManifest) -> Result<(), IoError> {
+    let path = dir.join("sweep.json");
+    fs::create_dir_all(dir).map_err(io_err(dir))?;
+    if !path.exists() && !done_cases(dir)?.is_empty() {
+        return Err(IoError::Format {
+            path: dir.join("cases").display().to_string(),
+            reason: "holds case files but no sweep.json, so they cannot be told apart from this sweep's; use another --out".into(),
+        });
+    }
+    let json = serde_json::to_string_pretty(manifest).expect("manifest serialises");
+    let mut tmp = temp_file_in(dir, ".sweep.json.")?;
+    tmp.write_all(json.as_bytes()).map_err(io_err(tmp.path()))?;
+    tmp.as_file().sync_all().map_err(io_err(tmp.path()))?;
+    match tmp.persist_noclobber(&path) {
+        Ok(_) => {
+            sync_dir(dir);
+            Ok(())
+        }
+        Err(e) if e.error.kind() == std::io::ErrorKind::AlreadyExists => {
+            // The temporary file is removed when `e` drops.
+            let old = read_manifest(dir)?;
+            if old.fingerprint != manifest.fingerprint {
+                return Err(IoError::Format {
+                    path: path.display().to_string(),
+                    reason: format!(
+                        "this directory holds another sweep (fingerprint {} from {}, this one {} from {}); use another --out",
+                        old.fingerprint, old.source, manifest.fingerprint, manifest.source
+                    ),
+                });
+            }
+            Ok(())
+        }
+        Err(e) => Err(IoError::Io {
+            path: path.display().to_string(),
+            source: e.error,
+        }),
+    }
+}
+
+fn read_manifest(dir: &Path) -> Result<SweepManifest, IoError> {
+    let path = dir.join("sweep.json");
+    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+    serde_json::from_str(&text).map_err(|e| IoError::Format {
+        path: path.display().to_string(),
+        reason: format!("not a sweep manifest: {e}"),
+    })
+}
+
+/// The finished cases of a sweep directory: id → row text (without header).
+fn done_cases(dir: &Path) -> Result<std::collections::BTreeMap<String, String>, IoError> {
+    let cases = dir.join("cases");
+    let mut out = std::collections::BTreeMap::new();
+    let Ok(entries) = fs::read_dir(&cases) else {
+        return Ok(out);
+    };
+    for e in entries {
+        let e = e.map_err(io_err(&cases))?;
+        let name = e.file_name().to_string_lossy().to_string();
+        // Temporary files of interrupted writes start with a dot: not done.
+        if let Some(id) = name.strip_suffix(".csv").filter(|_| !name.starts_with('.')) {
+            let text = fs::read_to_string(e.path()).map_err(io_err(&e.path()))?;
+            if let Some(row) = text.lines().nth(1) {
+                out.insert(id.to_string(), row.to_string());
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Record a finished case atomically (header and one row), then remove the
+/// checkpoint it may have left while in progress: once the row is on disk the
+/// checkpoint can only mislead.
+pub fn write_case(dir: &Path, header: &[String], id: &str, row: &[String]) -> Result<(), IoError> {
+    let text = format!("{}\n{}\n", header.join(","), row.join(","));
+    write_atomic(
+        &dir.join("cases").join(format!("{id}.csv")),
+        text.as_bytes(),
+    )?;
+    let checkpoint = case_checkpoint_path(dir, id);
+    match fs::remove_file(&checkpoint) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io_err(&checkpoint)(e)),
+        _ => Ok(()),
+    }
+}
+
+/// Where a sweep in `dir` keeps the checkpoint of case `id` while it runs
+/// (its scene's `run.checkpoint_interval` > 0): a rerun of the sweep resumes
+/// the case from it. Not a `.csv`, so never counted as a finished case.
+pub fn case_checkpoint_path(dir: &Path, id: &str) -> PathBuf {
+    dir.join("cases").join(format!("{id}.checkpoint.bin"))
+}
+
+/// A case of a sweep that stopped with an error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedCase {
+    pub id: String,
+    /// The case's inputs as `key=value` words.
+    pub inputs: String,
+    /// The error with its causes, one line.
+    pub error: String,
+}
+
+/// Record the failed cases of a sweep run as `failed.csv` (case, inputs,
+/// error; quoted as CSV needs), or remove a stale one when none failed. The
+/// finished cases stay in `cases/`; `table.csv` is written only when every
+/// case has finished, so a partial table is never named as the complete one.
+pub fn write_failed(dir: &Path, failed: &[FailedCase]) -> Result<(), IoError> {
+    let path = dir.join("failed.csv");
+    if failed.is_empty() {
+        return match fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io_err(&path)(e)),
+            _ => Ok(()),
+        };
+    }
+    let format_err = |e: csv::Error| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(["case", "inputs", "error"])
+        .map_err(format_err)?;
+    for f in failed {
+        w.write_record([&f.id, &f.inputs, &f.error])
+            .map_err(format_err)?;
+    }
+    let bytes = w.into_inner().map_err(|e| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    write_atomic(&path, &bytes)
+}
+
+/// Assemble `table.csv` from the finished cases, in case order. Returns the
+/// ids of cases of `expected` that are missing.
+pub fn write_sweep_table(
+    dir: &Path,
+    header: &[String],
+    expected: &[String],
+) -> Result<Vec<String>, IoError> {
+    let done = done_cases(dir)?;
+    let mut text = header.join(",");
+    text.push('\n');
+    let mut missing = Vec::new();
+    for id in expected {
+        match done.get(id) {
+            Some(row) => {
+                text.push_str(row);
+                text.push('\n');
+            }
+            None => missing.push(id.clone()),
+        }
+    }
+    write_atomic(&dir.join("table.csv"), text.as_bytes())?;
+    Ok(missing)
+}
+
+/// Join shard directories of one sweep into `out`. Every shard must hold the
+/// same sweep; a case found in two shards must have the same row (apart from
+/// its wall time). Returns the number of cases and the missing ones.
+pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>), IoError> {
+    let first = dirs.first().ok_or_else(|| IoError::Format {
+        path: out.display().to_string(),
+        reason: "nothing to merge: name at least one sweep directory".into(),
+    })?;
+    let manifest = read_manifest(first)?;
+    let wall = manifest.header.iter().position(|h| h == "wall_time_s");
+    let strip = |row: &str| -> Vec<String> {
+        row.split(',')
+            .enumerate()
+            .filter(|(i, _)| Some(*i) != wall)
+            .map(|(_, v)| v.to_string())
+            .collect()
+    };
+    let mut rows: std::collections::BTreeMap<String, String> = std::collections::BTreeMap::new();
+    for d in dirs {
+        let m = read_manifest(d)?;
+        if m.fingerprint != manifest.fingerprint {
+            return Err(IoError::Format {
+                path: d.join("sweep.json").display().to_string(),
+                reason: format!(
+                    "a different sweep (fingerprint {}) from {} ({})",
+                    m.fingerprint,
+                    first.display(),
+                    manifest.fingerprint
+                ),
+            });
+        }
+        for (id, row) in done_cases(d)? {
+            if let Some(prev) = rows.get(&id) {
+                if strip(prev) != strip(&row) {
+                    return Err(IoError::Format {
+                        path: d
+                            .join("cases")
+                            .join(format!("{id}.csv"))
+                            .display()
+                            .to_string(),
+                        reason: format!("case {id} differs from the same case in another shard"),
+                    });
+                }
+                continue;
+            }
+            rows.insert(id, row);
+        }
+    }
+    let same_dir = dirs.iter().any(|d| d == out);
+    if !same_dir {
+        // `out` must be new, empty or hold this same sweep: never another
+        // sweep's manifest, cases and table mixed with these.
+        claim_sweep_dir(out, &manifest)?;
+        fs::create_dir_all(out.join("cases")).map_err(io_err(out))?;
+        for (id, row) in &rows {
+            write_case(out, &manifest.header, id, std::slice::from_ref(row))?;
+        }
+    }
+    let width = manifest.cases.to_string().len().max(4);
+    let expected: Vec<String> = (0..manifest.cases)
+        .map(|i| format!("c{i:0width$}"))
+        .collect();
+    let missing = write_sweep_table(out, &manifest.header, &expected)?;
+    Ok((rows.len(), missing))
+}

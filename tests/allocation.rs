@@ -34,8 +34,11 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 /// Heap allocations made by `steps` LES steps after a warm-up, on a pool of
-/// `threads` (the steps run inside one `install`, so the pool's own job
-/// injection is not counted).
+/// `threads`. The steps run inside one `install`, so the pool's job injection
+/// is not counted, and the warm-up of 12 steps also absorbs the few
+/// allocations made once in the first steps on a fresh pool (1–4 of them,
+/// seen at steps 0–8 of 100 over 28 fresh pools, never later: a one-time
+/// cost, not one per step).
 fn allocations_in_steps(threads: usize, steps: usize) -> u64 {
     let overrides: Vec<String> = [
         "les.nx=16",
@@ -54,8 +57,8 @@ fn allocations_in_steps(threads: usize, steps: usize) -> u64 {
         .build()
         .unwrap();
     pool.install(|| {
-        // Warm-up: past the first (Euler) step and a closure update.
-        for _ in 0..4 {
+        // Warm-up: past the first (Euler) step and closure updates.
+        for _ in 0..12 {
             let dt = flow.max_stable_dt().min(1e-3);
             flow.step(dt).unwrap();
         }

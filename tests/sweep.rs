@@ -214,6 +214,34 @@ fn a_case_killed_mid_run_resumes_from_its_checkpoint_to_the_uninterrupted_row() 
 }
 
 #[test]
+fn a_sweep_directory_of_an_older_version_resumes_and_its_manifest_is_updated() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sweep.toml");
+    let text = short_sweep("0.35, 0.45", 3);
+    std::fs::write(&file, &text).unwrap();
+    let out = dir.path().join("out");
+    assert!(sweep(&file, &out, &[]).status.success());
+    // What versions up to 0.1.0 recorded: the fingerprint of the whole scene
+    // texts, which changes whenever a key is added to the code.
+    let parsed = saltation::sweep::Sweep::parse(&text, "t.toml", dir.path(), &[]).unwrap();
+    let (new, legacy) = (parsed.fingerprint(), parsed.legacy_fingerprint());
+    assert_ne!(new, legacy);
+    let manifest = out.join("sweep.json");
+    let recorded = std::fs::read_to_string(&manifest).unwrap();
+    assert!(recorded.contains(&new));
+    std::fs::write(&manifest, recorded.replace(&new, &legacy)).unwrap();
+    let o = sweep(&file, &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("2 already done"));
+    assert!(std::fs::read_to_string(&manifest).unwrap().contains(&new));
+    // Another sweep's fingerprint is still refused.
+    std::fs::write(&manifest, recorded.replace(&new, "0123456789abcdef")).unwrap();
+    let o = sweep(&file, &out, &[]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("another sweep"));
+}
+
+#[test]
 fn malformed_sweeps_get_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let cases: &[(&str, &[&str])] = &[

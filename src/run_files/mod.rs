@@ -141,7 +141,7 @@ pub fn finished_run(dir: &Path, scene: &Scene) -> Result<Option<crate::sim::Summ
     let Ok(scene_text) = fs::read_to_string(dir.join("scene.toml")) else {
         return Ok(None);
     };
-    if !summary_path.exists() || scene_text != scene.to_toml() {
+    if !summary_path.exists() || !scene.is_described_by(&scene_text) {
         return Ok(None);
     }
     let text = fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;

@@ -521,6 +521,37 @@ impl Scene {
         toml::to_string(self).expect("a scene serialises")
     }
 
+    /// The keys whose values differ from the built-in default, as TOML text:
+    /// what identifies the scene across versions of the code, since a key
+    /// added later (with a default that keeps the old behaviour) does not
+    /// appear in it. Sweep fingerprints are made of it.
+    pub fn non_default_toml(&self) -> String {
+        let default = default_tree();
+        let mut out = Table::new();
+        for (section, body) in self.to_tree() {
+            let (Value::Table(body), Some(Value::Table(base))) = (body, default.get(&section))
+            else {
+                continue;
+            };
+            let changed: Table = body
+                .into_iter()
+                .filter(|(k, v)| base.get(k) != Some(v))
+                .collect();
+            if !changed.is_empty() {
+                out.insert(section, Value::Table(changed));
+            }
+        }
+        toml::to_string(&out).expect("a table serialises")
+    }
+
+    /// Whether `text` (a stored `scene.toml`, perhaps written by an older
+    /// version) describes this scene: parsed with today's defaults for keys it
+    /// lacks, it gives the same scene. A key that no longer exists, or any
+    /// other difference, makes it another scene.
+    pub fn is_described_by(&self, text: &str) -> bool {
+        Scene::from_toml_str(text, &[]).is_ok_and(|stored| stored.to_toml() == self.to_toml())
+    }
+
     fn from_tree(tree: Table) -> Result<Scene, SceneError> {
         let scene: Scene = Value::Table(tree)
             .try_into()
@@ -673,6 +704,40 @@ pub fn documented_default() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn non_default_toml_holds_exactly_the_changed_keys() {
+        assert_eq!(Scene::default().non_default_toml(), "");
+        let s = Scene::default()
+            .with_overrides(&["forcing.u_star=0.55".into(), "les.nx=16".into()])
+            .unwrap();
+        let t: Table = toml::from_str(&s.non_default_toml()).unwrap();
+        assert_eq!(t.len(), 2, "{t:?}");
+        assert_eq!(t["forcing"]["u_star"].as_float(), Some(0.55));
+        assert_eq!(t["les"]["nx"].as_integer(), Some(16));
+    }
+
+    #[test]
+    fn a_stored_scene_from_before_a_key_existed_still_describes_the_scene() {
+        let s = Scene::default()
+            .with_overrides(&["forcing.u_star=0.55".into()])
+            .unwrap();
+        let text = s.to_toml();
+        assert!(s.is_described_by(&text));
+        // An older version knew no output.log_law_height: its scene.toml
+        // lacks the line, and today's default fills it in.
+        let older: String = text
+            .lines()
+            .filter(|l| !l.starts_with("log_law_height"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(older, text);
+        assert!(s.is_described_by(&older));
+        // Any value changed, or a key today's code does not know: another scene.
+        assert!(!s.is_described_by(&text.replace("u_star = 0.55", "u_star = 0.56")));
+        assert!(!s.is_described_by(&format!("{text}\n[bed]\nno_such_key = 1\n")));
+        assert!(!Scene::default().is_described_by(&text));
+    }
 
     fn leaf_paths(t: &Table) -> Vec<String> {
         let mut v = Vec::new();

@@ -324,7 +324,7 @@ fn run_simulation_primed<F: Flow>(
     if let Some(bytes) = checkpoints.as_mut().and_then(|c| c.resume.take()) {
         let bad = |e: checkpoint::CheckpointError| SimError::Checkpoint(e.to_string());
         let (state, flow_bytes) = checkpoint::decode(&bytes).map_err(bad)?;
-        if state.scene != scene.to_toml() {
+        if !scene.is_described_by(&state.scene) {
             return Err(SimError::Checkpoint(
                 "the checkpoint belongs to another scene (scene.toml differs); run without --resume or with the original scene".into(),
             ));

@@ -32,7 +32,7 @@ pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<Str
         cases: sweep.cases.len(),
         header: sweep.header(),
     };
-    claim_sweep_dir(dir, &manifest)?;
+    claim_sweep_dir(dir, &manifest, Some(&sweep.legacy_fingerprint()))?;
     fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
     Ok(done_cases(dir)?.into_keys().collect())
 }
@@ -40,8 +40,14 @@ pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<Str
 /// Make `dir` the directory of the sweep `manifest` describes: create its
 /// `sweep.json` if there is none (atomically, create-new), else require the
 /// one there to name the same sweep. A directory that holds case files but no
-/// manifest is refused: its rows could belong to anything.
-fn claim_sweep_dir(dir: &Path, manifest: &SweepManifest) -> Result<(), IoError> {
+/// manifest is refused: its rows could belong to anything. A manifest that
+/// records `legacy`, the same sweep's fingerprint as older versions made it,
+/// is rewritten with today's.
+fn claim_sweep_dir(
+    dir: &Path,
+    manifest: &SweepManifest,
+    legacy: Option<&str>,
+) -> Result<(), IoError> {
     let path = dir.join("sweep.json");
     fs::create_dir_all(dir).map_err(io_err(dir))?;
     if !path.exists() && !done_cases(dir)?.is_empty() {
@@ -62,6 +68,10 @@ fn claim_sweep_dir(dir: &Path, manifest: &SweepManifest) -> Result<(), IoError> 
         Err(e) if e.error.kind() == std::io::ErrorKind::AlreadyExists => {
             // The temporary file is removed when `e` drops.
             let old = read_manifest(dir)?;
+            if legacy == Some(old.fingerprint.as_str()) && old.fingerprint != manifest.fingerprint {
+                let json = serde_json::to_string_pretty(manifest).expect("manifest serialises");
+                return write_atomic(&path, json.as_bytes());
+            }
             if old.fingerprint != manifest.fingerprint {
                 return Err(IoError::Format {
                     path: path.display().to_string(),
@@ -249,7 +259,7 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
     if !same_dir {
         // `out` must be new, empty or hold this same sweep: never another
         // sweep's manifest, cases and table mixed with these.
-        claim_sweep_dir(out, &manifest)?;
+        claim_sweep_dir(out, &manifest, None)?;
         fs::create_dir_all(out.join("cases")).map_err(io_err(out))?;
         for (id, row) in &rows {
             write_case(out, &manifest.header, id, std::slice::from_ref(row))?;

@@ -411,13 +411,27 @@ impl Sweep {
         h
     }
 
-    /// A fingerprint of the sweep's cases: shards and resumed runs must agree on it.
+    /// A fingerprint of the sweep's cases: shards and resumed runs must agree
+    /// on it. Made of each case's keys that differ from the default scene, so
+    /// a key added to the code later (at a default that keeps the old
+    /// behaviour) leaves it unchanged and a long sweep resumes across versions.
     pub fn fingerprint(&self) -> String {
+        self.fingerprint_of(|s| s.non_default_toml())
+    }
+
+    /// The fingerprint of versions up to 0.1.0 (the cases' whole scene
+    /// text): a sweep directory that records it is still this sweep's, and its
+    /// manifest is brought up to date.
+    pub fn legacy_fingerprint(&self) -> String {
+        self.fingerprint_of(|s| s.to_toml())
+    }
+
+    fn fingerprint_of(&self, text: impl Fn(&Scene) -> String) -> String {
         let h = self
             .cases
             .iter()
             .fold(crate::numerics::fnv1a64(b""), |h, c| {
-                crate::numerics::fnv1a64_continue(h, c.scene.to_toml().as_bytes())
+                crate::numerics::fnv1a64_continue(h, text(&c.scene).as_bytes())
             });
         format!("{h:016x}")
     }

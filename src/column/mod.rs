@@ -1,5 +1,5 @@
 //! The column model: the horizontally averaged streamwise momentum balance on a
-//! vertical grid refined near the bed (PHYSICS §5), the same problem as the LES
+//! vertical grid refined near the bed (docs/model.md §4), the same problem as the LES
 //! with the horizontal dimensions averaged out.
 //!
 //! ∂u/∂t = u*²/L_z + ∂/∂z[ν_t ∂u/∂z] + f_p/ρ_f,  ν_t = l² |∂u/∂z|,
@@ -25,7 +25,7 @@
 //!   deceleration of the air far above the saltation layer.
 //!
 //! The grains' forces on the air are spread linearly to the two nearest levels
-//! and divided by ρ_f L_x L_y Δz (PHYSICS §2); only the streamwise component
+//! and divided by ρ_f L_x L_y Δz (docs/model.md §4.3); only the streamwise component
 //! acts on a horizontally averaged flow (the mean spanwise and vertical
 //! velocities are zero by symmetry and continuity).
 

@@ -105,7 +105,7 @@ impl FitLaw {
         )
     }
 
-    /// The published coefficients (PHYSICS.md §8), `None` for the polynomials.
+    /// The published coefficients (docs/model.md §7.6), `None` for the polynomials.
     /// Bagnold's C depends on whether the bed is `non_uniform`; the joint Durán
     /// fit's literature u\*,it is the one in `conditions` (from the table).
     pub fn literature(self, conditions: &FluxConditions, non_uniform: bool) -> Option<Vec<f64>> {

@@ -1,5 +1,5 @@
 //! Least-squares fits of the mass-flux laws of [`crate::models`] to a sweep
-//! table, per bed (PHYSICS.md §8, NUMERICS.md §F).
+//! table, per bed (docs/model.md §7.6).
 //!
 //! For each **bed** — a distinct combination of the table's dotted input columns
 //! other than `forcing.u_star` — the points (u\*, Q) are fitted by weighted least
@@ -15,7 +15,7 @@
 //! | `quadratic` | a u\*² + b | – |
 //! | `cubic` | a u\*³ + b | – |
 //!
-//! **Threshold.** u\*,it is the bed's u\*,eq at u\* = 0.4 m s⁻¹ (PHYSICS.md §6):
+//! **Threshold.** u\*,it is the bed's u\*,eq at u\* = 0.4 m s⁻¹ (docs/model.md §7.6):
 //! the mean `u_star_eq_m_s` of the rows at that u\*, or, without such a row,
 //! linear interpolation in u\* between the nearest rows on either side; a bed
 //! whose u\* range does not contain 0.4 m s⁻¹ is an error.
@@ -61,7 +61,7 @@ use thiserror::Error;
 
 use crate::models::FluxConditions;
 
-/// The u\* [m s⁻¹] at which u\*,eq defines the impact threshold (PHYSICS.md §6).
+/// The u\* [m s⁻¹] at which u\*,eq defines the impact threshold (docs/model.md §7.6).
 pub const THRESHOLD_U_STAR: f64 = 0.4;
 
 /// Errors of reading and fitting a table: one line naming the file, the line

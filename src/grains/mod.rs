@@ -235,7 +235,7 @@ impl StepScratch {
 /// grain mass) and the relaxation rate 1/τ_p the step used.
 ///
 /// - `Euler`: forward Euler, x¹ = x⁰ + dt u⁰, u¹ = u⁰ + dt (a_drag − g e_z); unstable
-///   for dt > 2 τ_p (PHYSICS §2, the seed's scheme).
+///   for dt > 2 τ_p (docs/model.md §2.4).
 /// - `Exponential`: with the relaxation rate k frozen, du/dt = k (u_f − u) − g e_z is
 ///   solved exactly: u¹ = u_∞ + (u⁰ − u_∞) e^{−k dt}, u_∞ = u_f − (g/k) e_z, and x
 ///   integrates that exponential exactly (an exponential integrator, Hochbruck &

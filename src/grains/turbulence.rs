@@ -6,7 +6,7 @@
 //! u′ ← u′ e^{−h/T} + σ √(1 − e^{−2h/T}) ξ, which keeps the variance σ² for any
 //! h/T (Gillespie 1996). Variances of the neutral surface layer in units of the
 //! local friction velocity u*,loc: σ_u = 2.5, σ_v = 1.9, σ_w = 1.4 (Panofsky &
-//! Dutton 1984; NUMERICS §D); Lagrangian time scale T_L = κ z u*,loc / σ_w²,
+//! Dutton 1984; docs/model.md §2.7); Lagrangian time scale T_L = κ z u*,loc / σ_w²,
 //! shortened for crossing trajectories T = T_L / √(1 + (V_rel/σ_w)²)
 //! (Csanady 1963).
 
@@ -19,10 +19,10 @@ pub const SIGMA_U: f64 = 2.5;
 pub const SIGMA_V: f64 = 1.9;
 pub const SIGMA_W: f64 = 1.4;
 
-/// Update every parcel's fluctuation over a step `h` [s]. `fluid_*` are the
-/// mean air velocities at the parcels (from the last sample). Draws come from
-/// `rng` in parcel order, so the result does not depend on thread count.
-#[allow(clippy::too_many_arguments)]
+/// Update every parcel's fluctuation over a step `h` [s], with the flow's
+/// local friction velocity at each parcel's height setting the variances.
+/// Draws come from `rng` in parcel order, so the result does not depend on
+/// thread count.
 pub fn update_fluctuations<F: Flow, R: Rng + ?Sized>(
     flow: &F,
     parcels: &mut Parcels,

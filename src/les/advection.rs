@@ -1,6 +1,6 @@
 //! The advection term in rotational form, u × ω, dealiased by the 3/2 rule
 //! (Orszag 1971; the form and staggering of Moin & Kim 1982 and
-//! Albertson & Parlange 1999, NUMERICS §B step 3).
+//! Albertson & Parlange 1999, docs/model.md §5.3).
 //!
 //! With ω_z at uvp nodes and ω_x, ω_y at w nodes:
 //! - x at uvp k: v ω_z − ½ (w_{k+1} ω_{y,k+1} + w_k ω_{y,k})

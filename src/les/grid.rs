@@ -1,6 +1,6 @@
 //! The staggered LES grid: periodic, uniform in x and y; stretched in z.
 //!
-//! Layout (NUMERICS §B): u, v and p live at cell centres `z_c[k]`
+//! Layout (docs/model.md §5.2): u, v and p live at cell centres `z_c[k]`
 //! (uvp nodes, `k = 0..nz`), w at the faces `z_w[k]` (w nodes, `k = 0..=nz`),
 //! with w = 0 at the bed (`k = 0`) and the top (`k = nz`). Every 3-D field is
 //! stored as `nz` horizontal planes; a w-node field stores faces `0..nz`, the
@@ -155,7 +155,7 @@ impl Grid {
     }
 
     /// Height of closure level k: the first uvp node for k = 0, face k above.
-    /// The sub-grid model is evaluated on these levels (NUMERICS §C: at w
+    /// The sub-grid model is evaluated on these levels (docs/model.md §5.4: at w
     /// nodes, and at z₁ where the wall model sets the gradient).
     #[inline]
     pub fn z_level(&self, k: usize) -> f64 {

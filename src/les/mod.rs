@@ -1,4 +1,4 @@
-//! The 3-D large-eddy simulation of the surface layer (PHYSICS §4, NUMERICS §B–C).
+//! The 3-D large-eddy simulation of the surface layer (docs/model.md §5).
 //!
 //! A pseudo-spectral (x, y) / finite-difference (z) LES on a staggered,
 //! vertically stretched grid, in the lineage of Moeng (1984) and
@@ -299,7 +299,7 @@ impl std::fmt::Debug for LesFlow {
 
 impl LesFlow {
     /// Build the LES of a scene, started from the log profile plus noise
-    /// (PHYSICS §4), projected divergence-free. An error names the key, the
+    /// (docs/model.md §5.9), projected divergence-free. An error names the key, the
     /// value and what is accepted.
     pub fn from_scene(scene: &Scene) -> Result<LesFlow, String> {
         Ok(LesFlow::new(LesConfig::from_scene(scene)?))
@@ -771,7 +771,7 @@ impl LesFlow {
     }
 
     /// The diffusive rate ν_T,max × (π²(1/dx² + 1/dy²) + 4/dz²) of the last
-    /// stresses [s⁻¹] (the explicit-diffusion step limit is 0.5 over it).
+    /// stresses [s⁻¹] (the explicit-diffusion step limit is `les.diffusion_number` over it).
     pub fn diffusion_rate(&self) -> f64 {
         self.visc_rate
     }

@@ -1,6 +1,6 @@
 //! Pressure projection: per horizontal wavenumber a tridiagonal Poisson
 //! problem in z with Neumann conditions from w = 0 at the bed and the top
-//! (NUMERICS §B step 6; the fractional-step method of Chorin 1968 on the
+//! (docs/model.md §5.7; the fractional-step method of Chorin 1968 on the
 //! staggered grid of Harlow & Welch 1965, as in Albertson & Parlange 1999).
 //!
 //! The discrete operator is exactly D G, the divergence of the discrete

@@ -3,7 +3,7 @@
 //! Lagrangian averaging of Meneveau, Lund & Cabot (1996) and the dynamic
 //! procedure of Germano et al. (1991) and Lilly (1992); and, as the cheap
 //! option, the Smagorinsky (1963) model with the wall damping of
-//! Mason & Thomson (1992). NUMERICS §C.
+//! Mason & Thomson (1992). See docs/model.md §5.4.
 //!
 //! Placement. S_11, S_22, S_33, S_12 are formed at uvp nodes, S_13, S_23 at
 //! w nodes. The closure is evaluated on "closure levels": level 0 is the first
@@ -46,7 +46,7 @@ pub struct PlaneStats {
     pub nu_max: f64,
 }
 
-/// Initial coefficient of the Lagrangian averages, C² = 0.03 (NUMERICS §C).
+/// Initial coefficient of the Lagrangian averages, C² = 0.03 (docs/model.md §5.4; Bou-Zeid et al. 2005).
 pub const LASD_INITIAL_C2: f64 = 0.03;
 /// Time-scale coefficient θ of T = θ Δ (F_LM F_MM)^{−1/8} (Meneveau et al. 1996).
 pub const LASD_THETA: f64 = 1.5;
@@ -243,7 +243,7 @@ impl Sgs {
             });
     }
 
-    /// Update the LASD coefficient C²_Δ of every level (NUMERICS §C), with
+    /// Update the LASD coefficient C²_Δ of every level (docs/model.md §5.4), with
     /// Δt_L = the time accumulated since the previous update.
     #[allow(clippy::too_many_arguments)]
     pub fn update_lasd(

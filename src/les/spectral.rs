@@ -250,7 +250,7 @@ pub fn zero_nyquist(g: &Grid, s: &mut [Complex64]) {
 }
 
 /// A sharp circular spectral cutoff k_h < π / (α Δ_h), Δ_h = √(dx dy)
-/// (the test filters of NUMERICS §C: α = 2 for the 2Δ filter, 4 for 4Δ).
+/// (the LASD test filters, docs/model.md §5.4: α = 2 for the 2Δ filter, 4 for 4Δ).
 #[derive(Debug, Clone)]
 pub struct SpectralFilter {
     /// 1 inside the cutoff, 0 outside, per spectral index.

@@ -124,7 +124,7 @@ impl LesFlow {
     /// Root-mean-square relative deviation of the total (resolved + SGS) shear
     /// stress from its equilibrium u*²(1 − z/lz) over the faces in the lower
     /// half of the domain: zero for a boundary layer in equilibrium with the
-    /// imposed pressure gradient (PHYSICS §4), large while it spins up.
+    /// imposed pressure gradient (docs/model.md §1, eq. 1.1), large while it spins up.
     pub fn stress_deviation(&self) -> f64 {
         let g = &self.grid;
         let total = self.stress.total();

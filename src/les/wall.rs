@@ -1,6 +1,6 @@
 //! The wall model: the log law applied locally at the first uvp level z₁
 //! with horizontally test-filtered velocities (Moeng 1984; the filtered form
-//! of Bou-Zeid, Meneveau & Parlange 2005, NUMERICS §B):
+//! of Bou-Zeid, Meneveau & Parlange 2005, docs/model.md §5.5):
 //!
 //! û, v̂ filtered at 2Δ, Û = √(û² + v̂²), u*_loc = κ Û / ln(z₁/z₀),
 //! τ_xz = −u*_loc² û/Û, τ_yz = −u*_loc² v̂/Û,

@@ -2,7 +2,7 @@
 //!
 //! R. A. Bagnold (1941), *The Physics of Blown Sand and Desert Dunes*, Methuen,
 //! London, chapter 6, with d_R = 250 µm and C = 1.5 for nearly uniform grains,
-//! 2.8 for a highly non-uniform (poorly sorted) bed (PHYSICS.md §8).
+//! 2.8 for a highly non-uniform (poorly sorted) bed (docs/model.md §7.6).
 
 use super::{FluxConditions, MassFluxLaw, REFERENCE_DIAMETER};
 

@@ -1,5 +1,5 @@
 //! The steady-state saltation model of Doorschot & Lehning (2002), carried as a
-//! reference curve Q(u\*) (NUMERICS.md §E).
+//! reference curve Q(u\*) (Doorschot & Lehning 2002; docs/model.md §7.6).
 //!
 //! J. J. J. Doorschot and M. Lehning (2002), Equilibrium saltation: mass fluxes,
 //! aerodynamic entrainment, and dependence on grain properties,
@@ -26,7 +26,7 @@
 //!    SNOWPACK implementation of the model.
 //! 3. **Trajectories.** A grain leaves the bed (z = z₀) at the ejection angle
 //!    α_e = 25° with the ejection speed u₀ = c_u √((τ_s − τ_a)/ρ_f), c_u = 2.9
-//!    (Doorschot & Lehning's value; NUMERICS.md §E allows 2.9–3.1; SNOWPACK now
+//!    (Doorschot & Lehning's value; values of 2.9–3.1 are in use; SNOWPACK now
 //!    uses 3.1). It moves under drag and gravity, integrated by **forward Euler**
 //!    (position and velocity both advanced with the old values), with the drag
 //!    coefficient C_D = 24/Re + 6/(1 + √Re) + 0.4 (White 1991, *Viscous Fluid
@@ -43,11 +43,11 @@
 //! 5. **Bed stress by bisection.** Saltation at bed stress τ_a is
 //!    *self-sustaining* when a grain launched at u₀(τ_a) and re-launched after
 //!    each impact with the speed e u_i (e = 0.5, Doorschot & Lehning's
-//!    elasticity; also √ε_r of PHYSICS.md §1) at α_e does not decay: after
+//!    elasticity; also √ε_r of docs/model.md §3.1) at α_e does not decay: after
 //!    [`DoorschotLehning::rebounds_tested`] (3) rebounds its apex exceeds that
 //!    of the first hop. τ_a is the smallest self-sustaining value, found by
 //!    bisection. *Choice:* the bracket starts at τ_t, not at 0: the u\*,it given
-//!    here is by definition (PHYSICS.md §6) the bed friction velocity during
+//!    here is by definition (docs/model.md §7.6) the bed friction velocity during
 //!    steady saltation, so the bed stress does not drop below it (Owen 1964,
 //!    *J. Fluid Mech.* 20, 225–242, second hypothesis). When saltation
 //!    sustains itself at τ_t, τ_a = τ_t ([`Regime::Rebound`]); otherwise the
@@ -55,7 +55,7 @@
 //!    bisection.
 //! 6. **Aerodynamic entrainment.** When no τ_a below τ_s is self-sustaining
 //!    (weak saltation), grains are lifted by the air alone: N = η (τ_a − τ_t) t_i
-//!    grains per unit area, with η = C_ae/(8π d²) (PHYSICS.md §3.2, C_ae = 1.5),
+//!    grains per unit area, with η = C_ae/(8π d²) (docs/model.md §3.3, C_ae = 1.5),
 //!    and τ_a is the fixed point of τ_a = τ_s − N τ₁, found by the damped
 //!    iteration of the paper (mean of the old and new value) to 10⁻⁶ τ_s
 //!    ([`Regime::Aerodynamic`]). *Choice:* the entrainment threshold is the same
@@ -69,7 +69,7 @@
 //!    laws.
 //!
 //! *Choice:* the viscosity in Re is the kinematic viscosity ν_f of the scene
-//! (PHYSICS.md §1), 1.24×10⁻⁵ m² s⁻¹.
+//! (the scene default, docs/model.md §8), 1.24×10⁻⁵ m² s⁻¹.
 //!
 //! **In practice**, with the defaults and the reference study's beds (100–400 µm,
 //! u\*,it 0.15–0.3 m s⁻¹), the rebound test already succeeds at τ_t once u\*
@@ -165,7 +165,7 @@ pub struct DoorschotLehning {
 }
 
 impl Default for DoorschotLehning {
-    /// The defaults of PHYSICS.md §1 (ρ_p, ν_f, z₀, κ, C_ae) and of the paper.
+    /// The scene defaults (docs/model.md §8) (ρ_p, ν_f, z₀, κ, C_ae) and of the paper.
     fn default() -> DoorschotLehning {
         DoorschotLehning {
             grain_density: 918.4,

@@ -4,7 +4,7 @@
 //! grain-scale interactions, dynamical mechanisms and scaling laws, *Aeolian
 //! Research* 3, 243–270: the flux is quadratic in u\* because the grain speed
 //! at the bed is set by the threshold, Q ∝ (ρ/g) u\*,it (u\*² − u\*,it²);
-//! C = 8.5 (PHYSICS.md §8).
+//! C = 8.5 (docs/model.md §7.6).
 
 use super::{excess, FluxConditions, MassFluxLaw};
 

@@ -1,6 +1,6 @@
 //! Analytic mass-flux laws Q(u*) for mesoscale models, and the steady-state
 //! saltation model of Doorschot & Lehning (2002) as a further reference curve
-//! (PHYSICS.md §8, NUMERICS.md §E).
+//! (docs/model.md §7.6).
 //!
 //! Every law is one type in its own file implementing [`MassFluxLaw`]; adding a
 //! law is adding a file. The laws and their published constants:
@@ -36,10 +36,10 @@ use thiserror::Error;
 /// Reference grain diameter d_R of Bagnold's law \[m\] (250 µm).
 pub const REFERENCE_DIAMETER: f64 = 250e-6;
 
-/// Default air density ρ_f [kg m⁻³] (PHYSICS.md §1).
+/// Default air density ρ_f [kg m⁻³] (the scene default, docs/model.md §8).
 pub const DEFAULT_AIR_DENSITY: f64 = 1.34;
 
-/// Default gravitational acceleration g [m s⁻²] (PHYSICS.md §1).
+/// Default gravitational acceleration g [m s⁻²] (the scene default, docs/model.md §8).
 pub const DEFAULT_GRAVITY: f64 = 9.81;
 
 /// Errors of the models: invalid inputs, named with their value and the accepted range.
@@ -73,7 +73,7 @@ pub enum ModelError {
 /// Everything a law needs besides the friction velocity u\* itself.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FluxConditions {
-    /// Impact threshold friction velocity u\*,it [m s⁻¹] (PHYSICS.md §6: u\*,eq at
+    /// Impact threshold friction velocity u\*,it [m s⁻¹] (docs/model.md §7.6: u\*,eq at
     /// u\* = 0.4 m s⁻¹ for the same bed).
     pub u_star_it: f64,
     /// Mean grain diameter ⟨d⟩ \[m\].
@@ -85,7 +85,7 @@ pub struct FluxConditions {
 }
 
 impl FluxConditions {
-    /// Conditions with the default air density and gravity of PHYSICS.md §1.
+    /// Conditions with the default air density and gravity of the scene defaults (docs/model.md §8).
     pub fn new(u_star_it: f64, diameter: f64) -> FluxConditions {
         FluxConditions {
             u_star_it,
@@ -162,7 +162,7 @@ pub trait MassFluxLaw: Send + Sync {
     fn parameters(&self) -> Vec<(&str, f64)>;
 }
 
-/// The four analytic laws with their published constants (PHYSICS.md §8).
+/// The four analytic laws with their published constants (docs/model.md §7.6).
 ///
 /// Bagnold's C is 1.5 for a uniform bed and 2.8 for a non-uniform one
 /// (`non_uniform`, e.g. `bed.diameter_sd > 0`).

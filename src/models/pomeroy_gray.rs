@@ -3,7 +3,7 @@
 //! J. W. Pomeroy and D. M. Gray (1990), Saltation of snow, *Water Resources
 //! Research* 26(7), 1583–1594, their eq. for the saltation transport rate
 //! Q = c ρ u\*,t (u\*² − u\*,t²)/(g u\*) with the empirical c = 0.68 m s⁻¹, which
-//! is the form above (PHYSICS.md §8).
+//! is the form above (docs/model.md §7.6).
 
 use super::{excess, FluxConditions, MassFluxLaw};
 

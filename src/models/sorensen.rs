@@ -3,7 +3,7 @@
 //! M. Sørensen (2004), On the rate of aeolian sand migration, *Geomorphology*
 //! 59, 53–62 (the form of the law). The constants α = 2.6, β = 2.5, γ = 2.0 are
 //! those fitted for snow by Vionnet et al. (2014), *The Cryosphere* 8, 395–415,
-//! as used in SNOWPACK and PHYSICS.md §8.
+//! as used in SNOWPACK (docs/model.md §7.6).
 
 use super::{excess, FluxConditions, MassFluxLaw};
 

@@ -3,7 +3,7 @@
 //! renders their text, so no font files are needed); the document is
 //! self-contained HTML with the SVGs inline, plus a Markdown twin.
 //!
-//! It checks the reference study's known results (PHYSICS §7) against what the
+//! It checks the reference study's known results (the published reference LES results, listed in this module) against what the
 //! outputs show and marks each reproduced or not, with the numbers.
 
 mod files;

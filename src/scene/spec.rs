@@ -84,7 +84,7 @@ pub const SECTIONS: &[(&str, &str)] = &[
     ("fluid", "Properties of the air."),
     (
         "bed",
-        "The erodible snow bed (PHYSICS: bed grain sizes, thresholds, cohesion).",
+        "The erodible snow bed (docs/model.md §2.1: grain sizes, thresholds, cohesion).",
     ),
     (
         "entrainment",
@@ -514,7 +514,7 @@ pub const KEYS: &[KeySpec] = &[
         Str("exponential"),
         "-",
         Choice(&["exponential", "euler"]),
-        "grain integrator: exponential (drag integrated exactly over the step with the rate at the midpoint: stable for any dt / tau_p) or euler (forward Euler, the seed's scheme)"
+        "grain integrator: exponential (drag integrated exactly over the step with the rate at the midpoint: stable for any dt / tau_p) or euler (forward Euler, first order)"
     ),
     key!(
         "numerics.parcel_mass",

@@ -29,7 +29,7 @@ pub struct Summary {
     pub u_star_eq_sd: f64,
     /// Window mean of the log-law friction velocity κ U(z_r)/ln(z_r/z₀) of the
     /// mean wind at `log_law_height_m`: the definition of the LES wall model
-    /// (PHYSICS §6), on which column and LES compare like for like [m s⁻¹].
+    /// (docs/model.md §7.4), on which column and LES compare like for like [m s⁻¹].
     /// (Absent from summaries written before it existed: read as 0.)
     #[serde(default)]
     pub u_star_eq_log: f64,
@@ -50,7 +50,9 @@ pub struct Summary {
     /// Fraction of the mass aloft above H_Q (suspended rather than saltating).
     #[serde(default)]
     pub suspended_fraction: f64,
-    /// Whether the window was steady (its halves agree in mass aloft, Q and u*,s).
+    /// Whether the run ended steady: over the last two windows the drift of mass
+    /// aloft, Q and u*,s is within `run.steady_tolerance` and the bed momentum
+    /// balance closes (docs/model.md §7.5).
     pub steady: bool,
     /// Time after erosion began at which the window was first steady [s]; null if never.
     pub time_to_steady_s: Option<f64>,

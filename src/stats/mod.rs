@@ -4,7 +4,7 @@
 //! fluxes; averages with standard deviations over the final window; and the
 //! steady-state test that ends a run.
 //!
-//! Definitions (PHYSICS §6): in layer k of thickness Δz_k,
+//! Definitions (docs/model.md §7.2–7.3): in layer k of thickness Δz_k,
 //! c = Σ m_n / (L_x L_y Δz_k), ⟨u_p⟩ = Σ m_n u_n / Σ m_n, q = Σ m_n u_n / (L_x L_y Δz_k),
 //! and Q = Σ over parcels below H_Q of m_n u_n / (L_x L_y) = ∫₀^{H_Q} q dz.
 

@@ -5,6 +5,8 @@
 //! its own files through these (`run_files`, `sweep::dir`, `tradeoff`,
 //! `extremes`, `report`, `fit`).
 
+pub mod netcdf;
+
 use std::fs;
 use std::io::Write;
 use std::path::Path;

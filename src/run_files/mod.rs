@@ -6,6 +6,7 @@
 
 pub mod precursor;
 
+use crate::io::netcdf::{Data, NetcdfFile};
 use crate::io::{csv_text, io_err, num, sync_dir, write_atomic, IoError};
 use crate::numerics::fnv1a64;
 use crate::scene::{Scene, SceneError};
@@ -128,6 +129,7 @@ pub fn write_run(dir: &Path, scene: &Scene, out: &RunOutput) -> Result<(), IoErr
         );
     }
     let json = serde_json::to_string_pretty(&value).map_err(format_err)?;
+    run_netcdf(out, &value).write(&dir.join("run.nc"))?;
     // summary.json last: its presence marks a complete run directory.
     write_atomic(&summary_path, json.as_bytes())?;
     Ok(())
@@ -151,4 +153,283 @@ pub fn finished_run(dir: &Path, scene: &Scene) -> Result<Option<crate::sim::Summ
             path: summary_path.display().to_string(),
             reason: e.to_string(),
         })
+}
+
+/// Unit and long name of each number of `summary.json` (its key), for the
+/// scalars of `run.nc`.
+pub const SUMMARY_UNITS: &[(&str, &str, &str)] = &[
+    (
+        "Q",
+        "kg m-1 s-1",
+        "integrated mass flux Q up to output.flux_top, window mean",
+    ),
+    (
+        "Q_sd",
+        "kg m-1 s-1",
+        "standard deviation of Q over the window",
+    ),
+    (
+        "Q_total",
+        "kg m-1 s-1",
+        "mass flux of all grains aloft, window mean",
+    ),
+    (
+        "suspended_fraction",
+        "1",
+        "fraction of the mass aloft above output.flux_top",
+    ),
+    ("u_star", "m s-1", "imposed friction velocity"),
+    (
+        "u_star_eq",
+        "m s-1",
+        "surface friction velocity u*,s during saltation, window mean",
+    ),
+    (
+        "u_star_eq_sd",
+        "m s-1",
+        "standard deviation of u*,s over the window",
+    ),
+    (
+        "u_star_eq_log",
+        "m s-1",
+        "log-law friction velocity kappa U(z_r)/ln(z_r/z0), window mean",
+    ),
+    (
+        "u_star_eq_log_sd",
+        "m s-1",
+        "standard deviation of u*,log over the window",
+    ),
+    ("log_law_height_m", "m", "reference height z_r of u*,log"),
+    (
+        "u_star_ft",
+        "m s-1",
+        "fluid threshold friction velocity of the mean grain",
+    ),
+    (
+        "mass_aloft",
+        "kg m-2",
+        "mass of grains aloft per unit bed area, window mean",
+    ),
+    (
+        "mass_aloft_sd",
+        "kg m-2",
+        "standard deviation of the mass aloft over the window",
+    ),
+    (
+        "time_to_steady_s",
+        "s",
+        "time after erosion when the run first tested steady",
+    ),
+    (
+        "simulated_s",
+        "s",
+        "simulated time after the bed became erodible",
+    ),
+    ("z50_m", "m", "height below which half of Q is carried"),
+    ("z95_m", "m", "height below which 95 % of Q is carried"),
+    (
+        "near_bed_speed",
+        "m s-1",
+        "mass-weighted streamwise grain speed near the bed",
+    ),
+    (
+        "grain_stress_bed",
+        "Pa",
+        "grain-borne shear stress at the bed, window mean",
+    ),
+    ("parcels", "1", "parcels aloft, window mean"),
+    ("steps", "1", "time steps taken"),
+    (
+        "mass_budget_residual",
+        "1",
+        "mass budget residual relative to the mass launched",
+    ),
+    ("seed", "1", "random seed"),
+    (
+        "wall_time_s",
+        "s",
+        "wall-clock time of the run, all segments",
+    ),
+    (
+        "wall_time_last_segment_s",
+        "s",
+        "wall-clock time since the last resume",
+    ),
+];
+
+/// A run as NetCDF (`run.nc`): the profiles on `z`, the time series on `t`,
+/// the wind profile on `z_wind`, the summary's numbers as scalars and its
+/// texts as global attributes. Variable names are the CSV columns' without
+/// their unit suffix; the units are attributes.
+pub fn run_netcdf(out: &RunOutput, summary: &serde_json::Value) -> NetcdfFile {
+    let mut nc = NetcdfFile::new("saltation run");
+    let p = &out.profiles;
+    nc.coordinate(
+        "z",
+        "m",
+        "height of the profile layer's centre",
+        "Z",
+        p.z.clone(),
+    );
+    for (name, units, long, data) in [
+        ("dz", "m", "thickness of the profile layer", &p.dz),
+        (
+            "concentration",
+            "kg m-3",
+            "mass concentration of grains",
+            &p.concentration,
+        ),
+        (
+            "particle_velocity",
+            "m s-1",
+            "mass-weighted streamwise grain velocity",
+            &p.particle_velocity,
+        ),
+        (
+            "mass_flux",
+            "kg m-2 s-1",
+            "streamwise mass flux density q",
+            &p.mass_flux,
+        ),
+        (
+            "wind_before",
+            "m s-1",
+            "mean wind before erosion",
+            &p.wind_before,
+        ),
+        (
+            "wind_during",
+            "m s-1",
+            "mean wind during saltation, window mean",
+            &p.wind_during,
+        ),
+    ] {
+        nc.variable(name, &["z"], units, long, Data::F64(data.clone()));
+    }
+    let s = &out.series;
+    nc.coordinate(
+        "t",
+        "s",
+        "time since the bed became erodible",
+        "T",
+        s.iter().map(|x| x.time).collect(),
+    );
+    type Field = fn(&crate::stats::Sample) -> f64;
+    let series: [(&str, &str, &str, Field); 12] = [
+        (
+            "mass_aloft",
+            "kg m-2",
+            "mass of grains aloft per unit bed area",
+            |x| x.mass_aloft,
+        ),
+        (
+            "Q",
+            "kg m-1 s-1",
+            "integrated mass flux Q up to output.flux_top",
+            |x| x.q_integrated,
+        ),
+        ("u_star_s", "m s-1", "surface friction velocity u*,s", |x| {
+            x.u_star_s
+        }),
+        (
+            "entrainment_flux",
+            "kg m-2 s-1",
+            "aerodynamic entrainment flux",
+            |x| x.entrainment_flux,
+        ),
+        ("splash_flux", "kg m-2 s-1", "splash ejection flux", |x| {
+            x.splash_flux
+        }),
+        ("deposition_flux", "kg m-2 s-1", "deposition flux", |x| {
+            x.deposition_flux
+        }),
+        (
+            "exit_flux",
+            "kg m-2 s-1",
+            "flux of grains leaving through the top",
+            |x| x.exit_flux,
+        ),
+        (
+            "grain_stress",
+            "Pa",
+            "grain-borne shear stress at the bed",
+            |x| x.grain_stress,
+        ),
+        ("parcels", "1", "parcels aloft", |x| x.parcels as f64),
+        (
+            "u_star_log",
+            "m s-1",
+            "log-law friction velocity kappa U(z_r)/ln(z_r/z0)",
+            |x| x.u_star_log,
+        ),
+        (
+            "Q_total",
+            "kg m-1 s-1",
+            "mass flux of all grains aloft",
+            |x| x.q_total,
+        ),
+        (
+            "mass_above_flux_top",
+            "kg m-2",
+            "mass aloft above output.flux_top",
+            |x| x.mass_above_flux_top,
+        ),
+    ];
+    for (name, units, long, f) in series {
+        nc.variable(
+            &format!("series_{name}"),
+            &["t"],
+            units,
+            long,
+            Data::F64(s.iter().map(f).collect()),
+        );
+    }
+    nc.coordinate(
+        "z_wind",
+        "m",
+        "height of the wind profile level",
+        "Z",
+        out.wind_profile.iter().map(|r| r[0]).collect(),
+    );
+    nc.variable(
+        "wind_profile_before",
+        &["z_wind"],
+        "m s-1",
+        "mean wind before erosion",
+        Data::F64(out.wind_profile.iter().map(|r| r[1]).collect()),
+    );
+    nc.variable(
+        "wind_profile_end",
+        &["z_wind"],
+        "m s-1",
+        "mean wind at the end of the run",
+        Data::F64(out.wind_profile.iter().map(|r| r[2]).collect()),
+    );
+    let meta = |key: &str| -> (&'static str, String) {
+        SUMMARY_UNITS
+            .iter()
+            .find(|(k, _, _)| *k == key)
+            .map_or(("", key.to_string()), |(_, u, l)| (*u, l.to_string()))
+    };
+    for (key, value) in summary.as_object().into_iter().flatten() {
+        let number = match value {
+            serde_json::Value::Number(x) => x.as_f64(),
+            // A number not reached (time_to_steady_s of an unsteady run).
+            serde_json::Value::Null => Some(crate::io::netcdf::FILL),
+            serde_json::Value::Bool(b) => {
+                nc.variable(key, &[], "1", key, Data::Flag(vec![*b]));
+                None
+            }
+            serde_json::Value::String(t) => {
+                nc.global_text(key, t);
+                None
+            }
+            _ => None,
+        };
+        if let Some(x) = number {
+            let (units, long) = meta(key);
+            nc.variable(key, &[], units, &long, Data::F64(vec![x]));
+        }
+    }
+    nc
 }

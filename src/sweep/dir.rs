@@ -2,6 +2,7 @@
 //! file per finished case (`cases/<id>.csv`, plus the checkpoint of a case in
 //! progress), failures, the assembled `table.csv`, and the merge of shards.
 
+use crate::io::netcdf::{self, Data, NetcdfFile};
 use crate::io::{io_err, sync_dir, temp_file_in, write_atomic, IoError};
 use std::fs;
 use std::io::Write;
@@ -204,7 +205,64 @@ pub fn write_sweep_table(
         }
     }
     write_atomic(&dir.join("table.csv"), text.as_bytes())?;
+    table_netcdf(&text, &dir.join("table.csv"))?.write(&dir.join("table.nc"))?;
     Ok(missing)
+}
+
+/// The sweep table as NetCDF (`table.nc`, beside `table.csv`): dimension
+/// `case`, one variable per column with the CSV's name, its unit and long
+/// name; numbers as doubles (an empty cell is the fill value), `true`/`false`
+/// columns as flags, other text as character arrays.
+pub fn table_netcdf(csv_text: &str, csv_path: &Path) -> Result<NetcdfFile, IoError> {
+    let bad = |e: csv::Error| IoError::Format {
+        path: csv_path.display().to_string(),
+        reason: e.to_string(),
+    };
+    let mut reader = csv::Reader::from_reader(csv_text.as_bytes());
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(bad)?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    for r in reader.records() {
+        rows.push(r.map_err(bad)?.iter().map(str::to_string).collect());
+    }
+    let mut nc = NetcdfFile::new("saltation sweep table");
+    nc.dimension("case", rows.len());
+    for (j, name) in header.iter().enumerate() {
+        let cells: Vec<&str> = rows
+            .iter()
+            .map(|r| r.get(j).map_or("", String::as_str))
+            .collect();
+        let (units, long_name) = match super::column_meta(name) {
+            Some((u, l)) => (u, l),
+            None if name == "case" => ("", "case id".to_string()),
+            None => ("", name.clone()),
+        };
+        let numbers: Option<Vec<f64>> = cells
+            .iter()
+            .map(|c| {
+                if c.is_empty() {
+                    Some(netcdf::FILL)
+                } else {
+                    c.parse().ok()
+                }
+            })
+            .collect();
+        let data = if name == "case" {
+            Data::Text(cells.iter().map(|c| c.to_string()).collect())
+        } else if let Some(x) = numbers {
+            Data::F64(x)
+        } else if cells.iter().all(|c| *c == "true" || *c == "false") {
+            Data::Flag(cells.iter().map(|c| *c == "true").collect())
+        } else {
+            Data::Text(cells.iter().map(|c| c.to_string()).collect())
+        };
+        nc.variable(name, &["case"], units, &long_name, data);
+    }
+    Ok(nc)
 }
 
 /// Join shard directories of one sweep into `out`. Every shard must hold the

@@ -16,6 +16,7 @@
 //! - [`io`]: atomic files and run directories
 //! - [`models`]: literature mass-flux laws and the Doorschot & Lehning model
 //! - [`fit`]: least-squares fits of those laws to sweep tables
+//! - [`parameterise`]: closed forms across beds, LOBO cross-validation, host-model exports
 //! - [`sweep`]: tables of cases (cartesian sweeps, resumable, sharded)
 //! - [`extremes`]: the stability matrix at the edges of the parameter space
 //! - [`tradeoff`]: one scene at rising fidelity, cost against error
@@ -30,6 +31,7 @@ pub mod io;
 pub mod les;
 pub mod models;
 pub mod numerics;
+pub mod parameterise;
 pub mod report;
 pub mod scene;
 pub mod sim;

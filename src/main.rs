@@ -92,6 +92,15 @@ enum Command {
         #[arg(long)]
         allow_mixed: bool,
     },
+    /// Fit closed forms of u*,it(<d>, sd_d, phi) and the flux coefficient across
+    /// all beds of a sweep table; compare them by leave-one-bed-out
+    /// cross-validation; write the JSON, the residuals and the host-model exports.
+    Parameterise {
+        /// A sweep's table.csv (one flow model).
+        table: PathBuf,
+        #[arg(long, default_value = "out/parameterisation")]
+        out: PathBuf,
+    },
     /// Tabulate the literature mass-flux laws (CSV on standard output).
     Models {
         /// Friction velocities [m s-1], comma separated.
@@ -692,6 +701,100 @@ fn cmd_fit(table: PathBuf, out: PathBuf, allow_mixed: bool) -> Result<()> {
     Ok(())
 }
 
+fn cmd_parameterise(table: PathBuf, out: PathBuf) -> Result<()> {
+    use saltation::parameterise;
+    let t = saltation::fit::read_table(&table)?;
+    let p = parameterise::parameterise(&t, &table.display().to_string())?;
+    saltation::io::write_atomic(
+        &out.join("parameterisation.json"),
+        parameterise::parameterisation_json(&p).as_bytes(),
+    )?;
+    saltation::io::write_atomic(
+        &out.join("residuals.csv"),
+        parameterise::residuals_csv(&p).as_bytes(),
+    )?;
+    for (name, text) in parameterise::export::all(&p) {
+        saltation::io::write_atomic(&out.join(name), text.as_bytes())?;
+    }
+    say!(
+        "{} beds, {} rows{}",
+        p.beds.len(),
+        p.beds.iter().map(|b| b.points.len()).sum::<usize>(),
+        if p.weighted {
+            ", weighted by 1/Q_sd^2"
+        } else {
+            ""
+        }
+    );
+    say!(
+        "{:<20} {:<44} {:>12} {:>12} {:>12} {:>7}",
+        "form",
+        "constants",
+        "fit RMSE",
+        "LOBO RMSE",
+        "per-bed RMSE",
+        "ratio"
+    );
+    for c in &p.candidates {
+        let Some(fit) = &c.fit else {
+            say!(
+                "{:<20} not fitted: {}",
+                c.candidate.name,
+                c.failure.clone().unwrap_or_default()
+            );
+            continue;
+        };
+        let k: Vec<String> = fit
+            .constants
+            .iter()
+            .map(|k| match k.standard_error {
+                Some(se) if k.fixed.is_none() => format!("{}={:.4}±{:.2}", k.name, k.value, se),
+                _ if k.fixed.is_some() => format!("{}=0 fixed", k.name),
+                _ => format!("{}={:.4}", k.name, k.value),
+            })
+            .collect();
+        let num = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.5}"));
+        let l = c.lobo.as_ref();
+        say!(
+            "{:<20} {:<44} {:>12} {:>12} {:>12} {:>7}",
+            c.candidate.name,
+            k.join(" "),
+            num(Some(fit.rmse_kg_m_s)),
+            num(l.map(|l| l.rmse_kg_m_s)),
+            num(l.and_then(|l| l.per_bed_fit_rmse_kg_m_s)),
+            l.and_then(|l| l.ratio_to_per_bed)
+                .map_or("-".to_string(), |r| format!("{r:.2}"))
+        );
+        if let Some(reason) = &c.failure {
+            say!("  LOBO failed: {reason}");
+        }
+    }
+    let chosen = &p.candidates[p.chosen];
+    for n in &p.chosen_fit().notes {
+        say!("note: {n}");
+    }
+    say!(
+        "chosen: {} (LOBO RMSE / per-bed RMSE = {}; target <= {}: {})",
+        chosen.candidate.name,
+        chosen
+            .lobo
+            .as_ref()
+            .and_then(|l| l.ratio_to_per_bed)
+            .map_or("-".to_string(), |r| format!("{r:.3}")),
+        parameterise::TARGET_RATIO,
+        match chosen.lobo.as_ref().and_then(|l| l.target_met) {
+            Some(true) => "met",
+            Some(false) => "not met",
+            None => "not known",
+        }
+    );
+    say!(
+        "written            {}",
+        out.join("parameterisation.json").display()
+    );
+    Ok(())
+}
+
 fn cmd_models(
     u_star: Vec<f64>,
     u_star_it: f64,
@@ -817,6 +920,7 @@ fn main() -> ExitCode {
             out,
             allow_mixed,
         } => cmd_fit(table, out, allow_mixed),
+        Command::Parameterise { table, out } => cmd_parameterise(table, out),
         Command::Report { dirs, out } => cmd_report(dirs, out),
         Command::CheckExtremes { out } => cmd_check_extremes(out),
         Command::Models {

@@ -1,0 +1,298 @@
+//! The closed forms of the parameterisation: the threshold u\*,it(⟨d⟩, σ_d, φ)
+//! and the mass flux Q(u\*, ⟨d⟩, σ_d, φ), exactly as the exports evaluate them.
+//!
+//! **Threshold.** Bagnold's (1941, ch. 7) fluid-threshold scaling
+//! u\*,t = A √((ρ_p − ρ_a)/ρ_a · g ⟨d⟩) — the stress that just lifts a grain of
+//! submerged weight ∝ (ρ_p − ρ_a) g d³ against its projected area d² — with
+//! two multiplicative corrections:
+//!
+//! u\*,it = A √((ρ_p − ρ_a)/ρ_a · g⟨d⟩) · (1 + b σ_d/⟨d⟩) · √(1 + c φ/(ρ_p g ⟨d⟩⁴))
+//!
+//! - the sorting term (1 + b σ_d/⟨d⟩): a wider bed holds grains much larger
+//!   than ⟨d⟩ that dominate the momentum taken from the air, so the bed-level
+//!   stress at which the grains are in equilibrium rises with the coefficient
+//!   of variation;
+//! - the cohesion term: Shao & Lu (2000, J. Geophys. Res. 105(D17), 22437)
+//!   add an interparticle force to the grain's weight under the square root,
+//!   u\*,t = √(A_N (ρ_p/ρ_a g d + γ/(ρ_a d))). Here the bond is an *energy* φ
+//!   [J] to break per ejected grain (Comola & Lehning 2017), so the natural
+//!   ratio is φ over the grain's potential energy on one diameter,
+//!   ρ_p g d⁴ (up to π/6), which enters under the square root the same way.
+//!
+//! A, b and c are dimensionless. The "scaling" form fixes b = c = 0. The
+//! "shao_lu" form adds Shao & Lu's small-grain term under the first root,
+//! √((ρ_p − ρ_a)/ρ_a g⟨d⟩ + γ/(ρ_a⟨d⟩)), γ [kg s⁻²] (their fit to sand and dust:
+//! 1.65–5 × 10⁻⁴ kg s⁻²), which lets the threshold level off (or rise again)
+//! towards small grains instead of falling as √⟨d⟩.
+//!
+//! **Flux.** With u\* > u\*,it (else Q = 0), K = ρ_a/g:
+//! - Bagnold (1941): Q = C √(⟨d⟩/d_R) K u\*³, d_R = 250 µm (cut at the threshold);
+//! - Durán, Claudin & Andreotti (2011, Aeolian Res. 3, 243): Q = C K u\*,it (u\*² − u\*,it²).
+//!
+//! **Out-of-range inputs.** Invalid inputs give NaN: any non-finite input,
+//! u\* < 0, ⟨d⟩ ≤ 0, σ_d < 0, φ < 0, ρ_a ≤ 0, ρ_p ≤ ρ_a, g ≤ 0, or a threshold
+//! that is not > 0 (possible only far outside the fitted range with a negative
+//! b or c). Valid inputs outside the fitted range of ⟨d⟩, σ_d, φ are evaluated
+//! (extrapolated) and flagged only by [`ClosedForm::in_range`]. Every export
+//! implements the same rules with the same operations in the same order.
+
+use serde::Serialize;
+
+use crate::models::REFERENCE_DIAMETER;
+
+/// Which threshold form.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThresholdForm {
+    /// u\*,it = A √((ρ_p − ρ_a)/ρ_a g⟨d⟩) (b = c = γ = 0).
+    Scaling,
+    /// With the sorting and cohesion corrections (b, c; γ = 0).
+    Corrected,
+    /// Shao & Lu's (2000) small-grain term γ/(ρ_a⟨d⟩) under the root as well
+    /// (b, c, γ).
+    ShaoLu,
+}
+
+/// Which flux form.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FluxForm {
+    /// Q = C √(⟨d⟩/d_R) (ρ_a/g) u\*³ above the threshold.
+    Bagnold,
+    /// Q = C (ρ_a/g) u\*,it (u\*² − u\*,it²) above the threshold.
+    Duran,
+}
+
+impl FluxForm {
+    /// The formula in words, for outputs and comments.
+    pub fn formula(self) -> &'static str {
+        match self {
+            FluxForm::Bagnold => {
+                "Q = C sqrt(d/d_R) (rho_a/g) u*^3 for u* > u*,it, else 0; d_R = 2.5e-4 m (Bagnold 1941)"
+            }
+            FluxForm::Duran => {
+                "Q = C (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 (Duran, Claudin & Andreotti 2011)"
+            }
+        }
+    }
+}
+
+impl ThresholdForm {
+    /// The formula in words, for outputs and comments.
+    pub fn formula(self) -> &'static str {
+        match self {
+            ThresholdForm::Scaling => {
+                "u*,it = A sqrt((rho_p - rho_a)/rho_a g d) (Bagnold 1941 scaling; b = c = 0)"
+            }
+            ThresholdForm::Corrected => {
+                "u*,it = A sqrt((rho_p - rho_a)/rho_a g d) (1 + b sd/d) sqrt(1 + c phi/(rho_p g d^4)) \
+                 (Bagnold 1941 scaling; cohesion under the root as in Shao & Lu 2000; gamma = 0)"
+            }
+            ThresholdForm::ShaoLu => {
+                "u*,it = A sqrt((rho_p - rho_a)/rho_a g d + gamma/(rho_a d)) (1 + b sd/d) sqrt(1 + c phi/(rho_p g d^4)) \
+                 (Shao & Lu 2000 with the sorting and bond-energy corrections)"
+            }
+        }
+    }
+}
+
+/// One bed's inputs (SI).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BedInputs {
+    /// Mean grain diameter ⟨d⟩ \[m\].
+    pub mean_diameter: f64,
+    /// Grain-diameter standard deviation σ_d \[m\].
+    pub diameter_sd: f64,
+    /// Cohesive bond energy φ \[J\].
+    pub cohesion_energy: f64,
+    /// Air density ρ_a [kg m⁻³].
+    pub air_density: f64,
+    /// Grain (ice) density ρ_p [kg m⁻³].
+    pub particle_density: f64,
+    /// Gravity g [m s⁻²].
+    pub gravity: f64,
+}
+
+impl BedInputs {
+    /// Whether every input is valid (see the module docs).
+    pub fn valid(&self) -> bool {
+        let all = [
+            self.mean_diameter,
+            self.diameter_sd,
+            self.cohesion_energy,
+            self.air_density,
+            self.particle_density,
+            self.gravity,
+        ];
+        all.iter().all(|x| x.is_finite())
+            && self.mean_diameter > 0.0
+            && self.diameter_sd >= 0.0
+            && self.cohesion_energy >= 0.0
+            && self.air_density > 0.0
+            && self.particle_density > self.air_density
+            && self.gravity > 0.0
+    }
+
+    /// (ρ_p − ρ_a)/ρ_a g⟨d⟩ + γ/(ρ_a⟨d⟩) [m² s⁻²].
+    fn scale2(&self, gamma: f64) -> f64 {
+        (self.particle_density - self.air_density) / self.air_density
+            * self.gravity
+            * self.mean_diameter
+            + gamma / (self.air_density * self.mean_diameter)
+    }
+
+    /// σ_d/⟨d⟩.
+    fn sorting(&self) -> f64 {
+        self.diameter_sd / self.mean_diameter
+    }
+
+    /// φ/(ρ_p g ⟨d⟩⁴).
+    fn bond(&self) -> f64 {
+        let d = self.mean_diameter;
+        self.cohesion_energy / (self.particle_density * self.gravity * d * d * d * d)
+    }
+}
+
+/// The range of the fitted table's beds (the flag of [`ClosedForm::in_range`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FittedRange {
+    /// Smallest and largest ⟨d⟩ \[m\].
+    pub mean_diameter_m: [f64; 2],
+    /// Smallest and largest σ_d \[m\].
+    pub diameter_sd_m: [f64; 2],
+    /// Smallest and largest φ \[J\].
+    pub cohesion_energy_j: [f64; 2],
+    /// Smallest and largest u\* of the table [m s⁻¹] (documentation only).
+    pub u_star_m_s: [f64; 2],
+}
+
+/// Index of each constant in [`ClosedForm::k`].
+pub const A: usize = 0;
+/// Index of b.
+pub const B: usize = 1;
+/// Index of c.
+pub const CC: usize = 2;
+/// Index of the flux coefficient C.
+pub const C_FLUX: usize = 3;
+
+/// Index of Shao & Lu's γ [kg s⁻²].
+pub const G: usize = 4;
+
+/// Names of the constants, in the order of [`ClosedForm::k`].
+pub const NAMES: [&str; 5] = ["A", "b", "c", "C", "gamma"];
+
+/// Units of the constants.
+pub const UNITS: [&str; 5] = ["", "", "", "", "kg s-2"];
+
+/// A parameterisation ready to evaluate: forms and constants.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ClosedForm {
+    /// The flux form.
+    pub flux: FluxForm,
+    /// A, b, c (threshold), C (flux), all dimensionless, and γ [kg s⁻²] (threshold).
+    pub k: [f64; 5],
+}
+
+impl ClosedForm {
+    /// u\*,it [m s⁻¹] of a bed, or NaN for invalid inputs.
+    pub fn threshold(&self, bed: &BedInputs) -> f64 {
+        if !bed.valid() {
+            return f64::NAN;
+        }
+        let ut = threshold_value(&self.k, bed);
+        if ut > 0.0 && ut.is_finite() {
+            ut
+        } else {
+            f64::NAN
+        }
+    }
+
+    /// Q [kg m⁻¹ s⁻¹] at `u_star` [m s⁻¹]: 0 at or below the threshold, NaN
+    /// for invalid inputs.
+    pub fn flux(&self, u_star: f64, bed: &BedInputs) -> f64 {
+        if !(u_star.is_finite() && u_star >= 0.0) {
+            return f64::NAN;
+        }
+        let ut = self.threshold(bed);
+        if ut.is_nan() {
+            return f64::NAN;
+        }
+        if u_star <= ut {
+            return 0.0;
+        }
+        flux_above(self.flux, self.k[C_FLUX], u_star, ut, bed)
+    }
+
+    /// Whether ⟨d⟩, σ_d and φ lie within the fitted range (bounds included).
+    pub fn in_range(range: &FittedRange, bed: &BedInputs) -> bool {
+        let within = |x: f64, r: [f64; 2]| x >= r[0] && x <= r[1];
+        within(bed.mean_diameter, range.mean_diameter_m)
+            && within(bed.diameter_sd, range.diameter_sd_m)
+            && within(bed.cohesion_energy, range.cohesion_energy_j)
+    }
+}
+
+/// A S (1 + b s) √(1 + c x), unchecked.
+pub(crate) fn threshold_value(k: &[f64; 5], bed: &BedInputs) -> f64 {
+    let s = bed.scale2(k[G]).sqrt();
+    let p = 1.0 + k[B] * bed.sorting();
+    let r = (1.0 + k[CC] * bed.bond()).sqrt();
+    k[A] * s * p * r
+}
+
+/// ∂u\*,it/∂(A, b, c, -, γ) (entry 3, C, is 0).
+pub(crate) fn threshold_gradient(k: &[f64; 5], bed: &BedInputs) -> [f64; 5] {
+    let s = bed.scale2(k[G]).sqrt();
+    let sort = bed.sorting();
+    let x = bed.bond();
+    let p = 1.0 + k[B] * sort;
+    let r = (1.0 + k[CC] * x).sqrt();
+    let ds_dg = 1.0 / (bed.air_density * bed.mean_diameter) / (2.0 * s);
+    [
+        s * p * r,
+        k[A] * s * sort * r,
+        k[A] * s * p * x / (2.0 * r),
+        0.0,
+        k[A] * ds_dg * p * r,
+    ]
+}
+
+/// Q above the threshold `ut` (u\* > ut), unchecked.
+pub(crate) fn flux_above(form: FluxForm, c: f64, u: f64, ut: f64, bed: &BedInputs) -> f64 {
+    let k = bed.air_density / bed.gravity;
+    match form {
+        FluxForm::Bagnold => c * (bed.mean_diameter / REFERENCE_DIAMETER).sqrt() * k * (u * u * u),
+        FluxForm::Duran => c * k * ut * (u * u - ut * ut),
+    }
+}
+
+/// Q and ∂Q/∂(A, b, c, C) of the unchecked form (0 and zeros at or below the
+/// threshold; Bagnold's Q depends on the threshold only through its cut).
+pub(crate) fn flux_and_gradient(
+    form: FluxForm,
+    k: &[f64; 5],
+    u: f64,
+    bed: &BedInputs,
+) -> (f64, [f64; 5]) {
+    let ut = threshold_value(k, bed);
+    if u <= ut {
+        return (0.0, [0.0; 5]);
+    }
+    let q = flux_above(form, k[C_FLUX], u, ut, bed);
+    let dq_dc = flux_above(form, 1.0, u, ut, bed);
+    let dq_dut = match form {
+        FluxForm::Bagnold => 0.0,
+        FluxForm::Duran => k[C_FLUX] * bed.air_density / bed.gravity * (u * u - 3.0 * ut * ut),
+    };
+    let g = threshold_gradient(k, bed);
+    (
+        q,
+        [
+            dq_dut * g[0],
+            dq_dut * g[1],
+            dq_dut * g[2],
+            dq_dc,
+            dq_dut * g[4],
+        ],
+    )
+}

@@ -1,0 +1,1000 @@
+//! Closed forms across beds: u\*,it(⟨d⟩, σ_d, φ) and the flux coefficient of
+//! the Bagnold and Durán laws fitted to *all* beds of a sweep table at once,
+//! compared by leave-one-bed-out (LOBO) cross-validation, for host models
+//! that carry a snow surface's ⟨d⟩, σ_d and φ rather than a bed name.
+//!
+//! The forms are in [`form`] (with their sources: Bagnold 1941, Shao & Lu
+//! 2000, Durán et al. 2011). Each bed's observed threshold is
+//! [`crate::fit`]'s u\*,it (u\*,eq at u\* = 0.4 m s⁻¹, PHYSICS.md §6).
+//!
+//! **Candidates** ([`CANDIDATES`]):
+//!
+//! | name | threshold | flux | fitted |
+//! |---|---|---|---|
+//! | `bagnold` | corrected | Bagnold C | staged |
+//! | `duran` | corrected | Durán C | staged |
+//! | `duran_joint_scaling` | scaling (A only) | Durán C | jointly |
+//! | `duran_joint` | corrected | Durán C | jointly |
+//!
+//! *Staged*: A, b, c by unweighted least squares of the form against the beds'
+//! observed u\*,it, then C by weighted least squares of Q with that threshold;
+//! the covariance is block diagonal (C's block is conditional on the
+//! threshold). *Jointly*: A, b, c and C together against Q (the threshold is
+//! then the flux law's effective one, as in [`crate::fit`]'s `duran_joint`),
+//! started from the staged solution; full covariance. Q points weigh 1/Q_sd²
+//! when every row has Q_sd > 0, else 1. Solvers: argmin Gauss–Newton, with a
+//! Nelder–Mead fallback ([`solve`]). Standard errors √diag(s² (JᵀWJ)⁻¹),
+//! s² = Σ w r²/(n − p).
+//!
+//! **A coefficient the beds cannot determine** is fixed at 0 (its neutral
+//! value) and the fit says so, naming the regressor: b when σ_d/⟨d⟩ takes one
+//! value in every bed, c when φ/(ρ_p g⟨d⟩⁴) does, and (c first, then b) when
+//! there are fewer beds than threshold coefficients. The same rule applies in
+//! each LOBO fold.
+//!
+//! **LOBO.** For each bed, the candidate is refitted to the other beds and
+//! predicts the left-out bed's Q at every u\*; the LOBO RMSE pools those
+//! residuals over all rows. It is compared with the pooled RMSE of the per-bed
+//! fits of the same law ([`crate::fit`]: `bagnold`, `duran`, `duran_joint`);
+//! the target is LOBO RMSE ≤ 1.15 × per-bed RMSE. The chosen candidate has the
+//! smallest LOBO RMSE.
+//!
+//! Refused, in one line each: a table with one bed, a table whose `model`
+//! column mixes flow models, a bed whose rows mix `turbulence` on and off.
+
+pub mod export;
+pub mod form;
+mod output;
+mod solve;
+
+pub use form::{BedInputs, ClosedForm, FittedRange, FluxForm, ThresholdForm};
+pub use output::{parameterisation_json, residuals_csv};
+
+use nalgebra::DMatrix;
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::fit::{self, FitError, FitLaw, KeyValue, Table, TableRow};
+use crate::models::FluxConditions;
+use form::{A, B, CC, C_FLUX, G, NAMES, UNITS};
+
+/// Shao & Lu's (2000) γ [kg s⁻²] (the middle of their 1.65–5 × 10⁻⁴), the
+/// start of the `shao_lu` threshold fits.
+pub const SHAO_LU_GAMMA: f64 = 3e-4;
+
+/// The LOBO target: LOBO RMSE within this factor of the per-bed fits' RMSE.
+pub const TARGET_RATIO: f64 = 1.15;
+
+/// Column of the cohesive bond energy φ \[J\] (0 when absent).
+pub const COHESION: &str = "bed.cohesion_energy";
+/// Column of the grain density ρ_p [kg m⁻³] (the scene default when absent).
+pub const GRAIN_DENSITY: &str = "bed.grain_density";
+
+/// Errors of `parameterise`: one line naming the file, and the column, bed or
+/// lines at fault.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ParamError {
+    /// Reading the table or the per-bed thresholds failed.
+    #[error(transparent)]
+    Fit(#[from] FitError),
+    /// Fewer than two beds.
+    #[error("{path}: only one bed ([{bed}], {rows} row(s)): parameterise fits closed forms across beds and needs at least 2 (leave-one-bed-out needs more to test anything); use `saltation fit` for a single bed")]
+    OneBed {
+        /// The file.
+        path: String,
+        /// The bed.
+        bed: String,
+        /// Its rows.
+        rows: usize,
+    },
+    /// The `model` column holds more than one flow model.
+    #[error("{path}: column \"model\" mixes {detail}: one parameterisation across beds would blend two models; parameterise each model's table separately")]
+    MixedModels {
+        /// The file.
+        path: String,
+        /// Each value with its lines.
+        detail: String,
+    },
+    /// A bed mixes turbulence on and off.
+    #[error("{path}: bed [{bed}] mixes column \"turbulence\" {detail}: its points come from two models; rerun the sweep with flow.turbulence set explicitly")]
+    MixedTurbulence {
+        /// The file.
+        path: String,
+        /// The bed.
+        bed: String,
+        /// Each value with its lines.
+        detail: String,
+    },
+    /// An input column of a bed is unusable.
+    #[error(
+        "{path}: bed [{bed}]: column \"{column}\" = {value} is out of range: expected {expected}"
+    )]
+    BadInput {
+        /// The file.
+        path: String,
+        /// The bed.
+        bed: String,
+        /// The column.
+        column: String,
+        /// The value as written.
+        value: String,
+        /// The accepted range.
+        expected: String,
+    },
+    /// No candidate could be fitted.
+    #[error("{path}: no closed form could be fitted: {reasons}")]
+    NoFit {
+        /// The file.
+        path: String,
+        /// Each candidate's reason.
+        reasons: String,
+    },
+}
+
+/// How a candidate is fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Threshold to the beds' u\*,it, then C to Q.
+    Staged,
+    /// All constants to Q together.
+    Joint,
+}
+
+/// A candidate closed form.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Candidate {
+    /// Machine name.
+    pub name: &'static str,
+    /// Threshold form.
+    pub threshold: ThresholdForm,
+    /// Flux form.
+    pub flux: FluxForm,
+    /// How it is fitted.
+    pub method: Method,
+    /// The per-bed fit it is compared with.
+    pub per_bed_law: FitLaw,
+}
+
+/// The candidates compared, in output order.
+pub const CANDIDATES: [Candidate; 5] = [
+    Candidate {
+        name: "bagnold",
+        threshold: ThresholdForm::Corrected,
+        flux: FluxForm::Bagnold,
+        method: Method::Staged,
+        per_bed_law: FitLaw::Bagnold,
+    },
+    Candidate {
+        name: "duran",
+        threshold: ThresholdForm::Corrected,
+        flux: FluxForm::Duran,
+        method: Method::Staged,
+        per_bed_law: FitLaw::Duran,
+    },
+    Candidate {
+        name: "duran_joint_scaling",
+        threshold: ThresholdForm::Scaling,
+        flux: FluxForm::Duran,
+        method: Method::Joint,
+        per_bed_law: FitLaw::DuranJoint,
+    },
+    Candidate {
+        name: "duran_joint",
+        threshold: ThresholdForm::Corrected,
+        flux: FluxForm::Duran,
+        method: Method::Joint,
+        per_bed_law: FitLaw::DuranJoint,
+    },
+    Candidate {
+        name: "duran_joint_shao_lu",
+        threshold: ThresholdForm::ShaoLu,
+        flux: FluxForm::Duran,
+        method: Method::Joint,
+        per_bed_law: FitLaw::DuranJoint,
+    },
+];
+
+/// One row of a bed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Point {
+    /// Line in the table (header = 1).
+    pub line: u64,
+    /// The `case` id.
+    pub case: Option<String>,
+    /// u\* [m s⁻¹].
+    pub u_star: f64,
+    /// Q [kg m⁻¹ s⁻¹].
+    pub q: f64,
+    /// Q_sd [kg m⁻¹ s⁻¹].
+    pub q_sd: Option<f64>,
+    /// Weight in the fits (1/Q_sd² or 1).
+    pub weight: f64,
+}
+
+/// One bed of the table, as the parameterisation sees it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Bed {
+    /// `column=value, ...` of its key.
+    pub label: String,
+    /// ⟨d⟩, σ_d, φ, ρ_a, ρ_p, g.
+    pub inputs: BedInputs,
+    /// Observed u\*,it [m s⁻¹] (u\*,eq at u\* = 0.4 m s⁻¹).
+    pub u_star_it_m_s: f64,
+    /// Its rows, by u\*.
+    #[serde(skip)]
+    pub points: Vec<Point>,
+    /// Coefficients of the per-bed fits of `bagnold`, `duran`, `duran_joint`
+    /// ([`crate::fit`]), where they succeeded.
+    #[serde(skip)]
+    pub per_bed: Vec<(FitLaw, Vec<f64>)>,
+}
+
+impl Bed {
+    fn conditions(&self) -> FluxConditions {
+        FluxConditions {
+            u_star_it: self.u_star_it_m_s,
+            diameter: self.inputs.mean_diameter,
+            air_density: self.inputs.air_density,
+            gravity: self.inputs.gravity,
+        }
+    }
+
+    /// Q of this bed's per-bed fit of `law` at `u_star`, if fitted.
+    pub fn per_bed_q(&self, law: FitLaw, u_star: f64) -> Option<f64> {
+        self.per_bed
+            .iter()
+            .find(|(l, _)| *l == law)
+            .map(|(_, p)| law.value(p, u_star, &self.conditions()))
+    }
+}
+
+/// A fitted constant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Constant {
+    /// `A`, `b`, `c`, `C` or `gamma`.
+    pub name: &'static str,
+    /// Unit (empty: dimensionless).
+    pub unit: &'static str,
+    /// Value.
+    pub value: f64,
+    /// Standard error (`None` when fixed or undetermined).
+    pub standard_error: Option<f64>,
+    /// Why it is fixed, when it is.
+    pub fixed: Option<String>,
+}
+
+/// The covariance of the free constants.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Covariance {
+    /// The free constants, in matrix order.
+    pub parameters: Vec<&'static str>,
+    /// Row-major matrix (`None` when not determined: n ≤ p or rank deficient).
+    pub matrix: Option<Vec<Vec<f64>>>,
+    /// What it is.
+    pub note: &'static str,
+}
+
+/// A candidate fitted to a set of beds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CandidateFit {
+    /// The closed form.
+    pub form: ClosedForm,
+    /// A, b, c, C with standard errors.
+    pub constants: Vec<Constant>,
+    /// Covariance of the free constants.
+    pub covariance: Covariance,
+    /// RMSE of Q over the fitted rows [kg m⁻¹ s⁻¹].
+    pub rmse_kg_m_s: f64,
+    /// √(Σ w r²/Σ w) [kg m⁻¹ s⁻¹].
+    pub weighted_rmse_kg_m_s: f64,
+    /// RMSE of the threshold form against the beds' observed u\*,it [m s⁻¹].
+    pub threshold_rmse_m_s: f64,
+    /// Solvers used (threshold stage; flux or joint stage).
+    pub solver: Vec<&'static str>,
+    /// Coefficients fixed, and why.
+    pub notes: Vec<String>,
+}
+
+/// One LOBO fold.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LoboFold {
+    /// The bed left out.
+    pub bed: String,
+    /// RMSE of its predicted Q [kg m⁻¹ s⁻¹].
+    pub rmse_kg_m_s: f64,
+    /// u\*,it predicted for it [m s⁻¹].
+    pub u_star_it_m_s: f64,
+    /// A, b, c, C, γ of the fold.
+    pub constants: [f64; 5],
+    /// Coefficients fixed in this fold.
+    pub notes: Vec<String>,
+    /// Predicted Q of each of its rows.
+    #[serde(skip)]
+    pub q: Vec<f64>,
+}
+
+/// The LOBO summary of a candidate.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Lobo {
+    /// Pooled RMSE of the left-out predictions [kg m⁻¹ s⁻¹].
+    pub rmse_kg_m_s: f64,
+    /// Pooled √(Σ w r²/Σ w) [kg m⁻¹ s⁻¹].
+    pub weighted_rmse_kg_m_s: f64,
+    /// RMSE / RMS(Q).
+    pub relative_rmse: f64,
+    /// Pooled RMSE of the per-bed fits of the same law [kg m⁻¹ s⁻¹].
+    pub per_bed_fit_rmse_kg_m_s: Option<f64>,
+    /// LOBO RMSE / per-bed RMSE.
+    pub ratio_to_per_bed: Option<f64>,
+    /// ratio ≤ [`TARGET_RATIO`].
+    pub target_met: Option<bool>,
+    /// The folds, in bed order.
+    pub folds: Vec<LoboFold>,
+}
+
+/// A candidate's results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CandidateResult {
+    /// The candidate.
+    pub candidate: Candidate,
+    /// Its fit to every bed (`None`: see `failure`).
+    pub fit: Option<CandidateFit>,
+    /// Its LOBO summary (`None`: see `failure`).
+    pub lobo: Option<Lobo>,
+    /// Why the fit or a LOBO fold failed.
+    pub failure: Option<String>,
+}
+
+/// Where the table came from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Provenance {
+    /// The table's path.
+    pub table: String,
+    /// Its `model` column (the one value).
+    pub model: Option<String>,
+    /// Distinct `turbulence` values.
+    pub turbulence: Option<String>,
+    /// Distinct `version` values (the crate that ran the sweep).
+    pub sweep_version: Option<String>,
+    /// The `les.*` input columns and their values, when the table has any.
+    pub grid: Vec<(String, String)>,
+    /// This crate's version.
+    pub crate_version: &'static str,
+}
+
+/// The parameterisation of a table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Parameterisation {
+    /// Provenance.
+    pub provenance: Provenance,
+    /// The beds.
+    pub beds: Vec<Bed>,
+    /// Whether Q points were weighted by 1/Q_sd².
+    pub weighted: bool,
+    /// Fitted range.
+    pub range: FittedRange,
+    /// Every candidate.
+    pub candidates: Vec<CandidateResult>,
+    /// Index of the chosen candidate in `candidates`.
+    pub chosen: usize,
+}
+
+impl Parameterisation {
+    /// The chosen candidate's full fit.
+    pub fn chosen_fit(&self) -> &CandidateFit {
+        // `parameterise` only chooses a candidate with a fit.
+        self.candidates[self.chosen]
+            .fit
+            .as_ref()
+            .expect("chosen candidate has a fit")
+    }
+
+    /// The chosen closed form.
+    pub fn chosen_form(&self) -> ClosedForm {
+        self.chosen_fit().form
+    }
+}
+
+fn distinct_lines(
+    rows: &[&TableRow],
+    value: impl Fn(&TableRow) -> Option<String>,
+) -> Vec<(String, Vec<u64>)> {
+    let mut seen: Vec<(String, Vec<u64>)> = Vec::new();
+    for r in rows {
+        let Some(v) = value(r).filter(|v| !v.is_empty()) else {
+            continue;
+        };
+        match seen.iter_mut().find(|(s, _)| *s == v) {
+            Some((_, l)) => l.push(r.line),
+            None => seen.push((v, vec![r.line])),
+        }
+    }
+    seen
+}
+
+fn show_lines(seen: &[(String, Vec<u64>)]) -> String {
+    seen.iter()
+        .map(|(v, lines)| {
+            let shown: Vec<String> = lines.iter().take(6).map(u64::to_string).collect();
+            let more = if lines.len() > 6 { ", ..." } else { "" };
+            format!("{v} (line(s) {}{more})", shown.join(", "))
+        })
+        .collect::<Vec<_>>()
+        .join(" and ")
+}
+
+fn joined(seen: &[(String, Vec<u64>)]) -> Option<String> {
+    (!seen.is_empty()).then(|| {
+        seen.iter()
+            .map(|(v, _)| v.as_str())
+            .collect::<Vec<_>>()
+            .join(";")
+    })
+}
+
+fn key_text(v: &KeyValue) -> String {
+    v.to_string()
+}
+
+/// Prepare the beds of `table` (the per-bed fits of [`crate::fit`] give each
+/// bed's u\*,it and the comparison fits).
+pub fn beds_of(table: &Table, source: &str) -> Result<(Vec<Bed>, Provenance, bool), ParamError> {
+    let all: Vec<&TableRow> = table.rows.iter().collect();
+    let models = distinct_lines(&all, |r| r.model.clone());
+    if models.len() > 1 {
+        return Err(ParamError::MixedModels {
+            path: source.to_string(),
+            detail: show_lines(&models),
+        });
+    }
+    let col = |name: &str| table.key_columns.iter().position(|c| c == name);
+    let (cohesion, density) = (col(COHESION), col(GRAIN_DENSITY));
+    // Group like fit does, to name beds and check turbulence before fitting.
+    let mut groups: Vec<(Vec<KeyValue>, Vec<&TableRow>)> = Vec::new();
+    for row in &table.rows {
+        match groups.iter_mut().find(|(k, _)| *k == row.key) {
+            Some((_, rows)) => rows.push(row),
+            None => groups.push((row.key.clone(), vec![row])),
+        }
+    }
+    let label = |key: &[KeyValue]| -> String {
+        if key.is_empty() {
+            return "single bed".into();
+        }
+        table
+            .key_columns
+            .iter()
+            .zip(key)
+            .map(|(c, v)| format!("{c}={v}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for (key, rows) in &groups {
+        let t = distinct_lines(rows, |r| r.turbulence.map(|t| t.to_string()));
+        if t.len() > 1 {
+            return Err(ParamError::MixedTurbulence {
+                path: source.to_string(),
+                bed: label(key),
+                detail: show_lines(&t),
+            });
+        }
+    }
+    if groups.len() < 2 {
+        let (key, rows) = &groups[0];
+        return Err(ParamError::OneBed {
+            path: source.to_string(),
+            bed: label(key),
+            rows: rows.len(),
+        });
+    }
+    let report = fit::fit_table(table, source)?;
+    let weighted = table.has_q_sd && table.rows.iter().all(|r| r.q_sd.is_some_and(|s| s > 0.0));
+    let default_density = crate::scene::Scene::default().bed.grain_density;
+    let mut beds = Vec::new();
+    for ((key, rows), fitted) in groups.iter().zip(&report.beds) {
+        let name = label(key);
+        let bad = |column: &str, value: String, expected: &str| ParamError::BadInput {
+            path: source.to_string(),
+            bed: name.clone(),
+            column: column.to_string(),
+            value,
+            expected: expected.to_string(),
+        };
+        let number = |i: Option<usize>, column: &str, default: f64| match i.map(|i| &key[i]) {
+            None => Ok(default),
+            Some(KeyValue::Number(x)) => Ok(*x),
+            Some(KeyValue::Text(t)) => Err(bad(column, format!("\"{t}\""), "a number")),
+        };
+        let phi = number(cohesion, COHESION, 0.0)?;
+        if phi < 0.0 {
+            return Err(bad(COHESION, phi.to_string(), "a value >= 0 J"));
+        }
+        let rho_p = number(density, GRAIN_DENSITY, default_density)?;
+        let first = rows[0];
+        if rho_p <= first.air_density {
+            return Err(bad(
+                GRAIN_DENSITY,
+                rho_p.to_string(),
+                &format!("a value > fluid.density = {} kg m-3", first.air_density),
+            ));
+        }
+        let mut sorted = rows.clone();
+        sorted.sort_by(|a, b| a.u_star.total_cmp(&b.u_star));
+        let points = sorted
+            .iter()
+            .map(|r| Point {
+                line: r.line,
+                case: r.case.clone(),
+                u_star: r.u_star,
+                q: r.q,
+                q_sd: r.q_sd,
+                weight: if weighted {
+                    let s = r.q_sd.unwrap_or(1.0);
+                    1.0 / (s * s)
+                } else {
+                    1.0
+                },
+            })
+            .collect();
+        let per_bed = [FitLaw::Bagnold, FitLaw::Duran, FitLaw::DuranJoint]
+            .into_iter()
+            .filter_map(|law| {
+                fitted
+                    .fit(law)
+                    .map(|f| (law, f.coefficients.iter().map(|c| c.value).collect()))
+            })
+            .collect();
+        beds.push(Bed {
+            label: name,
+            inputs: BedInputs {
+                mean_diameter: first.diameter,
+                diameter_sd: first.diameter_sd,
+                cohesion_energy: phi,
+                air_density: first.air_density,
+                particle_density: rho_p,
+                gravity: first.gravity,
+            },
+            u_star_it_m_s: fitted.u_star_it_m_s,
+            points,
+            per_bed,
+        });
+    }
+    let grid: Vec<(String, String)> = table
+        .key_columns
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.starts_with("les."))
+        .map(|(i, c)| {
+            let vals = distinct_lines(&all, |r| Some(key_text(&r.key[i])));
+            (c.clone(), joined(&vals).unwrap_or_default())
+        })
+        .collect();
+    let provenance = Provenance {
+        table: source.to_string(),
+        model: joined(&models),
+        turbulence: joined(&distinct_lines(&all, |r| {
+            r.turbulence.map(|t| t.to_string())
+        })),
+        sweep_version: joined(&distinct_lines(&all, |r| r.version.clone())),
+        grid,
+        crate_version: env!("CARGO_PKG_VERSION"),
+    };
+    Ok((beds, provenance, weighted))
+}
+
+fn distinct_count(values: impl Iterator<Item = f64>) -> usize {
+    let mut v: Vec<f64> = values.collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v.len()
+}
+
+fn sorting(b: &BedInputs) -> f64 {
+    b.diameter_sd / b.mean_diameter
+}
+
+fn bond(b: &BedInputs) -> f64 {
+    let d = b.mean_diameter;
+    b.cohesion_energy / (b.particle_density * b.gravity * d * d * d * d)
+}
+
+/// Which constants are free for `form` on `beds`, with the reasons for those fixed.
+fn free_constants(form: ThresholdForm, beds: &[&Bed]) -> ([bool; 5], Vec<(usize, String)>) {
+    let mut free = [true; 5];
+    let mut notes = Vec::new();
+    let n = beds.len();
+    if form != ThresholdForm::ShaoLu {
+        free[G] = false;
+    }
+    if form == ThresholdForm::Scaling {
+        free[B] = false;
+        free[CC] = false;
+        return (free, notes);
+    }
+    if free[G] && distinct_count(beds.iter().map(|b| b.inputs.mean_diameter)) < 2 {
+        free[G] = false;
+        notes.push((
+            G,
+            format!(
+                "gamma fixed at 0: bed.mean_diameter takes one value ({} m) in all {n} bed(s), so the small-grain term cannot be told from A",
+                beds[0].inputs.mean_diameter
+            ),
+        ));
+    }
+    let one = |f: fn(&BedInputs) -> f64| distinct_count(beds.iter().map(|b| f(&b.inputs))) < 2;
+    if one(sorting) {
+        free[B] = false;
+        notes.push((
+            B,
+            format!(
+                "b fixed at 0: bed.diameter_sd / bed.mean_diameter takes one value ({}) in all {n} bed(s), so the sorting correction cannot be fitted",
+                sorting(&beds[0].inputs)
+            ),
+        ));
+    }
+    if one(bond) {
+        free[CC] = false;
+        notes.push((
+            CC,
+            format!(
+                "c fixed at 0: bed.cohesion_energy / (rho_p g d^4) takes one value ({:e}) in all {n} bed(s), so the cohesion correction cannot be fitted",
+                bond(&beds[0].inputs)
+            ),
+        ));
+    }
+    for k in [G, CC, B] {
+        let nfree = [A, B, CC, G].iter().filter(|&&i| free[i]).count();
+        if nfree > n && free[k] {
+            free[k] = false;
+            notes.push((
+                k,
+                format!(
+                    "{} fixed at 0: only {n} bed(s) for {nfree} threshold coefficients",
+                    NAMES[k]
+                ),
+            ));
+        }
+    }
+    (free, notes)
+}
+
+fn expand(free: &[bool; 5], base: &[f64; 5], z: &[f64], which: &[usize]) -> [f64; 5] {
+    let mut k = *base;
+    for (i, &w) in which.iter().enumerate() {
+        if free[w] {
+            k[w] = z[i];
+        }
+    }
+    k
+}
+
+fn rms_scale(y: impl Iterator<Item = f64>) -> f64 {
+    let (mut s, mut n) = (0.0, 0usize);
+    for v in y {
+        s += v * v;
+        n += 1;
+    }
+    let r = (s / n.max(1) as f64).sqrt();
+    if r > 0.0 && r.is_finite() {
+        r
+    } else {
+        1.0
+    }
+}
+
+/// Fit `cand` to `beds`.
+pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, String> {
+    let (free, fixed) = free_constants(cand.threshold, beds);
+    let mut k = [0.0; 5];
+    // Shao & Lu's (2000) gamma as the start where it is free.
+    if free[G] {
+        k[G] = SHAO_LU_GAMMA;
+    }
+    // Stage 1: the threshold form against the beds' observed u*,it.
+    let tparams: Vec<usize> = [A, B, CC, G].into_iter().filter(|&i| free[i]).collect();
+    k[A] = beds
+        .iter()
+        .map(|b| b.u_star_it_m_s / form::threshold_value(&[1.0, 0.0, 0.0, 0.0, k[G]], &b.inputs))
+        .sum::<f64>()
+        / beds.len() as f64;
+    let base = k;
+    let threshold_model = |z: &[f64]| -> Option<(Vec<f64>, DMatrix<f64>)> {
+        let kk = expand(&free, &base, z, &tparams);
+        let mut r = Vec::with_capacity(beds.len());
+        let mut j = DMatrix::zeros(beds.len(), tparams.len());
+        for (i, b) in beds.iter().enumerate() {
+            let ut = form::threshold_value(&kk, &b.inputs);
+            if !(ut > 0.0 && ut.is_finite()) {
+                return None;
+            }
+            r.push(ut - b.u_star_it_m_s);
+            let g = form::threshold_gradient(&kk, &b.inputs);
+            for (m, &p) in tparams.iter().enumerate() {
+                j[(i, m)] = g[p];
+            }
+        }
+        Some((r, j))
+    };
+    let z0: Vec<f64> = tparams.iter().map(|&p| k[p]).collect();
+    let tscale = rms_scale(beds.iter().map(|b| b.u_star_it_m_s));
+    let t = solve::least_squares(&threshold_model, tscale, &z0)
+        .ok_or("the threshold form could not be fitted to the beds' u*,it")?;
+    k = expand(&free, &base, &t.p, &tparams);
+    let tcov = solve::covariance(&threshold_model, &t.p);
+    let mut solver = vec![t.solver];
+
+    // The Q points of every bed.
+    let pts: Vec<(&Bed, &Point)> = beds
+        .iter()
+        .flat_map(|b| b.points.iter().map(move |p| (*b, p)))
+        .collect();
+    let qscale = rms_scale(pts.iter().map(|(_, p)| p.weight.sqrt() * p.q));
+    let qparams: Vec<usize> = match cand.method {
+        Method::Staged => vec![C_FLUX],
+        Method::Joint => [A, B, CC, G, C_FLUX]
+            .into_iter()
+            .filter(|&i| free[i])
+            .collect(),
+    };
+    // C's start: closed-form weighted least squares with the stage-1 threshold.
+    let (mut num, mut den) = (0.0, 0.0);
+    for (b, p) in &pts {
+        let mut unit = k;
+        unit[C_FLUX] = 1.0;
+        let (g, _) = form::flux_and_gradient(cand.flux, &unit, p.u_star, &b.inputs);
+        num += p.weight * g * p.q;
+        den += p.weight * g * g;
+    }
+    if !(den > 0.0) {
+        return Err("no row lies above the fitted threshold, so C cannot be fitted".into());
+    }
+    k[C_FLUX] = num / den;
+    let base = k;
+    let flux_model = |z: &[f64]| -> Option<(Vec<f64>, DMatrix<f64>)> {
+        let kk = expand(&[true; 5], &base, z, &qparams);
+        let mut r = Vec::with_capacity(pts.len());
+        let mut j = DMatrix::zeros(pts.len(), qparams.len());
+        for (i, (b, p)) in pts.iter().enumerate() {
+            if !(form::threshold_value(&kk, &b.inputs) > 0.0) {
+                return None;
+            }
+            let (q, g) = form::flux_and_gradient(cand.flux, &kk, p.u_star, &b.inputs);
+            let sw = p.weight.sqrt();
+            r.push(sw * (q - p.q));
+            for (m, &c) in qparams.iter().enumerate() {
+                j[(i, m)] = sw * g[c];
+            }
+        }
+        Some((r, j))
+    };
+    let z0: Vec<f64> = qparams.iter().map(|&p| k[p]).collect();
+    let f = solve::least_squares(&flux_model, qscale, &z0)
+        .ok_or("the flux form could not be fitted to Q")?;
+    k = expand(&[true; 5], &base, &f.p, &qparams);
+    solver.push(f.solver);
+    if !(k[C_FLUX] > 0.0) {
+        return Err(format!(
+            "the fit ends at C = {} (expected C > 0)",
+            k[C_FLUX]
+        ));
+    }
+    let fcov = solve::covariance(&flux_model, &f.p);
+
+    // Covariance of the free constants: block diagonal when staged.
+    // Matrix order: the threshold constants, then C.
+    let names: Vec<usize> = [A, B, CC, G, C_FLUX]
+        .into_iter()
+        .filter(|&i| free[i])
+        .collect();
+    let matrix = match cand.method {
+        Method::Joint => fcov.map(|c| {
+            (0..c.nrows())
+                .map(|a| (0..c.ncols()).map(|b| c[(a, b)]).collect())
+                .collect()
+        }),
+        Method::Staged => match (tcov, fcov) {
+            (Some(tc), Some(fc)) => {
+                let n = names.len();
+                let mut m = vec![vec![0.0; n]; n];
+                for a in 0..tparams.len() {
+                    for b in 0..tparams.len() {
+                        m[a][b] = tc[(a, b)];
+                    }
+                }
+                m[n - 1][n - 1] = fc[(0, 0)];
+                Some(m)
+            }
+            _ => None,
+        },
+    };
+    let se = |i: usize| -> Option<f64> {
+        let pos = names.iter().position(|&n| n == i)?;
+        matrix.as_ref().map(|m| m[pos][pos].sqrt())
+    };
+    let constants = [A, B, CC, G, C_FLUX]
+        .into_iter()
+        .map(|i| Constant {
+            name: NAMES[i],
+            unit: UNITS[i],
+            value: k[i],
+            standard_error: se(i),
+            fixed: fixed.iter().find(|(w, _)| *w == i).map(|(_, s)| s.clone()),
+        })
+        .collect();
+    let closed = ClosedForm { flux: cand.flux, k };
+    let (mut s, mut sw, mut w) = (0.0, 0.0, 0.0);
+    for (b, p) in &pts {
+        let r = closed.flux(p.u_star, &b.inputs) - p.q;
+        s += r * r;
+        sw += p.weight * r * r;
+        w += p.weight;
+    }
+    let ts: f64 = beds
+        .iter()
+        .map(|b| (closed.threshold(&b.inputs) - b.u_star_it_m_s).powi(2))
+        .sum();
+    Ok(CandidateFit {
+        form: closed,
+        constants,
+        covariance: Covariance {
+            parameters: names.iter().map(|&i| NAMES[i]).collect(),
+            matrix,
+            note: match cand.method {
+                Method::Staged => "block diagonal: (A, b, c) from the threshold stage, C from the flux stage conditional on that threshold (the threshold's uncertainty is not propagated into C)",
+                Method::Joint => "joint: s^2 (J^T W J)^-1 of every free constant against Q",
+            },
+        },
+        rmse_kg_m_s: (s / pts.len() as f64).sqrt(),
+        weighted_rmse_kg_m_s: (sw / w).sqrt(),
+        threshold_rmse_m_s: (ts / beds.len() as f64).sqrt(),
+        solver,
+        notes: fixed.into_iter().map(|(_, s)| s).collect(),
+    })
+}
+
+/// Leave-one-bed-out cross-validation of `cand` on `beds`.
+pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, String> {
+    let mut folds = Vec::new();
+    let (mut s, mut sw, mut w, mut sq, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
+    for (i, out) in beds.iter().enumerate() {
+        let train: Vec<&Bed> = beds
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .map(|(_, b)| b)
+            .collect();
+        let fit = fit_candidate(cand, &train)
+            .map_err(|e| format!("fold without bed [{}]: {e}", out.label))?;
+        let q: Vec<f64> = out
+            .points
+            .iter()
+            .map(|p| fit.form.flux(p.u_star, &out.inputs))
+            .collect();
+        if q.iter().any(|x| x.is_nan()) {
+            return Err(format!(
+                "fold without bed [{}]: its threshold form is undefined for that bed",
+                out.label
+            ));
+        }
+        let mut fs = 0.0;
+        for (p, qp) in out.points.iter().zip(&q) {
+            let r = qp - p.q;
+            fs += r * r;
+            sw += p.weight * r * r;
+            w += p.weight;
+            sq += p.q * p.q;
+            n += 1;
+        }
+        s += fs;
+        folds.push(LoboFold {
+            bed: out.label.clone(),
+            rmse_kg_m_s: (fs / out.points.len() as f64).sqrt(),
+            u_star_it_m_s: fit.form.threshold(&out.inputs),
+            constants: fit.form.k,
+            notes: fit.notes,
+            q,
+        });
+    }
+    let rmse = (s / n as f64).sqrt();
+    // Per-bed fits of the same law, pooled over every row.
+    let per_bed = {
+        let mut acc = Some((0.0, 0usize));
+        for b in beds {
+            for p in &b.points {
+                acc = match (acc, b.per_bed_q(cand.per_bed_law, p.u_star)) {
+                    (Some((s, n)), Some(q)) => Some((s + (q - p.q).powi(2), n + 1)),
+                    _ => None,
+                };
+            }
+        }
+        acc.map(|(s, n)| (s / n as f64).sqrt())
+    };
+    let ratio = per_bed.map(|p| rmse / p);
+    Ok(Lobo {
+        rmse_kg_m_s: rmse,
+        weighted_rmse_kg_m_s: (sw / w).sqrt(),
+        relative_rmse: rmse / (sq / n as f64).sqrt(),
+        per_bed_fit_rmse_kg_m_s: per_bed,
+        ratio_to_per_bed: ratio,
+        target_met: ratio.map(|r| r <= TARGET_RATIO),
+        folds,
+    })
+}
+
+/// Parameterise `table` (named `source` in errors and provenance): every
+/// candidate fitted to all beds and cross-validated; the chosen one has the
+/// smallest LOBO RMSE of Q.
+pub fn parameterise(table: &Table, source: &str) -> Result<Parameterisation, ParamError> {
+    let (beds, provenance, weighted) = beds_of(table, source)?;
+    let refs: Vec<&Bed> = beds.iter().collect();
+    let candidates: Vec<CandidateResult> = CANDIDATES
+        .iter()
+        .map(|c| {
+            let fit = fit_candidate(c, &refs);
+            let lobo = fit.as_ref().ok().map(|_| lobo(c, &beds));
+            let failure = match (&fit, &lobo) {
+                (Err(e), _) => Some(e.clone()),
+                (_, Some(Err(e))) => Some(e.clone()),
+                _ => None,
+            };
+            CandidateResult {
+                candidate: *c,
+                fit: fit.ok(),
+                lobo: lobo.and_then(Result::ok),
+                failure,
+            }
+        })
+        .collect();
+    let chosen = candidates
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| c.lobo.as_ref().map(|l| (i, l.rmse_kg_m_s)))
+        .filter(|(_, r)| r.is_finite())
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+        .or_else(|| candidates.iter().position(|c| c.fit.is_some()));
+    let Some(chosen) = chosen else {
+        return Err(ParamError::NoFit {
+            path: source.to_string(),
+            reasons: candidates
+                .iter()
+                .map(|c| {
+                    format!(
+                        "{}: {}",
+                        c.candidate.name,
+                        c.failure.clone().unwrap_or_default()
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
+        });
+    };
+    let span = |f: &dyn Fn(&Bed) -> f64| {
+        let lo = beds.iter().map(f).fold(f64::INFINITY, f64::min);
+        let hi = beds.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+        [lo, hi]
+    };
+    let ustar = |f: fn(f64, f64) -> f64, init: f64| {
+        beds.iter()
+            .flat_map(|b| b.points.iter().map(|p| p.u_star))
+            .fold(init, f)
+    };
+    let range = FittedRange {
+        mean_diameter_m: span(&|b| b.inputs.mean_diameter),
+        diameter_sd_m: span(&|b| b.inputs.diameter_sd),
+        cohesion_energy_j: span(&|b| b.inputs.cohesion_energy),
+        u_star_m_s: [
+            ustar(f64::min, f64::INFINITY),
+            ustar(f64::max, f64::NEG_INFINITY),
+        ],
+    };
+    Ok(Parameterisation {
+        provenance,
+        beds,
+        weighted,
+        range,
+        candidates,
+        chosen,
+    })
+}

@@ -62,3 +62,56 @@ fn fit_on_the_shipped_table_reproduces_the_shipped_coefficients() {
         );
     }
 }
+
+#[test]
+fn parameterise_on_the_shipped_table_reproduces_the_shipped_constants() {
+    let out = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_saltation"))
+        .current_dir(root())
+        .args(["parameterise", "data/column-sweep/table.csv", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let made = read(&out.path().join("parameterisation.json"));
+    let shipped = read(&root().join("data/column-parameterisation/parameterisation.json"));
+    assert_eq!(made["chosen"]["name"], shipped["chosen"]["name"]);
+    let made_c = made["candidates"].as_array().unwrap();
+    let shipped_c = shipped["candidates"].as_array().unwrap();
+    assert_eq!(made_c.len(), shipped_c.len());
+    for (m, s) in made_c.iter().zip(shipped_c) {
+        let (mk, sk) = (&m["fit"]["constants"], &s["fit"]["constants"]);
+        for (a, b) in mk.as_array().unwrap().iter().zip(sk.as_array().unwrap()) {
+            assert_eq!(a["name"], b["name"]);
+            let (x, y) = (a["value"].as_f64().unwrap(), b["value"].as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-9 * y.abs(),
+                "{} {}: {x} against shipped {y}",
+                m["name"],
+                a["name"]
+            );
+        }
+        let (x, y) = (
+            m["lobo"]["rmse_kg_m_s"].as_f64().unwrap(),
+            s["lobo"]["rmse_kg_m_s"].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() <= 1e-9 * y, "{} LOBO RMSE", m["name"]);
+    }
+    for f in [
+        "saltation_flux.f90",
+        "saltation_flux.c",
+        "saltation_flux.h",
+        "saltation_flux.py",
+    ] {
+        assert!(
+            root()
+                .join("data/column-parameterisation")
+                .join(f)
+                .is_file(),
+            "shipped {f}"
+        );
+    }
+}

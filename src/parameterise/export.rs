@@ -116,11 +116,27 @@ fn context(p: &Parameterisation) -> Ctx {
     }
 }
 
+/// The header as comment lines of at most about 100 characters (Fortran's
+/// free form allows 132).
 fn comment(ctx: &Ctx, prefix: &str) -> String {
-    ctx.header
-        .iter()
-        .map(|l| format!("{prefix}{l}\n"))
-        .collect()
+    let mut out = String::new();
+    for l in &ctx.header {
+        let indent: String = l.chars().take_while(|c| *c == ' ').collect();
+        let mut line = String::new();
+        for word in l.split(' ').filter(|w| !w.is_empty()) {
+            if !line.is_empty() && line.len() + word.len() + 1 > 96 {
+                out.push_str(&format!("{prefix}{line}\n"));
+                line = format!("{indent}  ");
+            } else if !line.is_empty() && !line.ends_with(' ') {
+                line.push(' ');
+            } else if line.is_empty() {
+                line.push_str(&indent);
+            }
+            line.push_str(word);
+        }
+        out.push_str(&format!("{prefix}{line}\n"));
+    }
+    out
 }
 
 /// `saltation_flux.f90`: module `saltation_flux_mod`.

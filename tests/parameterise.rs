@@ -1,0 +1,565 @@
+//! `saltation parameterise`: synthetic tables made from known constants are
+//! recovered, leave-one-bed-out is what it says, the Fortran, C and Python
+//! exports agree with the Rust evaluation to 1e-12, and bad tables get one line.
+
+use std::io::Write;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use saltation::fit::parse_table;
+use saltation::parameterise::{
+    self, export, fit_candidate, BedInputs, ClosedForm, FluxForm, Parameterisation, CANDIDATES,
+};
+
+mod common;
+use common::saltation;
+
+const U_STARS: [f64; 6] = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8];
+
+/// The nine beds of the reference study: ⟨d⟩, σ_d, φ.
+const BEDS: [(f64, f64, f64); 9] = [
+    (2e-4, 0.0, 0.0),
+    (1e-4, 0.0, 0.0),
+    (3e-4, 0.0, 0.0),
+    (4e-4, 0.0, 0.0),
+    (2e-4, 1e-4, 0.0),
+    (2e-4, 2e-4, 0.0),
+    (2e-4, 1e-4, 1e-10),
+    (2e-4, 1e-4, 5e-10),
+    (2e-4, 1e-4, 5e-9),
+];
+
+fn inputs(d: f64, sd: f64, phi: f64) -> BedInputs {
+    BedInputs {
+        mean_diameter: d,
+        diameter_sd: sd,
+        cohesion_energy: phi,
+        air_density: 1.34,
+        particle_density: 918.4,
+        gravity: 9.81,
+    }
+}
+
+/// A sweep table whose Q follow `truth` exactly (Q_sd = 3 % of Q) and whose
+/// u*,eq equals the form's threshold.
+fn synthetic_table(truth: &ClosedForm, beds: &[(f64, f64, f64)], model: &str) -> String {
+    let mut t = String::from(
+        "case,forcing.u_star,bed.mean_diameter,bed.diameter_sd,bed.cohesion_energy,fluid.density,fluid.gravity,Q_kg_m_s,Q_sd_kg_m_s,u_star_eq_m_s,model,turbulence\n",
+    );
+    let mut i = 0;
+    for &(d, sd, phi) in beds {
+        let b = inputs(d, sd, phi);
+        let ut = truth.threshold(&b);
+        for u in U_STARS {
+            let q = truth.flux(u, &b);
+            t.push_str(&format!(
+                "c{i:04},{u:e},{d:e},{sd:e},{phi:e},1.34e0,9.81e0,{q:e},{:e},{ut:e},{model},true\n",
+                0.03 * q
+            ));
+            i += 1;
+        }
+    }
+    t
+}
+
+/// Constants near the shipped column fit: A, b, c, C, γ.
+const TRUTH: [f64; 5] = [0.13, 0.19, 1.2e-3, 6.5, 3.7e-4];
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300)
+}
+
+fn run_synthetic(truth: ClosedForm) -> Parameterisation {
+    let text = synthetic_table(&truth, &BEDS, "column");
+    let table = parse_table(&text, "synthetic.csv").unwrap();
+    parameterise::parameterise(&table, "synthetic.csv").unwrap()
+}
+
+#[test]
+fn a_table_made_from_known_constants_is_recovered() {
+    let truth = ClosedForm {
+        flux: FluxForm::Duran,
+        k: TRUTH,
+    };
+    let p = run_synthetic(truth);
+    let c = &p.candidates[p.chosen];
+    assert_eq!(c.candidate.name, "duran_joint_shao_lu");
+    let fit = p.chosen_fit();
+    for (k, want) in fit.form.k.iter().zip(TRUTH) {
+        assert!(rel(*k, want) < 1e-7, "{:?} against {TRUTH:?}", fit.form.k);
+    }
+    assert!(fit.rmse_kg_m_s < 1e-10, "{}", fit.rmse_kg_m_s);
+    let lobo = c.lobo.as_ref().unwrap();
+    assert!(lobo.rmse_kg_m_s < 1e-9, "LOBO RMSE {}", lobo.rmse_kg_m_s);
+    // Exact data: standard errors vanish with the residuals.
+    for k in &fit.constants {
+        assert!(k.standard_error.unwrap() < 1e-6 * k.value.abs(), "{k:?}");
+    }
+    // Staged Durán with the corrected threshold: a table from that form (γ = 0)
+    // is recovered by the threshold stage (u*,eq = the form) and the C stage.
+    let mut k = TRUTH;
+    k[4] = 0.0;
+    k[0] = 0.09;
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::Duran,
+        k,
+    });
+    let duran = p
+        .candidates
+        .iter()
+        .find(|c| c.candidate.name == "duran")
+        .unwrap();
+    let f = duran.fit.as_ref().unwrap();
+    for (a, b) in f.form.k.iter().zip(k) {
+        assert!(
+            (a - b).abs() <= 1e-7 * b.abs().max(1e-12),
+            "{:?} vs {k:?}",
+            f.form.k
+        );
+    }
+    assert!(f.threshold_rmse_m_s < 1e-10);
+    // Bagnold's C from a Bagnold table.
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::Bagnold,
+        k,
+    });
+    let b = p
+        .candidates
+        .iter()
+        .find(|c| c.candidate.name == "bagnold")
+        .unwrap();
+    assert!(rel(b.fit.as_ref().unwrap().form.k[3], 6.5) < 1e-9);
+}
+
+#[test]
+fn leave_one_bed_out_predicts_each_bed_from_the_others() {
+    // Three beds, Q of the middle one 10 % above the form: its fold must carry
+    // that error and every fold must be the fit to the other two beds.
+    let truth = ClosedForm {
+        flux: FluxForm::Duran,
+        k: [0.12, 0.0, 0.0, 6.0, 0.0],
+    };
+    let beds = [(1e-4, 0.0, 0.0), (2e-4, 0.0, 0.0), (4e-4, 0.0, 0.0)];
+    let text = synthetic_table(&truth, &beds, "column");
+    let lines: Vec<String> = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if (7..=12).contains(&i) {
+                let mut f: Vec<String> = l.split(',').map(str::to_string).collect();
+                let q: f64 = f[7].parse().unwrap();
+                f[7] = format!("{:e}", 1.1 * q);
+                f.join(",")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    let table = parse_table(&(lines.join("\n") + "\n"), "three.csv").unwrap();
+    let (beds, _, _) = parameterise::beds_of(&table, "three.csv").unwrap();
+    let cand = CANDIDATES
+        .iter()
+        .find(|c| c.name == "duran_joint_scaling")
+        .unwrap();
+    let lobo = parameterise::lobo(cand, &beds).unwrap();
+    let mut pooled = 0.0;
+    for (i, fold) in lobo.folds.iter().enumerate() {
+        let others: Vec<_> = beds
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .map(|(_, b)| b)
+            .collect();
+        let f = fit_candidate(cand, &others).unwrap();
+        assert_eq!(f.form.k, fold.constants, "fold {i}");
+        for (pt, q) in beds[i].points.iter().zip(&fold.q) {
+            assert_eq!(f.form.flux(pt.u_star, &beds[i].inputs), *q);
+            pooled += (q - pt.q).powi(2);
+        }
+        // b and c cannot be fitted: every bed is uniform and loose.
+        assert!(fold.notes.is_empty(), "scaling form fixes b, c by design");
+    }
+    assert!(rel(lobo.rmse_kg_m_s, (pooled / 18.0).sqrt()) < 1e-14);
+    // Beds 1 and 3 are exact: the fold leaving out bed 2 reproduces the truth.
+    assert!(rel(lobo.folds[1].constants[0], 0.12) < 1e-8);
+    assert!(rel(lobo.folds[1].constants[3], 6.0) < 1e-8);
+    // and bed 2's residuals are its 10 %.
+    let rms_q2 = (beds[1].points.iter().map(|p| p.q * p.q).sum::<f64>() / 6.0).sqrt();
+    assert!(rel(lobo.folds[1].rmse_kg_m_s, rms_q2 / 11.0) < 1e-6);
+    // The folds that keep bed 2 are pulled off and err on their bed.
+    assert!(lobo.folds[0].rmse_kg_m_s > 1e-4 && lobo.folds[2].rmse_kg_m_s > 1e-4);
+}
+
+/// The grid the exports are checked on: below, at and above the threshold,
+/// inside and outside the fitted range, and invalid inputs.
+fn grid(form: &ClosedForm) -> Vec<[f64; 7]> {
+    let mut g = Vec::new();
+    let nan = f64::NAN;
+    let dens = [
+        [1.34, 918.4, 9.81],
+        [1.0, 917.0, 9.80665],
+        [1.34, 1.0, 9.81],
+        [-1.0, 918.4, 9.81],
+        [1.34, 918.4, 0.0],
+        [nan, 918.4, 9.81],
+    ];
+    for d in [
+        5e-5,
+        1e-4,
+        2.5e-4,
+        4e-4,
+        1e-3,
+        0.0,
+        -1e-4,
+        nan,
+        f64::INFINITY,
+    ] {
+        for sd in [0.0, 1e-4, 3e-4, -1e-5] {
+            for phi in [0.0, 1e-10, 5e-9, 1e-7, -1e-10] {
+                for (n, rho) in dens.iter().enumerate() {
+                    if n > 0 && !(sd == 1e-4 && phi == 1e-10) {
+                        continue;
+                    }
+                    let b = BedInputs {
+                        mean_diameter: d,
+                        diameter_sd: sd,
+                        cohesion_energy: phi,
+                        air_density: rho[0],
+                        particle_density: rho[1],
+                        gravity: rho[2],
+                    };
+                    let ut = form.threshold(&b);
+                    for u in [0.0, 0.05, 0.2, ut, 0.3, 0.5, 0.8, 1.5, -0.1, nan] {
+                        g.push([u, d, sd, phi, rho[0], rho[1], rho[2]]);
+                    }
+                }
+            }
+        }
+    }
+    g
+}
+
+fn field(x: f64) -> String {
+    if x.is_nan() {
+        "nan".into()
+    } else if x.is_infinite() {
+        if x > 0.0 { "inf" } else { "-inf" }.into()
+    } else {
+        format!("{x:e}")
+    }
+}
+
+fn parse(s: &str) -> f64 {
+    let t = s.trim().to_ascii_lowercase();
+    if t.contains("nan") {
+        f64::NAN
+    } else {
+        t.parse().unwrap_or_else(|_| panic!("not a number: {s:?}"))
+    }
+}
+
+/// Feed `input` to `cmd` and return its stdout, or panic with its stderr.
+fn pipe(cmd: &mut Command, input: &str, what: &str) -> String {
+    let mut child = cmd
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{what}: cannot start: {e}"));
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn compile(cmd: &mut Command, what: &str) {
+    let out = cmd
+        .output()
+        .unwrap_or_else(|e| panic!("{what}: cannot start: {e}"));
+    assert!(
+        out.status.success(),
+        "{what} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+const C_DRIVER: &str = r#"#include <stdio.h>
+#include "saltation_flux.h"
+int main(void) {
+    double u, d, sd, phi, ra, rp, g;
+    while (scanf("%lf %lf %lf %lf %lf %lf %lf", &u, &d, &sd, &phi, &ra, &rp, &g) == 7) {
+        printf("%.17e %.17e %.17e %d\n", saltation_flux(u, d, sd, phi, ra, rp, g),
+               saltation_threshold(d, sd, phi, ra, rp, g),
+               saltation_flux(u, d, sd, phi, SALTATION_DEFAULT_AIR_DENSITY,
+                              SALTATION_DEFAULT_PARTICLE_DENSITY, SALTATION_DEFAULT_GRAVITY),
+               saltation_in_range(d, sd, phi));
+    }
+    return 0;
+}
+"#;
+
+const F_DRIVER: &str = r#"program driver
+  use saltation_flux_mod
+  use, intrinsic :: iso_fortran_env, only: real64
+  implicit none
+  real(real64) :: v(7)
+  integer :: ios
+  do
+    read(*, *, iostat=ios) v
+    if (ios /= 0) exit
+    write(*, '(3(es26.17e3,1x),i1)') saltation_flux(v(1), v(2), v(3), v(4), v(5), v(6), v(7)), &
+      saltation_threshold(v(2), v(3), v(4), v(5), v(6), v(7)), &
+      saltation_flux(v(1), v(2), v(3), v(4)), merge(1, 0, saltation_in_range(v(2), v(3), v(4)))
+  end do
+end program driver
+"#;
+
+const PY_DRIVER: &str = r#"import sys
+sys.path.insert(0, sys.argv[1])
+from saltation_flux import saltation_flux, saltation_threshold, saltation_in_range
+for line in sys.stdin:
+    v = [float(x) for x in line.split()]
+    if len(v) != 7:
+        continue
+    print(repr(saltation_flux(*v)), repr(saltation_threshold(*v[1:])),
+          repr(saltation_flux(*v[:4])), int(saltation_in_range(*v[1:4])))
+"#;
+
+fn check(lang: &str, out: &str, rows: &[[f64; 7]], form: &ClosedForm, p: &Parameterisation) {
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), rows.len(), "{lang}: one line per input row");
+    let same = |a: f64, b: f64| {
+        (a.is_nan() && b.is_nan()) || a == b || (a - b).abs() <= 1e-12 * a.abs().max(b.abs())
+    };
+    let mut zero = 0;
+    for (row, line) in rows.iter().zip(lines) {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let b = BedInputs {
+            mean_diameter: row[1],
+            diameter_sd: row[2],
+            cohesion_energy: row[3],
+            air_density: row[4],
+            particle_density: row[5],
+            gravity: row[6],
+        };
+        let defaults = BedInputs {
+            air_density: 1.34,
+            particle_density: 918.4,
+            gravity: 9.81,
+            ..b
+        };
+        let want = [
+            form.flux(row[0], &b),
+            form.threshold(&b),
+            form.flux(row[0], &defaults),
+        ];
+        for (k, w) in want.iter().enumerate() {
+            let got = parse(f[k]);
+            assert!(
+                same(got, *w),
+                "{lang}: column {k} at {row:?}: {got:e} against Rust {w:e}"
+            );
+        }
+        let flag = ClosedForm::in_range(&p.range, &b);
+        assert_eq!(f[3] == "1", flag, "{lang}: in_range at {row:?}");
+        if want[0] == 0.0 {
+            zero += 1;
+        }
+    }
+    assert!(zero > 50, "{lang}: the grid holds below-threshold points");
+}
+
+#[test]
+fn exports_compile_run_and_match_rust_to_1e_12() {
+    let truth = ClosedForm {
+        flux: FluxForm::Duran,
+        k: TRUTH,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let mut forms = vec![run_synthetic(truth)];
+    // Bagnold's flux branch too.
+    let mut bag = run_synthetic(ClosedForm {
+        flux: FluxForm::Bagnold,
+        k: TRUTH,
+    });
+    bag.chosen = bag
+        .candidates
+        .iter()
+        .position(|c| c.candidate.name == "bagnold")
+        .unwrap();
+    forms.push(bag);
+    let fortran = match Command::new("gfortran").arg("--version").output() {
+        Ok(o) if o.status.success() => true,
+        _ => {
+            assert!(
+                std::env::var("SALTATION_SKIP_FORTRAN").as_deref() == Ok("1"),
+                "gfortran is not installed, so the Fortran export cannot be tested: install it \
+                 (Debian: apt-get install -y gfortran) or set SALTATION_SKIP_FORTRAN=1 to skip \
+                 only the Fortran check"
+            );
+            eprintln!("SALTATION_SKIP_FORTRAN=1: the Fortran export is NOT tested");
+            false
+        }
+    };
+    for (n, p) in forms.iter().enumerate() {
+        let sub = d.join(format!("f{n}"));
+        std::fs::create_dir_all(&sub).unwrap();
+        for (name, text) in export::all(p) {
+            std::fs::write(sub.join(name), text).unwrap();
+        }
+        let form = p.chosen_form();
+        let rows = grid(&form);
+        let input: String = rows
+            .iter()
+            .map(|r| r.iter().map(|x| field(*x)).collect::<Vec<_>>().join(" ") + "\n")
+            .collect();
+        // C
+        std::fs::write(sub.join("driver.c"), C_DRIVER).unwrap();
+        compile(
+            Command::new("cc")
+                .current_dir(&sub)
+                .args([
+                    "-std=c99",
+                    "-O2",
+                    "-ffp-contract=off",
+                    "-Wall",
+                    "-Wextra",
+                    "-Werror",
+                ])
+                .args(["driver.c", "saltation_flux.c", "-lm", "-o", "c_driver"]),
+            "cc",
+        );
+        let out = pipe(&mut Command::new(sub.join("c_driver")), &input, "C driver");
+        check("C", &out, &rows, &form, p);
+        // Python
+        std::fs::write(sub.join("driver.py"), PY_DRIVER).unwrap();
+        let out = pipe(
+            Command::new("python3").arg(sub.join("driver.py")).arg(&sub),
+            &input,
+            "Python driver",
+        );
+        check("Python", &out, &rows, &form, p);
+        // Fortran
+        if fortran {
+            std::fs::write(sub.join("driver.f90"), F_DRIVER).unwrap();
+            compile(
+                Command::new("gfortran")
+                    .current_dir(&sub)
+                    .args(["-std=f2008", "-O2", "-ffp-contract=off", "-Wall", "-Werror"])
+                    .args(["saltation_flux.f90", "driver.f90", "-o", "f_driver"]),
+                "gfortran",
+            );
+            let out = pipe(
+                &mut Command::new(sub.join("f_driver")),
+                &input,
+                "Fortran driver",
+            );
+            check("Fortran", &out, &rows, &form, p);
+        }
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+fn run(args: &[&str]) -> (bool, String, String) {
+    let o = saltation().args(args).output().unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn bad_tables_get_one_clear_line() {
+    let truth = ClosedForm {
+        flux: FluxForm::Duran,
+        k: TRUTH,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    // One bed.
+    let one = write(
+        dir.path(),
+        "one.csv",
+        &synthetic_table(&truth, &BEDS[..1], "column"),
+    );
+    let (ok, _, err) = run(&["parameterise", &one, "--out", o]);
+    assert!(!ok);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("only one bed") && err.contains("bed.mean_diameter=0.0002"),
+        "{err}"
+    );
+    // Column and LES rows in one table.
+    let mut mixed = synthetic_table(&truth, &BEDS[..3], "column");
+    mixed.push_str(
+        &synthetic_table(&truth, &BEDS[3..4], "les")
+            .lines()
+            .skip(1)
+            .map(|l| l.to_string() + "\n")
+            .collect::<String>(),
+    );
+    let mixed = write(dir.path(), "mixed.csv", &mixed);
+    let (ok, _, err) = run(&["parameterise", &mixed, "--out", o]);
+    assert!(!ok);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("column \"model\" mixes column (line(s) 2, 3")
+            && err.contains("les (line(s) 20, 21"),
+        "{err}"
+    );
+    // Beds that do not vary sorting or cohesion: b and c are fixed, and said so.
+    let loose = write(
+        dir.path(),
+        "loose.csv",
+        &synthetic_table(&truth, &BEDS[..4], "column"),
+    );
+    let (ok, stdout, err) = run(&["parameterise", &loose, "--out", o]);
+    assert!(ok, "{err}");
+    assert!(
+        stdout.contains("note: b fixed at 0: bed.diameter_sd / bed.mean_diameter takes one value (0) in all 4 bed(s)"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("note: c fixed at 0: bed.cohesion_energy"),
+        "{stdout}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("parameterisation.json")).unwrap())
+            .unwrap();
+    let consts = json["chosen"]["constants"].as_array().unwrap();
+    let b = consts.iter().find(|c| c["name"] == "b").unwrap();
+    assert_eq!(b["value"], 0.0);
+    assert!(b["fixed"].as_str().unwrap().contains("diameter_sd"));
+    assert!(b["standard_error"].is_null());
+    for f in [
+        "residuals.csv",
+        "saltation_flux.f90",
+        "saltation_flux.c",
+        "saltation_flux.h",
+        "saltation_flux.py",
+    ] {
+        assert!(out.join(f).is_file(), "{f} written");
+    }
+    let residuals = std::fs::read_to_string(out.join("residuals.csv")).unwrap();
+    assert_eq!(residuals.lines().count(), 1 + 24);
+    assert!(residuals.starts_with(
+        "bed,case,line,mean_diameter_m,diameter_sd_m,cohesion_energy_J,u_star_m_s,Q_kg_m_s"
+    ));
+}

@@ -6,11 +6,11 @@
  *   d^4)) (Shao & Lu 2000 with the sorting and bond-energy corrections)
  * Q = C (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 (Duran, Claudin & Andreotti 2011)
  * Constants (value +- standard error; gamma in kg s-2, the others dimensionless):
- *   A = 1.300167518e-1 +- 5.336e-3
- *   b = 1.859169482e-1 +- 5.743e-2
- *   c = 1.248376898e-3 +- 4.450e-4
- *   gamma = 3.684209420e-4 +- 5.627e-5
- *   C = 6.521007169e0 +- 1.005e-1
+ *   A = 1.3001675176648994e-1 +- 5.336e-3
+ *   b = 1.8591694819711127e-1 +- 5.743e-2
+ *   c = 1.2483768979654752e-3 +- 4.450e-4
+ *   gamma = 3.6842094197921192e-4 +- 5.627e-5
+ *   C = 6.5210071692309839e0 +- 1.005e-1
  * Leave-one-bed-out RMSE of Q: 4.8062e-3 kg m-1 s-1 (6.5 % of RMS Q).
  * Fitted range: mean_diameter 1e-4..4e-4 m, diameter_sd 0e0..2e-4 m, cohesion_energy 0e0..5e-9 J,
  *   u_star 3e-1..8e-1 m s-1.
@@ -27,18 +27,18 @@
 #include <math.h>
 #include "saltation_flux.h"
 
-#define COEF_A 1.300167518e-1
-#define COEF_B 1.859169482e-1
-#define COEF_C 1.248376898e-3
-#define COEF_CFLUX 6.521007169e0
-#define COEF_GAMMA 3.684209420e-4 /* kg s-2 */
-#define REFERENCE_DIAMETER 2.500000000e-4 /* m (Bagnold's d_R) */
-#define FIT_D_MIN 1.000000000e-4
-#define FIT_D_MAX 4.000000000e-4
-#define FIT_SD_MIN 0.000000000e0
-#define FIT_SD_MAX 2.000000000e-4
-#define FIT_PHI_MIN 0.000000000e0
-#define FIT_PHI_MAX 5.000000000e-9
+#define COEF_A 1.3001675176648994e-1
+#define COEF_B 1.8591694819711127e-1
+#define COEF_C 1.2483768979654752e-3
+#define COEF_CFLUX 6.5210071692309839e0
+#define COEF_GAMMA 3.6842094197921192e-4 /* kg s-2 */
+#define REFERENCE_DIAMETER 2.5000000000000001e-4 /* m (Bagnold's d_R) */
+#define FIT_D_MIN 1.0000000000000000e-4
+#define FIT_D_MAX 4.0000000000000002e-4
+#define FIT_SD_MIN 0.0000000000000000e0
+#define FIT_SD_MAX 2.0000000000000001e-4
+#define FIT_PHI_MIN 0.0000000000000000e0
+#define FIT_PHI_MAX 5.0000000000000001e-9
 
 double saltation_threshold(double mean_diameter, double diameter_sd, double cohesion_energy,
                            double air_density, double particle_density, double gravity)

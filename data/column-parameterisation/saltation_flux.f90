@@ -6,11 +6,11 @@
 !   d^4)) (Shao & Lu 2000 with the sorting and bond-energy corrections)
 ! Q = C (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 (Duran, Claudin & Andreotti 2011)
 ! Constants (value +- standard error; gamma in kg s-2, the others dimensionless):
-!   A = 1.300167518e-1 +- 5.336e-3
-!   b = 1.859169482e-1 +- 5.743e-2
-!   c = 1.248376898e-3 +- 4.450e-4
-!   gamma = 3.684209420e-4 +- 5.627e-5
-!   C = 6.521007169e0 +- 1.005e-1
+!   A = 1.3001675176648994e-1 +- 5.336e-3
+!   b = 1.8591694819711127e-1 +- 5.743e-2
+!   c = 1.2483768979654752e-3 +- 4.450e-4
+!   gamma = 3.6842094197921192e-4 +- 5.627e-5
+!   C = 6.5210071692309839e0 +- 1.005e-1
 ! Leave-one-bed-out RMSE of Q: 4.8062e-3 kg m-1 s-1 (6.5 % of RMS Q).
 ! Fitted range: mean_diameter 1e-4..4e-4 m, diameter_sd 0e0..2e-4 m, cohesion_energy 0e0..5e-9 J,
 !   u_star 3e-1..8e-1 m s-1.
@@ -33,18 +33,18 @@ module saltation_flux_mod
   public :: saltation_flux, saltation_threshold, saltation_in_range
 
   integer, parameter :: dp = real64
-  real(dp), parameter :: coef_a = 1.300167518e-1_dp
-  real(dp), parameter :: coef_b = 1.859169482e-1_dp
-  real(dp), parameter :: coef_c = 1.248376898e-3_dp
-  real(dp), parameter :: coef_cflux = 6.521007169e0_dp
-  real(dp), parameter :: coef_gamma = 3.684209420e-4_dp ! kg s-2
-  real(dp), parameter :: reference_diameter = 2.500000000e-4_dp ! m (Bagnold's d_R)
-  real(dp), parameter :: default_air_density = 1.340000000e0_dp ! kg m-3
-  real(dp), parameter :: default_particle_density = 9.184000000e2_dp ! kg m-3
-  real(dp), parameter :: default_gravity = 9.810000000e0_dp ! m s-2
-  real(dp), parameter :: fit_d_min = 1.000000000e-4_dp, fit_d_max = 4.000000000e-4_dp ! m
-  real(dp), parameter :: fit_sd_min = 0.000000000e0_dp, fit_sd_max = 2.000000000e-4_dp ! m
-  real(dp), parameter :: fit_phi_min = 0.000000000e0_dp, fit_phi_max = 5.000000000e-9_dp ! J
+  real(dp), parameter :: coef_a = 1.3001675176648994e-1_dp
+  real(dp), parameter :: coef_b = 1.8591694819711127e-1_dp
+  real(dp), parameter :: coef_c = 1.2483768979654752e-3_dp
+  real(dp), parameter :: coef_cflux = 6.5210071692309839e0_dp
+  real(dp), parameter :: coef_gamma = 3.6842094197921192e-4_dp ! kg s-2
+  real(dp), parameter :: reference_diameter = 2.5000000000000001e-4_dp ! m (Bagnold's d_R)
+  real(dp), parameter :: default_air_density = 1.3400000000000001e0_dp ! kg m-3
+  real(dp), parameter :: default_particle_density = 9.1839999999999998e2_dp ! kg m-3
+  real(dp), parameter :: default_gravity = 9.8100000000000005e0_dp ! m s-2
+  real(dp), parameter :: fit_d_min = 1.0000000000000000e-4_dp, fit_d_max = 4.0000000000000002e-4_dp ! m
+  real(dp), parameter :: fit_sd_min = 0.0000000000000000e0_dp, fit_sd_max = 2.0000000000000001e-4_dp ! m
+  real(dp), parameter :: fit_phi_min = 0.0000000000000000e0_dp, fit_phi_max = 5.0000000000000001e-9_dp ! J
 
 contains
 

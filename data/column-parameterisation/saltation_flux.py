@@ -7,11 +7,11 @@ u*,it = A sqrt((rho_p - rho_a)/rho_a g d + gamma/(rho_a d)) (1 + b sd/d) sqrt(1 
   d^4)) (Shao & Lu 2000 with the sorting and bond-energy corrections)
 Q = C (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 (Duran, Claudin & Andreotti 2011)
 Constants (value +- standard error; gamma in kg s-2, the others dimensionless):
-  A = 1.300167518e-1 +- 5.336e-3
-  b = 1.859169482e-1 +- 5.743e-2
-  c = 1.248376898e-3 +- 4.450e-4
-  gamma = 3.684209420e-4 +- 5.627e-5
-  C = 6.521007169e0 +- 1.005e-1
+  A = 1.3001675176648994e-1 +- 5.336e-3
+  b = 1.8591694819711127e-1 +- 5.743e-2
+  c = 1.2483768979654752e-3 +- 4.450e-4
+  gamma = 3.6842094197921192e-4 +- 5.627e-5
+  C = 6.5210071692309839e0 +- 1.005e-1
 Leave-one-bed-out RMSE of Q: 4.8062e-3 kg m-1 s-1 (6.5 % of RMS Q).
 Fitted range: mean_diameter 1e-4..4e-4 m, diameter_sd 0e0..2e-4 m, cohesion_energy 0e0..5e-9 J,
   u_star 3e-1..8e-1 m s-1.
@@ -27,18 +27,18 @@ Out of range: NaN for any non-finite input, u_star < 0, mean_diameter <= 0, diam
 """
 import math
 
-COEF_A = 1.300167518e-1
-COEF_B = 1.859169482e-1
-COEF_C = 1.248376898e-3
-COEF_CFLUX = 6.521007169e0
-COEF_GAMMA = 3.684209420e-4  # kg s-2
-REFERENCE_DIAMETER = 2.500000000e-4  # m (Bagnold's d_R)
-DEFAULT_AIR_DENSITY = 1.340000000e0  # kg m-3
-DEFAULT_PARTICLE_DENSITY = 9.184000000e2  # kg m-3
-DEFAULT_GRAVITY = 9.810000000e0  # m s-2
-FIT_D_MIN, FIT_D_MAX = 1.000000000e-4, 4.000000000e-4  # m
-FIT_SD_MIN, FIT_SD_MAX = 0.000000000e0, 2.000000000e-4  # m
-FIT_PHI_MIN, FIT_PHI_MAX = 0.000000000e0, 5.000000000e-9  # J
+COEF_A = 1.3001675176648994e-1
+COEF_B = 1.8591694819711127e-1
+COEF_C = 1.2483768979654752e-3
+COEF_CFLUX = 6.5210071692309839e0
+COEF_GAMMA = 3.6842094197921192e-4  # kg s-2
+REFERENCE_DIAMETER = 2.5000000000000001e-4  # m (Bagnold's d_R)
+DEFAULT_AIR_DENSITY = 1.3400000000000001e0  # kg m-3
+DEFAULT_PARTICLE_DENSITY = 9.1839999999999998e2  # kg m-3
+DEFAULT_GRAVITY = 9.8100000000000005e0  # m s-2
+FIT_D_MIN, FIT_D_MAX = 1.0000000000000000e-4, 4.0000000000000002e-4  # m
+FIT_SD_MIN, FIT_SD_MAX = 0.0000000000000000e0, 2.0000000000000001e-4  # m
+FIT_PHI_MIN, FIT_PHI_MAX = 0.0000000000000000e0, 5.0000000000000001e-9  # J
 
 
 def _finite(*xs):

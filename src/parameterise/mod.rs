@@ -746,7 +746,7 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, St
         num += p.weight * g * p.q;
         den += p.weight * g * g;
     }
-    if !(den > 0.0) {
+    if den.is_nan() || den <= 0.0 {
         return Err("no row lies above the fitted threshold, so C cannot be fitted".into());
     }
     k[C_FLUX] = num / den;
@@ -756,7 +756,8 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, St
         let mut r = Vec::with_capacity(pts.len());
         let mut j = DMatrix::zeros(pts.len(), qparams.len());
         for (i, (b, p)) in pts.iter().enumerate() {
-            if !(form::threshold_value(&kk, &b.inputs) > 0.0) {
+            let ut = form::threshold_value(&kk, &b.inputs);
+            if ut.is_nan() || ut <= 0.0 {
                 return None;
             }
             let (q, g) = form::flux_and_gradient(cand.flux, &kk, p.u_star, &b.inputs);
@@ -773,7 +774,7 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, St
         .ok_or("the flux form could not be fitted to Q")?;
     k = expand(&[true; 5], &base, &f.p, &qparams);
     solver.push(f.solver);
-    if !(k[C_FLUX] > 0.0) {
+    if k[C_FLUX].is_nan() || k[C_FLUX] <= 0.0 {
         return Err(format!(
             "the fit ends at C = {} (expected C > 0)",
             k[C_FLUX]

@@ -215,6 +215,9 @@ fn cmd_run(
         None
     };
     prepare_precursor(&scene, quiet)?;
+    if resume_bytes.is_none() {
+        saltation::run_files::clear_snapshots(&out)?;
+    }
     let bar = progress_bar(quiet, scene.run.duration);
     let started = std::time::Instant::now();
     // Where this segment started (a resumed run starts at its checkpoint).
@@ -255,7 +258,22 @@ fn cmd_run(
     } else {
         None
     };
-    let output = sim::run_scene_with_checkpoints(&scene, &mut on_progress, checkpoints)?;
+    let mut write_snapshot = |s: &sim::Snapshot| {
+        saltation::run_files::write_snapshot(&out, s)
+            .map_err(|e| format!("{:#}", anyhow::Error::from(e)))
+    };
+    let snapshots = (scene.output.snapshot_interval > 0.0).then_some(sim::Snapshotting {
+        interval: scene.output.snapshot_interval,
+        sink: &mut write_snapshot,
+    });
+    let output = sim::run_scene_with_hooks(
+        &scene,
+        &mut on_progress,
+        sim::Hooks {
+            checkpoints,
+            snapshots,
+        },
+    )?;
     bar.finish_and_clear();
     saltation::run_files::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;

@@ -44,6 +44,21 @@ pub enum FlowError {
     Unstable { time: f64, what: String },
 }
 
+/// A resolved 3-D velocity on a periodic grid, x fastest then y then z (the
+/// layout of a NetCDF variable over (z, y, x)): u and v at the cell centres
+/// `x`, `y`, `z_centre`; w at the faces `z_face` below them (the bed face
+/// z = 0 first, where w = 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VelocityField {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z_centre: Vec<f64>,
+    pub z_face: Vec<f64>,
+    pub u: Vec<f64>,
+    pub v: Vec<f64>,
+    pub w: Vec<f64>,
+}
+
 /// All that grains and statistics may know about the air.
 ///
 /// Sampling is batched over slices (struct of arrays) and takes `&self`, so the
@@ -129,6 +144,12 @@ pub trait Flow: Sync {
     /// of `grains::turbulence`, when the scene asks for them). The LES resolves
     /// its turbulence; the prescribed log law is a fixed test flow.
     fn needs_grain_turbulence_model(&self) -> bool;
+
+    /// The resolved 3-D velocity now, for snapshots; `None` for a flow that
+    /// has none (the column's and the prescribed wind are horizontal means).
+    fn velocity_field(&self) -> Option<VelocityField> {
+        None
+    }
 
     /// Everything about the flow that affects its future, as bytes (checkpoints).
     fn save_state(&self) -> Vec<u8>;

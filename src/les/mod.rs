@@ -1177,6 +1177,20 @@ impl Flow for LesFlow {
         false
     }
 
+    /// The physical velocities the grains sample (those of the last step).
+    fn velocity_field(&self) -> Option<crate::flow::VelocityField> {
+        let g = &self.grid;
+        Some(crate::flow::VelocityField {
+            x: (0..g.nx).map(|i| (i as f64 + 0.5) * g.dx).collect(),
+            y: (0..g.ny).map(|j| (j as f64 + 0.5) * g.dy).collect(),
+            z_centre: g.z_c.clone(),
+            z_face: g.z_w[..g.nz].to_vec(),
+            u: self.up.clone(),
+            v: self.vp.clone(),
+            w: self.wp.clone(),
+        })
+    }
+
     fn save_state(&self) -> Vec<u8> {
         LesFlow::save_state(self)
     }

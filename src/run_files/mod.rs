@@ -433,3 +433,130 @@ pub fn run_netcdf(out: &RunOutput, summary: &serde_json::Value) -> NetcdfFile {
     }
     nc
 }
+
+/// Where snapshot `index` of a run in `dir` goes.
+pub fn snapshot_path(dir: &Path, index: u64) -> std::path::PathBuf {
+    dir.join("snapshots")
+        .join(format!("snapshot_{index:04}.nc"))
+}
+
+/// Write a snapshot as NetCDF (`snapshots/snapshot_NNNN.nc`): the parcels on
+/// dimension `parcel`; for the LES also u, v (cell centres `z`) and w (faces
+/// `z_face`) over (z, y, x), and the grain mass concentration per cell.
+pub fn write_snapshot(dir: &Path, snapshot: &crate::sim::Snapshot) -> Result<(), IoError> {
+    let mut nc = NetcdfFile::new("saltation snapshot");
+    nc.global_number("time_s", snapshot.time);
+    nc.variable(
+        "time",
+        &[],
+        "s",
+        "time since the bed became erodible",
+        Data::F64(vec![snapshot.time]),
+    );
+    nc.dimension("parcel", snapshot.x.len());
+    for (name, units, long, data) in [
+        ("parcel_x", "m", "parcel position, streamwise", &snapshot.x),
+        ("parcel_y", "m", "parcel position, spanwise", &snapshot.y),
+        ("parcel_z", "m", "parcel height", &snapshot.z),
+        (
+            "parcel_u",
+            "m s-1",
+            "parcel velocity, streamwise",
+            &snapshot.u,
+        ),
+        (
+            "parcel_v",
+            "m s-1",
+            "parcel velocity, spanwise",
+            &snapshot.v,
+        ),
+        (
+            "parcel_w",
+            "m s-1",
+            "parcel velocity, vertical",
+            &snapshot.w,
+        ),
+        ("parcel_diameter", "m", "grain diameter", &snapshot.diameter),
+        (
+            "parcel_grains",
+            "1",
+            "grains in the parcel",
+            &snapshot.grains,
+        ),
+        ("parcel_mass", "kg", "mass of the parcel", &snapshot.mass),
+    ] {
+        nc.variable(name, &["parcel"], units, long, Data::F64(data.clone()));
+    }
+    if let Some(f) = &snapshot.field {
+        nc.coordinate("x", "m", "streamwise cell centre", "X", f.x.clone());
+        nc.coordinate("y", "m", "spanwise cell centre", "Y", f.y.clone());
+        nc.coordinate(
+            "z",
+            "m",
+            "height of the cell centre",
+            "Z",
+            f.z_centre.clone(),
+        );
+        nc.coordinate(
+            "z_face",
+            "m",
+            "height of the cell's lower face",
+            "",
+            f.z_face.clone(),
+        );
+        let dims = ["z", "y", "x"];
+        nc.variable(
+            "u",
+            &dims,
+            "m s-1",
+            "resolved streamwise velocity",
+            Data::F64(f.u.clone()),
+        );
+        nc.variable(
+            "v",
+            &dims,
+            "m s-1",
+            "resolved spanwise velocity",
+            Data::F64(f.v.clone()),
+        );
+        nc.variable(
+            "w",
+            &["z_face", "y", "x"],
+            "m s-1",
+            "resolved vertical velocity",
+            Data::F64(f.w.clone()),
+        );
+        if let Some(c) = &snapshot.grain_concentration {
+            nc.variable(
+                "grain_concentration",
+                &dims,
+                "kg m-3",
+                "grain mass concentration of the cell",
+                Data::F64(c.clone()),
+            );
+        }
+    }
+    let path = snapshot_path(dir, snapshot.index);
+    fs::create_dir_all(path.parent().expect("a snapshot has a directory")).map_err(io_err(dir))?;
+    nc.write(&path)
+}
+
+/// Remove the snapshots an earlier run left in `dir`, so a fresh run's
+/// snapshots are never mixed with another run's.
+pub fn clear_snapshots(dir: &Path) -> Result<(), IoError> {
+    let snapshots = dir.join("snapshots");
+    let Ok(entries) = fs::read_dir(&snapshots) else {
+        return Ok(());
+    };
+    for e in entries {
+        let path = e.map_err(io_err(&snapshots))?.path();
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        if name.starts_with("snapshot_") && name.ends_with(".nc") {
+            fs::remove_file(&path).map_err(io_err(&path))?;
+        }
+    }
+    Ok(())
+}

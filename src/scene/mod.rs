@@ -232,6 +232,7 @@ pub struct OutputSection {
     pub flux_top: f64,
     pub log_law_height: f64,
     pub sample_interval: f64,
+    pub snapshot_interval: f64,
 }
 
 /// A complete, validated scene. Build it with [`Scene::default`],

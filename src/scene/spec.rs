@@ -616,6 +616,13 @@ pub const KEYS: &[KeySpec] = &[
         positive(1e4),
         "interval between samples of the time series and of the averages"
     ),
+    key!(
+        "output.snapshot_interval",
+        Float(0.0),
+        "s",
+        closed(0.0, 1e7),
+        "simulated time between snapshots after the bed becomes erodible (snapshots/snapshot_NNNN.nc in the run directory: every parcel, and for the LES the 3-D velocity and grain mass fields); 0: none"
+    ),
 ];
 
 /// The spec of `path`, if it is a key.

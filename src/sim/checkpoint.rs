@@ -49,9 +49,17 @@ pub(crate) struct DriverState {
     pub stats: Statistics,
     pub sim: SimState,
     pub next_checkpoint: f64,
+    /// The snapshot schedule's count (absent in checkpoints written before
+    /// snapshots existed: none had been taken).
+    #[serde(default = "no_snapshots")]
+    pub snapshots: super::snapshot::Schedule,
     /// Wall time of the run up to this checkpoint, over all its segments [s]:
     /// a resumed run reports the total, not only its last segment.
     pub wall_time_s: f64,
+}
+
+fn no_snapshots() -> super::snapshot::Schedule {
+    super::snapshot::Schedule::every(0.0)
 }
 
 const MAGIC: &[u8; 8] = b"SALTCKP2";

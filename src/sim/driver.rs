@@ -4,6 +4,7 @@
 //! for the chosen flow.
 
 use super::checkpoint::{self, DriverState};
+use super::snapshot::{Schedule, Snapshot};
 use super::{SimError, Simulation};
 use crate::column::ColumnFlow;
 use crate::flow::{Flow, PrescribedFlow};
@@ -131,6 +132,36 @@ pub fn run_scene_with_checkpoints(
     progress: &mut dyn FnMut(&Progress),
     checkpoints: Option<Checkpointing>,
 ) -> Result<RunOutput, SimError> {
+    run_scene_with_hooks(
+        scene,
+        progress,
+        Hooks {
+            checkpoints,
+            snapshots: None,
+        },
+    )
+}
+
+/// Snapshots on a schedule: every `interval` seconds of simulated time after
+/// the bed becomes erodible the driver hands a [`Snapshot`] to `sink`.
+pub struct Snapshotting<'a> {
+    pub interval: f64,
+    pub sink: &'a mut dyn FnMut(&Snapshot) -> Result<(), String>,
+}
+
+/// What a run hands out besides its output: checkpoints and snapshots.
+#[derive(Default)]
+pub struct Hooks<'a> {
+    pub checkpoints: Option<Checkpointing<'a>>,
+    pub snapshots: Option<Snapshotting<'a>>,
+}
+
+/// [`run_scene`] with checkpoints and snapshots.
+pub fn run_scene_with_hooks(
+    scene: &Scene,
+    progress: &mut dyn FnMut(&Progress),
+    hooks: Hooks,
+) -> Result<RunOutput, SimError> {
     match resolve_model(scene) {
         FlowModel::Prescribed => {
             let flow = PrescribedFlow::new(
@@ -142,11 +173,11 @@ pub fn run_scene_with_checkpoints(
                 scene.forcing.u_star,
                 scene.bed.roughness_length,
             );
-            run_simulation(scene, Simulation::new(scene, flow)?, progress, checkpoints)
+            run_simulation(scene, Simulation::new(scene, flow)?, progress, hooks)
         }
         FlowModel::Column | FlowModel::Auto => {
             let flow = ColumnFlow::from_scene(scene);
-            run_simulation(scene, Simulation::new(scene, flow)?, progress, checkpoints)
+            run_simulation(scene, Simulation::new(scene, flow)?, progress, hooks)
         }
         FlowModel::Les => {
             let mut flow = LesFlow::from_scene(scene).map_err(SimError::Setup)?;
@@ -157,7 +188,7 @@ pub fn run_scene_with_checkpoints(
                 LesInitial::Column => Some(&mut prime),
                 LesInitial::LogLaw => None,
             };
-            run_simulation_primed(scene, sim, progress, checkpoints, prime).map(|(o, _)| o)
+            run_simulation_primed(scene, sim, progress, hooks, prime).map(|(o, _)| o)
         }
     }
 }
@@ -239,8 +270,13 @@ pub fn column_steady_state(scene: &Scene) -> Result<(Simulation<ColumnFlow>, boo
     s.run.stop_when_steady = true;
     s.run.checkpoint_interval = 0.0;
     let flow = ColumnFlow::from_scene(&s);
-    let (out, sim) =
-        run_simulation_primed(&s, Simulation::new(&s, flow)?, &mut |_| {}, None, None)?;
+    let (out, sim) = run_simulation_primed(
+        &s,
+        Simulation::new(&s, flow)?,
+        &mut |_| {},
+        Hooks::default(),
+        None,
+    )?;
     Ok((sim, out.summary.steady))
 }
 
@@ -300,9 +336,9 @@ pub fn run_simulation<F: Flow>(
     scene: &Scene,
     sim: Simulation<F>,
     progress: &mut dyn FnMut(&Progress),
-    checkpoints: Option<Checkpointing>,
+    hooks: Hooks,
 ) -> Result<RunOutput, SimError> {
-    run_simulation_primed(scene, sim, progress, checkpoints, None).map(|(o, _)| o)
+    run_simulation_primed(scene, sim, progress, hooks, None).map(|(o, _)| o)
 }
 
 /// [`run_simulation`], applying `prime` when the bed becomes erodible (after
@@ -311,9 +347,13 @@ fn run_simulation_primed<F: Flow>(
     scene: &Scene,
     mut sim: Simulation<F>,
     progress: &mut dyn FnMut(&Progress),
-    mut checkpoints: Option<Checkpointing>,
+    hooks: Hooks,
     mut prime: Option<Prime<F>>,
 ) -> Result<(RunOutput, Simulation<F>), SimError> {
+    let Hooks {
+        mut checkpoints,
+        mut snapshots,
+    } = hooks;
     let started = Instant::now();
     let mut stats = Statistics::new(scene, log_law_height(scene), sim.flow.two_way());
     let heights = profile_heights(scene);
@@ -323,6 +363,7 @@ fn run_simulation_primed<F: Flow>(
     let interval = checkpoints.as_ref().map_or(f64::INFINITY, |c| c.interval);
     let mut next_checkpoint = interval;
     let mut earlier_wall_time = 0.0;
+    let mut snapshot_schedule = Schedule::every(snapshots.as_ref().map_or(0.0, |s| s.interval));
     if let Some(bytes) = checkpoints.as_mut().and_then(|c| c.resume.take()) {
         let bad = |e: checkpoint::CheckpointError| SimError::Checkpoint(e.to_string());
         let (state, flow_bytes) = checkpoint::decode(&bytes).map_err(bad)?;
@@ -342,6 +383,7 @@ fn run_simulation_primed<F: Flow>(
         initial_mass = state.initial_mass;
         eroding = state.eroding;
         next_checkpoint = state.next_checkpoint;
+        snapshot_schedule = state.snapshots;
     }
     let report_every = (scene.run.duration / 200.0).max(scene.output.sample_interval);
     let mut next_report = -scene.run.spinup;
@@ -363,7 +405,8 @@ fn run_simulation_primed<F: Flow>(
                     eroding: bool,
                     initial_mass: f64,
                     wind_before: &[f64],
-                    next: &mut f64|
+                    next: &mut f64,
+                    schedule: &Schedule|
      -> Result<(), SimError> {
         if let Some(c) = checkpoints.as_mut() {
             if sim.time() + 0.5 * sim.last_dt() >= *next {
@@ -376,6 +419,7 @@ fn run_simulation_primed<F: Flow>(
                     stats: stats.clone(),
                     sim: sim.state(),
                     next_checkpoint: *next,
+                    snapshots: *schedule,
                     wall_time_s: earlier_wall_time + started.elapsed().as_secs_f64(),
                 };
                 (c.sink)(&checkpoint::encode(&state, &sim.flow)).map_err(SimError::Checkpoint)?;
@@ -394,6 +438,7 @@ fn run_simulation_primed<F: Flow>(
                 initial_mass,
                 &wind_before,
                 &mut next_checkpoint,
+                &snapshot_schedule,
             )?;
         }
         sim.flow.mean_wind(&heights, &mut wind_before);
@@ -409,6 +454,12 @@ fn run_simulation_primed<F: Flow>(
     while !over {
         sim.step()?;
         stats.observe(&sim.view());
+        if let Some(s) = snapshots.as_mut() {
+            if snapshot_schedule.due(sim.time_since_erosion(), sim.last_dt()) {
+                (s.sink)(&Snapshot::take(&sim, snapshot_schedule.fired))
+                    .map_err(SimError::Snapshot)?;
+            }
+        }
         report(&sim, &mut next_report, false);
         save(
             &sim,
@@ -417,6 +468,7 @@ fn run_simulation_primed<F: Flow>(
             initial_mass,
             &wind_before,
             &mut next_checkpoint,
+            &snapshot_schedule,
         )?;
         over = run_is_over(scene, &sim, &stats);
     }

@@ -9,6 +9,7 @@
 pub mod checkpoint;
 pub mod driver;
 pub mod memory;
+pub mod snapshot;
 
 use crate::bed::Bed;
 use crate::flow::{Flow, FlowError};
@@ -20,7 +21,11 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use thiserror::Error;
 
-pub use driver::{run_scene, run_scene_with_checkpoints, Checkpointing, RunOutput, Summary};
+pub use driver::{
+    run_scene, run_scene_with_checkpoints, run_scene_with_hooks, Checkpointing, Hooks, RunOutput,
+    Snapshotting, Summary,
+};
+pub use snapshot::{Schedule, Snapshot};
 
 /// Why a run stopped before its end.
 #[derive(Debug, Error)]
@@ -42,6 +47,8 @@ pub enum SimError {
     Setup(String),
     #[error("checkpoint: {0}")]
     Checkpoint(String),
+    #[error("snapshot: {0}")]
+    Snapshot(String),
 }
 
 /// Grain speed beyond which a step is declared unstable [m s⁻¹]: far above

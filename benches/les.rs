@@ -10,34 +10,12 @@
 use saltation::flow::Flow;
 use saltation::les::LesFlow;
 use saltation::scene::Scene;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-/// Counts heap allocations, to show that a step allocates nothing.
-struct Counting;
+#[path = "../tests/common/counting_alloc.rs"]
+mod counting_alloc;
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use counting_alloc::allocations;
 
 fn env_usize(key: &str, default: usize) -> usize {
     std::env::var(key)
@@ -65,14 +43,14 @@ fn measure(closure: &str, n: usize, steps: usize) {
         f.step(dt).expect("stable");
     }
     f.set_profiling(true);
-    let a0 = ALLOCATIONS.load(Ordering::Relaxed);
+    let a0 = allocations();
     let t0 = Instant::now();
     for _ in 0..steps {
         let dt = f.max_stable_dt().min(1e-3);
         f.step(dt).expect("stable");
     }
     let wall = t0.elapsed().as_secs_f64();
-    let allocs = ALLOCATIONS.load(Ordering::Relaxed) - a0;
+    let allocs = allocations() - a0;
     let p = f.phase_times();
     let pts = (n * n * n) as f64;
     let per = |t: f64| t / (steps as f64 * pts) * 1e9;

@@ -70,9 +70,12 @@ fn run_nc_holds_the_run_directory_exactly_with_units() {
         match value {
             serde_json::Value::Number(x) => {
                 assert_eq!(f64s(&nc, key), [x.as_f64().unwrap()], "{key}");
-                assert!(
-                    !text_attr(&nc, key, "units").is_empty(),
-                    "{key} has no unit"
+                let (units, _) = saltation::sim::summary_field(key)
+                    .unwrap_or_else(|| panic!("summary field {key} has no unit"));
+                assert_eq!(
+                    text_attr(&nc, key, "units"),
+                    saltation::io::netcdf::cf_units(units),
+                    "{key}"
                 );
             }
             serde_json::Value::Bool(b) => {
@@ -141,4 +144,31 @@ fn table_nc_holds_the_sweep_table_cell_by_cell() {
     }
     assert_eq!(text_attr(&nc, "forcing.u_star", "units"), "m s-1");
     assert_eq!(text_attr(&nc, "Q_kg_m_s", "units"), "kg m-1 s-1");
+}
+
+#[test]
+fn every_output_column_and_summary_field_has_its_metadata() {
+    for c in saltation::sweep::OUTPUT_COLUMNS {
+        assert!(
+            saltation::sweep::column_meta(c.name).is_some(),
+            "{} (summary field {}) has no unit",
+            c.name,
+            c.summary_key
+        );
+    }
+    let summary = serde_json::to_value(
+        saltation::sim::run_scene(
+            &common::scene(&["run.duration=0.2", "run.window=0.1"]),
+            &mut |_| {},
+        )
+        .unwrap()
+        .summary,
+    )
+    .unwrap();
+    for key in summary.as_object().unwrap().keys() {
+        assert!(
+            saltation::sim::summary_field(key).is_some(),
+            "summary field {key} has no unit"
+        );
+    }
 }

@@ -155,108 +155,6 @@ pub fn finished_run(dir: &Path, scene: &Scene) -> Result<Option<crate::sim::Summ
         })
 }
 
-/// Unit and long name of each number of `summary.json` (its key), for the
-/// scalars of `run.nc`.
-pub const SUMMARY_UNITS: &[(&str, &str, &str)] = &[
-    (
-        "Q",
-        "kg m-1 s-1",
-        "integrated mass flux Q up to output.flux_top, window mean",
-    ),
-    (
-        "Q_sd",
-        "kg m-1 s-1",
-        "standard deviation of Q over the window",
-    ),
-    (
-        "Q_total",
-        "kg m-1 s-1",
-        "mass flux of all grains aloft, window mean",
-    ),
-    (
-        "suspended_fraction",
-        "1",
-        "fraction of the mass aloft above output.flux_top",
-    ),
-    ("u_star", "m s-1", "imposed friction velocity"),
-    (
-        "u_star_eq",
-        "m s-1",
-        "surface friction velocity u*,s during saltation, window mean",
-    ),
-    (
-        "u_star_eq_sd",
-        "m s-1",
-        "standard deviation of u*,s over the window",
-    ),
-    (
-        "u_star_eq_log",
-        "m s-1",
-        "log-law friction velocity kappa U(z_r)/ln(z_r/z0), window mean",
-    ),
-    (
-        "u_star_eq_log_sd",
-        "m s-1",
-        "standard deviation of u*,log over the window",
-    ),
-    ("log_law_height_m", "m", "reference height z_r of u*,log"),
-    (
-        "u_star_ft",
-        "m s-1",
-        "fluid threshold friction velocity of the mean grain",
-    ),
-    (
-        "mass_aloft",
-        "kg m-2",
-        "mass of grains aloft per unit bed area, window mean",
-    ),
-    (
-        "mass_aloft_sd",
-        "kg m-2",
-        "standard deviation of the mass aloft over the window",
-    ),
-    (
-        "time_to_steady_s",
-        "s",
-        "time after erosion when the run first tested steady",
-    ),
-    (
-        "simulated_s",
-        "s",
-        "simulated time after the bed became erodible",
-    ),
-    ("z50_m", "m", "height below which half of Q is carried"),
-    ("z95_m", "m", "height below which 95 % of Q is carried"),
-    (
-        "near_bed_speed",
-        "m s-1",
-        "mass-weighted streamwise grain speed near the bed",
-    ),
-    (
-        "grain_stress_bed",
-        "Pa",
-        "grain-borne shear stress at the bed, window mean",
-    ),
-    ("parcels", "1", "parcels aloft, window mean"),
-    ("steps", "1", "time steps taken"),
-    (
-        "mass_budget_residual",
-        "1",
-        "mass budget residual relative to the mass launched",
-    ),
-    ("seed", "1", "random seed"),
-    (
-        "wall_time_s",
-        "s",
-        "wall-clock time of the run, all segments",
-    ),
-    (
-        "wall_time_last_segment_s",
-        "s",
-        "wall-clock time since the last resume",
-    ),
-];
-
 /// A run as NetCDF (`run.nc`): the profiles on `z`, the time series on `t`,
 /// the wind profile on `z_wind`, the summary's numbers as scalars and its
 /// texts as global attributes. Variable names are the CSV columns' without
@@ -406,10 +304,7 @@ pub fn run_netcdf(out: &RunOutput, summary: &serde_json::Value) -> NetcdfFile {
         Data::F64(out.wind_profile.iter().map(|r| r[2]).collect()),
     );
     let meta = |key: &str| -> (&'static str, String) {
-        SUMMARY_UNITS
-            .iter()
-            .find(|(k, _, _)| *k == key)
-            .map_or(("", key.to_string()), |(_, u, l)| (*u, l.to_string()))
+        crate::sim::summary_field(key).map_or(("", key.to_string()), |(u, l)| (u, l.to_string()))
     };
     for (key, value) in summary.as_object().into_iter().flatten() {
         let number = match value {

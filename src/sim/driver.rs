@@ -14,6 +14,129 @@ use crate::stats::{height_below, Observer, Profiles, Sample, Statistics};
 use serde::Serialize;
 use std::time::Instant;
 
+/// Unit (CF spelling; `1` for counts, ratios and flags, empty for text) and
+/// long name of every field of `summary.json`, by its key: the metadata of
+/// `run.nc`'s scalars and of the sweep table's output columns.
+pub const SUMMARY_FIELDS: &[(&str, &str, &str)] = &[
+    (
+        "Q",
+        "kg m-1 s-1",
+        "integrated mass flux Q up to output.flux_top, window mean",
+    ),
+    (
+        "Q_sd",
+        "kg m-1 s-1",
+        "standard deviation of Q over the window",
+    ),
+    (
+        "q_total",
+        "kg m-1 s-1",
+        "mass flux of all grains aloft, window mean",
+    ),
+    (
+        "suspended_fraction",
+        "1",
+        "fraction of the mass aloft above output.flux_top",
+    ),
+    ("u_star", "m s-1", "imposed friction velocity"),
+    (
+        "u_star_eq",
+        "m s-1",
+        "surface friction velocity u*,s during saltation, window mean",
+    ),
+    (
+        "u_star_eq_sd",
+        "m s-1",
+        "standard deviation of u*,s over the window",
+    ),
+    (
+        "u_star_eq_log",
+        "m s-1",
+        "log-law friction velocity kappa U(z_r)/ln(z_r/z0), window mean",
+    ),
+    (
+        "u_star_eq_log_sd",
+        "m s-1",
+        "standard deviation of u*,log over the window",
+    ),
+    ("log_law_height_m", "m", "reference height z_r of u*,log"),
+    (
+        "u_star_ft",
+        "m s-1",
+        "fluid threshold friction velocity of the mean grain",
+    ),
+    (
+        "mass_aloft",
+        "kg m-2",
+        "mass of grains aloft per unit bed area, window mean",
+    ),
+    (
+        "mass_aloft_sd",
+        "kg m-2",
+        "standard deviation of the mass aloft over the window",
+    ),
+    (
+        "time_to_steady_s",
+        "s",
+        "time after erosion when the run first tested steady",
+    ),
+    (
+        "simulated_s",
+        "s",
+        "simulated time after the bed became erodible",
+    ),
+    ("z50_m", "m", "height below which half of Q is carried"),
+    ("z95_m", "m", "height below which 95 % of Q is carried"),
+    (
+        "near_bed_speed",
+        "m s-1",
+        "mass-weighted streamwise grain speed near the bed",
+    ),
+    (
+        "grain_stress_bed",
+        "Pa",
+        "grain-borne shear stress at the bed, window mean",
+    ),
+    ("parcels", "1", "parcels aloft, window mean"),
+    ("steps", "1", "time steps taken"),
+    (
+        "mass_budget_residual",
+        "1",
+        "mass budget residual relative to the mass launched",
+    ),
+    ("seed", "1", "random seed"),
+    (
+        "steady",
+        "1",
+        "the run ended steady (drift test and momentum balance)",
+    ),
+    (
+        "turbulence",
+        "1",
+        "grains felt the column's stochastic turbulence",
+    ),
+    ("model", "", "flow model"),
+    ("version", "", "saltation version that ran the case"),
+    (
+        "wall_time_s",
+        "s",
+        "wall-clock time of the run, all segments",
+    ),
+    (
+        "wall_time_last_segment_s",
+        "s",
+        "wall-clock time since the last resume",
+    ),
+];
+
+/// Unit and long name of the summary field `key` ([`SUMMARY_FIELDS`]).
+pub fn summary_field(key: &str) -> Option<(&'static str, &'static str)> {
+    SUMMARY_FIELDS
+        .iter()
+        .find(|(k, _, _)| *k == key)
+        .map(|(_, u, l)| (*u, *l))
+}
+
 /// What a run reports (written as `summary.json`). SI units; names as in the product.
 #[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct Summary {

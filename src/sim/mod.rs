@@ -21,9 +21,10 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use thiserror::Error;
 
+pub use driver::summary_field;
 pub use driver::{
     run_scene, run_scene_with_checkpoints, run_scene_with_hooks, Checkpointing, Hooks, RunOutput,
-    Snapshotting, Summary,
+    Snapshotting, Summary, SUMMARY_FIELDS,
 };
 pub use snapshot::{Schedule, Snapshot};
 

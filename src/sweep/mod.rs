@@ -442,112 +442,47 @@ impl Sweep {
 /// `turbulence`, is whether the run's grains felt the column's stochastic
 /// turbulence (`true`/`false`, [`Summary::turbulence`]).
 pub const OUTPUT_COLUMNS: &[OutputColumn] = &[
-    col(
-        "Q_kg_m_s",
-        "kg m-1 s-1",
-        "integrated mass flux Q up to output.flux_top, window mean",
-    ),
-    col(
-        "Q_sd_kg_m_s",
-        "kg m-1 s-1",
-        "standard deviation of Q over the window",
-    ),
-    col(
-        "u_star_eq_m_s",
-        "m s-1",
-        "surface friction velocity u*,s during saltation, window mean",
-    ),
-    col(
-        "u_star_eq_sd_m_s",
-        "m s-1",
-        "standard deviation of u*,s over the window",
-    ),
-    col(
-        "mass_aloft_kg_m2",
-        "kg m-2",
-        "mass of grains aloft per unit bed area, window mean",
-    ),
-    col("z50_m", "m", "height below which half of Q is carried"),
-    col("z95_m", "m", "height below which 95 % of Q is carried"),
-    col(
-        "near_bed_speed_m_s",
-        "m s-1",
-        "mass-weighted streamwise grain speed near the bed",
-    ),
-    col(
-        "steady",
-        "1",
-        "the run ended steady (drift test and momentum balance)",
-    ),
-    col(
-        "time_to_steady_s",
-        "s",
-        "time after erosion when the run first tested steady",
-    ),
-    col(
-        "simulated_s",
-        "s",
-        "simulated time after the bed became erodible",
-    ),
-    col(
-        "wall_time_s",
-        "s",
-        "wall-clock time of the run, all segments",
-    ),
-    col("model", "", "flow model"),
-    col("version", "", "saltation version that ran the case"),
-    col("seed", "1", "random seed"),
-    col(
-        "u_star_eq_log_m_s",
-        "m s-1",
-        "log-law friction velocity kappa U(z_r)/ln(z_r/z0), window mean",
-    ),
-    col(
-        "u_star_eq_log_sd_m_s",
-        "m s-1",
-        "standard deviation of u*,log over the window",
-    ),
-    col("log_law_height_m", "m", "reference height z_r of u*,log"),
-    col(
-        "turbulence",
-        "1",
-        "grains felt the column's stochastic turbulence",
-    ),
-    col(
-        "Q_total_kg_m_s",
-        "kg m-1 s-1",
-        "mass flux of all grains aloft, window mean",
-    ),
-    col(
-        "suspended_fraction",
-        "1",
-        "fraction of the mass aloft above output.flux_top",
-    ),
+    col("Q_kg_m_s", "Q"),
+    col("Q_sd_kg_m_s", "Q_sd"),
+    col("u_star_eq_m_s", "u_star_eq"),
+    col("u_star_eq_sd_m_s", "u_star_eq_sd"),
+    col("mass_aloft_kg_m2", "mass_aloft"),
+    col("z50_m", "z50_m"),
+    col("z95_m", "z95_m"),
+    col("near_bed_speed_m_s", "near_bed_speed"),
+    col("steady", "steady"),
+    col("time_to_steady_s", "time_to_steady_s"),
+    col("simulated_s", "simulated_s"),
+    col("wall_time_s", "wall_time_s"),
+    col("model", "model"),
+    col("version", "version"),
+    col("seed", "seed"),
+    col("u_star_eq_log_m_s", "u_star_eq_log"),
+    col("u_star_eq_log_sd_m_s", "u_star_eq_log_sd"),
+    col("log_law_height_m", "log_law_height_m"),
+    col("turbulence", "turbulence"),
+    col("Q_total_kg_m_s", "q_total"),
+    col("suspended_fraction", "suspended_fraction"),
 ];
 
-/// A column of the sweep table after the inputs: its header name, its unit
-/// (CF spelling; empty for text) and what it is (NetCDF `long_name`).
+/// A column of the sweep table after the inputs: its header name and the
+/// `summary.json` field it holds (whose unit and meaning it shares).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OutputColumn {
     pub name: &'static str,
-    pub units: &'static str,
-    pub long_name: &'static str,
+    pub summary_key: &'static str,
 }
 
-const fn col(name: &'static str, units: &'static str, long_name: &'static str) -> OutputColumn {
-    OutputColumn {
-        name,
-        units,
-        long_name,
-    }
+const fn col(name: &'static str, summary_key: &'static str) -> OutputColumn {
+    OutputColumn { name, summary_key }
 }
 
 /// Unit and long name of a sweep table column: an input column is a scene
-/// key (its unit from the scene's spec), an output column one of
-/// [`OUTPUT_COLUMNS`]; `None` for `case` and unknown names.
+/// key (its unit from the scene's spec), an output column the summary field
+/// it holds; `None` for `case` and unknown names.
 pub fn column_meta(name: &str) -> Option<(&'static str, String)> {
     if let Some(c) = OUTPUT_COLUMNS.iter().find(|c| c.name == name) {
-        return Some((c.units, c.long_name.to_string()));
+        return crate::sim::summary_field(c.summary_key).map(|(u, l)| (u, l.to_string()));
     }
     crate::scene::spec::find(name).map(|k| (k.unit, format!("scene key {name}")))
 }

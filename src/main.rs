@@ -520,25 +520,14 @@ fn cmd_sweep(
         Some(s) => sweep::parse_shard(s)?,
         None => (0, 1),
     };
-    let done = saltation::sweep::dir::open_sweep_dir(&out, &sweep)?;
-    let mine: Vec<&sweep::Case> = sweep
-        .cases
-        .iter()
-        .filter(|c| c.index % count == index)
-        .collect();
-    let pending: Vec<&sweep::Case> = mine
-        .iter()
-        .copied()
-        .filter(|c| !done.contains(&c.id))
-        .collect();
-    for case in &pending {
+    let plan = sweep::dir::plan(&sweep, &out, index, count)?;
+    for case in &plan.pending {
         prepare_precursor(&case.scene, quiet)?;
     }
-    let header = sweep.header();
     let bar = if quiet || std::env::var_os("CI").is_some() {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(pending.len() as u64)
+        ProgressBar::new(plan.pending.len() as u64)
     };
     bar.set_style(
         ProgressStyle::with_template(
@@ -547,106 +536,38 @@ fn cmd_sweep(
         .expect("valid template"),
     );
     let started = std::time::Instant::now();
-    // A case that fails does not stop the others: it is recorded, and the
-    // sweep ends with the list of failures instead of a table.
-    let failures = std::sync::Mutex::new(Vec::<saltation::sweep::dir::FailedCase>::new());
-    sweep::run_parallel(&pending, &|case| -> Result<()> {
-        match run_sweep_case(&out, case) {
-            Ok(summary) => saltation::sweep::dir::write_case(
-                &out,
-                &header,
-                &case.id,
-                &sweep::row(case, &summary),
-            )?,
-            Err(e) => failures.lock().unwrap_or_else(|p| p.into_inner()).push(
-                saltation::sweep::dir::FailedCase {
-                    id: case.id.clone(),
-                    inputs: case
-                        .inputs
-                        .iter()
-                        .map(|(k, v)| format!("{k}={v}"))
-                        .collect::<Vec<_>>()
-                        .join(" "),
-                    error: format!("{:#}", anyhow::Error::from(e)),
-                },
-            ),
-        }
+    let result = sweep::dir::run(&sweep, &out, &plan, &|case| {
         bar.inc(1);
         bar.set_message(case.id.clone());
-        Ok(())
     })?;
     bar.finish_and_clear();
-    let mut failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
-    failures.sort_by(|a, b| a.id.cmp(&b.id));
-    saltation::sweep::dir::write_failed(&out, &failures)?;
-    if let Some(first) = failures.first() {
+    if let Some(first) = result.failures.first() {
         anyhow::bail!(
             "{} of {} case(s) failed (first: {}{}); all failures in {}; the {} finished case(s) are kept in {}: rerun to retry the failed ones, or `saltation merge {} --out DIR --partial` for a table of the finished cases",
-            failures.len(),
-            mine.len(),
+            result.failures.len(),
+            plan.mine.len(),
             first.error,
-            if failures.len() > 1 { "; ..." } else { "" },
+            if result.failures.len() > 1 { "; ..." } else { "" },
             out.join("failed.csv").display(),
-            mine.len() - failures.len(),
+            plan.mine.len() - result.failures.len(),
             out.join("cases").display(),
             out.display()
         );
     }
-    let ids: Vec<String> = mine.iter().map(|c| c.id.clone()).collect();
-    let missing = saltation::sweep::dir::write_sweep_table(&out, &header, &ids)?;
     anyhow::ensure!(
-        missing.is_empty(),
+        result.missing.is_empty(),
         "cases {} did not finish",
-        missing.join(", ")
+        result.missing.join(", ")
     );
     say!(
         "{} cases ({} run now, {} already done) in {:.1} s; table {}",
-        mine.len(),
-        pending.len(),
-        mine.len() - pending.len(),
+        plan.mine.len(),
+        plan.pending.len(),
+        plan.mine.len() - plan.pending.len(),
         started.elapsed().as_secs_f64(),
         out.join("table.csv").display()
     );
     Ok(())
-}
-
-/// Run one case of the sweep in `out`. When its scene asks for checkpoints
-/// (`run.checkpoint_interval` > 0) they go to `cases/<id>.checkpoint.bin`, and
-/// a case interrupted earlier resumes from there and ends exactly as an
-/// uninterrupted one; a damaged checkpoint fails the case with its diagnosis.
-fn run_sweep_case(
-    out: &std::path::Path,
-    case: &saltation::sweep::Case,
-) -> Result<sim::Summary, saltation::sweep::SweepError> {
-    let path = saltation::sweep::dir::case_checkpoint_path(out, &case.id);
-    if case.scene.run.checkpoint_interval <= 0.0 {
-        return saltation::sweep::run_case(case, None);
-    }
-    let failed = |reason: String| saltation::sweep::SweepError::Run {
-        case: case.id.clone(),
-        source: Box::new(sim::SimError::Checkpoint(format!(
-            "{}: {reason}; remove it to rerun the case from its start",
-            path.display()
-        ))),
-    };
-    let resume = match std::fs::read(&path) {
-        Ok(bytes) => {
-            sim::checkpoint::verify(&bytes).map_err(|e| failed(e.to_string()))?;
-            Some(bytes)
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-        Err(e) => return Err(failed(e.to_string())),
-    };
-    let mut sink = |bytes: &[u8]| {
-        saltation::io::write_atomic(&path, bytes)
-            .map_err(|e| format!("{:#}", anyhow::Error::from(e)))
-    };
-    let checkpoints = sim::Checkpointing {
-        interval: case.scene.run.checkpoint_interval,
-        resume,
-        sink: &mut sink,
-    };
-    saltation::sweep::run_case(case, Some(checkpoints))
 }
 
 fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {

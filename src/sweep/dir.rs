@@ -330,3 +330,130 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
     let missing = write_sweep_table(out, &manifest.header, &expected)?;
     Ok((rows.len(), missing))
 }
+
+/// The cases of one shard of a sweep in a directory: all of the shard's
+/// (`mine`) and those not yet finished there (`pending`).
+pub struct Plan<'a> {
+    pub mine: Vec<&'a super::Case>,
+    pub pending: Vec<&'a super::Case>,
+}
+
+/// Claim (or reopen) `dir` for `sweep` and list the cases of shard
+/// `index` of `count` (case i belongs to shard i mod count), finished or not.
+pub fn plan<'a>(
+    sweep: &'a super::Sweep,
+    dir: &Path,
+    index: usize,
+    count: usize,
+) -> Result<Plan<'a>, IoError> {
+    let done = open_sweep_dir(dir, sweep)?;
+    let mine: Vec<&super::Case> = sweep
+        .cases
+        .iter()
+        .filter(|c| c.index % count == index)
+        .collect();
+    let pending = mine
+        .iter()
+        .copied()
+        .filter(|c| !done.contains(&c.id))
+        .collect();
+    Ok(Plan { mine, pending })
+}
+
+/// How a run of a sweep's pending cases ended: the failed cases (also in
+/// `failed.csv`), and the cases of the shard still missing from the table
+/// (written only when none failed).
+pub struct Outcome {
+    pub failures: Vec<FailedCase>,
+    pub missing: Vec<String>,
+}
+
+/// Run the pending cases of `plan` in parallel, each row written as its case
+/// finishes (`after` is told of each); a case that fails does not stop the
+/// others but is recorded. Then `failed.csv`, and the table when all
+/// finished.
+pub fn run(
+    sweep: &super::Sweep,
+    dir: &Path,
+    plan: &Plan,
+    after: &(dyn Fn(&super::Case) + Sync),
+) -> Result<Outcome, IoError> {
+    let header = sweep.header();
+    let failures = std::sync::Mutex::new(Vec::<FailedCase>::new());
+    super::run_parallel(&plan.pending, &|case| -> Result<(), IoError> {
+        match run_case(dir, case) {
+            Ok(summary) => write_case(dir, &header, &case.id, &super::row(case, &summary))?,
+            Err(e) => failures
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(FailedCase {
+                    id: case.id.clone(),
+                    inputs: case
+                        .inputs
+                        .iter()
+                        .map(|(k, v)| format!("{k}={v}"))
+                        .collect::<Vec<_>>()
+                        .join(" "),
+                    error: error_chain(&e),
+                }),
+        }
+        after(case);
+        Ok(())
+    })?;
+    let mut failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
+    failures.sort_by(|a, b| a.id.cmp(&b.id));
+    write_failed(dir, &failures)?;
+    let missing = if failures.is_empty() {
+        let ids: Vec<String> = plan.mine.iter().map(|c| c.id.clone()).collect();
+        write_sweep_table(dir, &header, &ids)?
+    } else {
+        Vec::new()
+    };
+    Ok(Outcome { failures, missing })
+}
+
+/// An error with its causes, on one line (`a: b: c`).
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(": ");
+        text.push_str(&c.to_string());
+        cause = c.source();
+    }
+    text
+}
+
+/// Run one case of the sweep in `dir`. When its scene asks for checkpoints
+/// (`run.checkpoint_interval` > 0) they go to `cases/<id>.checkpoint.bin`, and
+/// a case interrupted earlier resumes from there and ends exactly as an
+/// uninterrupted one; a damaged checkpoint fails the case with its diagnosis.
+fn run_case(dir: &Path, case: &super::Case) -> Result<crate::sim::Summary, super::SweepError> {
+    use crate::sim::{checkpoint, Checkpointing, SimError};
+    let path = case_checkpoint_path(dir, &case.id);
+    if case.scene.run.checkpoint_interval <= 0.0 {
+        return super::run_case(case, None);
+    }
+    let failed = |reason: String| super::SweepError::Run {
+        case: case.id.clone(),
+        source: Box::new(SimError::Checkpoint(format!(
+            "{}: {reason}; remove it to rerun the case from its start",
+            path.display()
+        ))),
+    };
+    let resume = match fs::read(&path) {
+        Ok(bytes) => {
+            checkpoint::verify(&bytes).map_err(|e| failed(e.to_string()))?;
+            Some(bytes)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(failed(e.to_string())),
+    };
+    let mut sink = |bytes: &[u8]| write_atomic(&path, bytes).map_err(|e| error_chain(&e));
+    let checkpoints = Checkpointing {
+        interval: case.scene.run.checkpoint_interval,
+        resume,
+        sink: &mut sink,
+    };
+    super::run_case(case, Some(checkpoints))
+}

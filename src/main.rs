@@ -388,7 +388,7 @@ fn cmd_precursor(
         set.insert(0, "flow.model=les".to_string());
     }
     let scene = saltation::run_files::load_scene(scene_path.as_deref(), &set)?;
-    let cfg = saltation::les::LesConfig::from_scene(&scene).map_err(anyhow::Error::msg)?;
+    let cfg = saltation::les::LesConfig::from_scene(&scene)?;
     let key = PrecursorKey::of(&cfg, scene.les.precursor_time);
     let path = match out {
         Some(p) => p,

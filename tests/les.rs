@@ -466,22 +466,27 @@ fn sampling_is_safe_from_many_threads() {
 
 #[test]
 fn scene_errors_name_key_value_and_range() {
+    use saltation::scene::SceneError;
     // the default scene (32 × 32 × 64 over a 6.4 m cube) builds
     assert!(LesFlow::from_scene(&Scene::default()).is_ok());
+    let invalid = |s: &Scene| match LesFlow::from_scene(s).unwrap_err() {
+        SceneError::Invalid {
+            key,
+            value,
+            expected,
+        } => (key, value, expected),
+        other => panic!("not a key error: {other}"),
+    };
     let mut s = small(&[]);
     s.les.nx = 7;
-    let e = LesFlow::from_scene(&s).unwrap_err();
-    assert!(
-        e.contains("les.nx") && e.contains('7') && e.contains("even"),
-        "{e}"
-    );
+    let (key, value, expected) = invalid(&s);
+    assert_eq!((key.as_str(), value.as_str()), ("les.nx", "7"));
+    assert!(expected.contains("even"), "{expected}");
     let mut s = small(&[]);
     s.les.cfl = 1.5;
-    let e = LesFlow::from_scene(&s).unwrap_err();
-    assert!(
-        e.contains("les.cfl") && e.contains("1.5") && e.contains("(0, 1]"),
-        "{e}"
-    );
+    let (key, value, expected) = invalid(&s);
+    assert_eq!((key.as_str(), value.as_str()), ("les.cfl", "1.5"));
+    assert!(expected.contains("(0, 1]"), "{expected}");
     // a first level below 10 z0
     let s = small(&[
         "bed.roughness_length=0.001",
@@ -489,10 +494,11 @@ fn scene_errors_name_key_value_and_range() {
         "les.nz=200",
         "les.stretching=4",
     ]);
-    let e = LesFlow::from_scene(&s).unwrap_err();
+    let (key, value, expected) = invalid(&s);
+    assert_eq!(key, "les.nz");
     assert!(
-        e.contains("les.nz") && e.contains("les.stretching") && e.contains("roughness"),
-        "{e}"
+        value.contains("les.stretching") && expected.contains("roughness"),
+        "{value}: {expected}"
     );
 }
 

@@ -59,7 +59,7 @@ pub mod wall;
 pub mod work;
 
 use crate::flow::{log_law, BedPatches, Domain, Flow, FlowError};
-use crate::scene::{Closure, Scene};
+use crate::scene::{Closure, Scene, SceneError};
 use grid::Grid;
 use pressure::Pressure;
 use rand::{Rng, SeedableRng};
@@ -99,15 +99,19 @@ pub struct LesConfig {
     pub seed: u64,
 }
 
-fn range_err(key: &str, value: impl std::fmt::Display, expected: &str) -> String {
-    format!("{key} = {value}: expected {expected}")
+fn range_err(key: &str, value: impl std::fmt::Display, expected: &str) -> SceneError {
+    SceneError::Invalid {
+        key: key.to_string(),
+        value: value.to_string(),
+        expected: expected.to_string(),
+    }
 }
 
 impl LesConfig {
     /// Read and check the LES parameters of a scene.
-    pub fn from_scene(s: &Scene) -> Result<LesConfig, String> {
+    pub fn from_scene(s: &Scene) -> Result<LesConfig, SceneError> {
         let l = &s.les;
-        let cells = |key: &str, n: i64, even: bool| -> Result<usize, String> {
+        let cells = |key: &str, n: i64, even: bool| -> Result<usize, SceneError> {
             if !(4..=4096).contains(&n) || (even && n % 2 != 0) {
                 let what = if even {
                     "an even number of cells in [4, 4096]"
@@ -118,7 +122,7 @@ impl LesConfig {
             }
             Ok(n as usize)
         };
-        let pos = |key: &str, x: f64, max: f64| -> Result<f64, String> {
+        let pos = |key: &str, x: f64, max: f64| -> Result<f64, SceneError> {
             if !(x.is_finite() && x > 0.0 && x <= max) {
                 return Err(range_err(key, x, &format!("a number in (0, {max}]")));
             }
@@ -183,14 +187,14 @@ impl LesConfig {
         let g = Grid::new(c.nx, c.ny, c.nz, c.lx, c.ly, c.lz, c.stretching);
         let z1 = g.z_c[0];
         if z1 <= MIN_Z1_OVER_Z0 * c.z0 {
-            return Err(format!(
-                "les.nz = {}, les.stretching = {}: the first LES level z1 = {:.3e} m must lie above \
-                 {MIN_Z1_OVER_Z0} bed.roughness_length = {:.3e} m (use fewer cells, less stretching or a smaller z0)",
-                c.nz,
-                c.stretching,
-                z1,
-                MIN_Z1_OVER_Z0 * c.z0
-            ));
+            return Err(SceneError::Invalid {
+                key: "les.nz".into(),
+                value: format!("{}, les.stretching = {}", c.nz, c.stretching),
+                expected: format!(
+                    "a first LES level z1 (here {z1:.3e} m) above {MIN_Z1_OVER_Z0} bed.roughness_length = {:.3e} m (use fewer cells, less stretching or a smaller z0)",
+                    MIN_Z1_OVER_Z0 * c.z0
+                ),
+            });
         }
         Ok(c)
     }
@@ -301,7 +305,7 @@ impl LesFlow {
     /// Build the LES of a scene, started from the log profile plus noise
     /// (docs/model.md §5.9), projected divergence-free. An error names the key, the
     /// value and what is accepted.
-    pub fn from_scene(scene: &Scene) -> Result<LesFlow, String> {
+    pub fn from_scene(scene: &Scene) -> Result<LesFlow, SceneError> {
         Ok(LesFlow::new(LesConfig::from_scene(scene)?))
     }
 

@@ -15,8 +15,8 @@ pub enum PrecursorIoError {
     Unreadable { path: String, reason: String },
     #[error("precursor file {path} is {reason}; delete it (auto rebuilds it) or name another with les.precursor")]
     Damaged { path: String, reason: String },
-    #[error("{0}")]
-    Scene(String),
+    #[error(transparent)]
+    Scene(#[from] crate::scene::SceneError),
     #[error("building the precursor: {0}")]
     Build(String),
     #[error("no cache directory for precursors: set SALTATION_CACHE_DIR (or HOME)")]
@@ -73,7 +73,7 @@ pub fn prepare(
     if crate::sim::driver::resolve_model(scene) != FlowModel::Les {
         return Ok(());
     }
-    let cfg = LesConfig::from_scene(scene).map_err(PrecursorIoError::Scene)?;
+    let cfg = LesConfig::from_scene(scene)?;
     let choice = PrecursorChoice::of(scene, &cfg);
     let Some(name) = choice.name() else {
         return Ok(());

@@ -303,7 +303,7 @@ pub fn run_scene_with_hooks(
             run_simulation(scene, Simulation::new(scene, flow)?, progress, hooks)
         }
         FlowModel::Les => {
-            let mut flow = LesFlow::from_scene(scene).map_err(SimError::Setup)?;
+            let mut flow = LesFlow::from_scene(scene)?;
             start_turbulence(scene, &mut flow)?;
             let sim = Simulation::new(scene, flow)?;
             let mut prime = |sim: &mut Simulation<LesFlow>| prime_from_column(scene, sim);

@@ -801,6 +801,12 @@ fn cmd_report(dirs: Vec<PathBuf>, out: PathBuf) -> Result<()> {
                 )?);
                 k += 1;
             }
+        } else if d.join("sweep.json").exists() {
+            anyhow::bail!(
+                "{}: a sweep whose table is not written yet (not all its cases have finished): rerun the sweep to finish it, or `saltation merge {} --out DIR --partial` and report DIR for the finished cases",
+                d.display(),
+                d.display()
+            );
         } else {
             anyhow::bail!(
                 "{}: neither a run directory (summary.json) nor a sweep (table.csv)",

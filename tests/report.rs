@@ -70,6 +70,17 @@ fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
     let o = saltation(&["report", dir.path().to_str().unwrap(), "--out", &rep]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("neither a run directory"));
+    // A sweep still running (a manifest, no table) is told how to get a table.
+    let unfinished = dir.path().join("unfinished");
+    std::fs::create_dir_all(unfinished.join("cases")).unwrap();
+    std::fs::write(unfinished.join("sweep.json"), "{}").unwrap();
+    let o = saltation(&["report", unfinished.to_str().unwrap(), "--out", &rep]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("not all its cases have finished") && err.contains("--partial"),
+        "{err}"
+    );
 }
 
 #[test]

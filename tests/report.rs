@@ -70,6 +70,26 @@ fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
     let o = saltation(&["report", dir.path().to_str().unwrap(), "--out", &rep]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("neither a run directory"));
+    // A table of one bed has no closed-form section; the shipped table of
+    // nine beds has one, with its plots.
+    assert!(!md.contains("Closed forms across beds"));
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/data/column-sweep");
+    let rep2 = d("report2");
+    let o = saltation(&["report", shipped, "--out", &rep2]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md2 = std::fs::read_to_string(dir.path().join("report2/report.md")).unwrap();
+    assert!(
+        md2.contains("## Closed forms across beds: column-sweep"),
+        "{md2}"
+    );
+    assert!(md2.contains("duran_joint_shao_lu"));
+    for f in [
+        "parameterisation_threshold_0.svg",
+        "parameterisation_lobo_0.svg",
+    ] {
+        let svg = std::fs::read_to_string(dir.path().join("report2/plots").join(f)).unwrap();
+        assert!(svg.contains("<svg") && !svg.contains("NaN"), "{f}");
+    }
     // A sweep still running (a manifest, no table) is told how to get a table.
     let unfinished = dir.path().join("unfinished");
     std::fs::create_dir_all(unfinished.join("cases")).unwrap();

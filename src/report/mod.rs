@@ -7,6 +7,7 @@
 //! outputs show and marks each reproduced or not, with the numbers.
 
 mod files;
+mod parameterisation;
 pub use files::{read_run, read_sweep, write_report, ReadError};
 
 use crate::fit::{self, FitLaw, Table};
@@ -922,7 +923,9 @@ fn rel(a: f64, b: f64) -> String {
 /// Build the report from what was read.
 pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
     let checks = reference_checks(runs, sweeps);
-    let figs = plots(runs, sweeps);
+    let mut figs = plots(runs, sweeps);
+    let (parameterisation_md, parameterisation_plots) = parameterisation::section(sweeps);
+    figs.extend(parameterisation_plots);
     let mut md = String::new();
     let _ = writeln!(md, "# Saltation validation report\n");
     let _ = writeln!(
@@ -1010,6 +1013,7 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
             100.0 * (sl / n).sqrt()
         );
     }
+    md.push_str(&parameterisation_md);
     let _ = writeln!(md, "## The reference study's known results\n\n| result | reference | measured | reproduced |\n|---|---|---|---|");
     for c in &checks {
         let verdict = match c.reproduced {

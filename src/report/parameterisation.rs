@@ -1,0 +1,207 @@
+//! The report's section on the closed forms across beds: for each sweep table
+//! with two beds or more, `parameterise` is run on it (in memory), and the
+//! chosen form, its constants, the leave-one-bed-out residuals per bed and
+//! two plots are shown.
+
+use super::{chart, Line, SweepData};
+use crate::parameterise::{self, Parameterisation};
+use std::fmt::Write as _;
+
+/// Markdown and plots (file, caption, SVG) of the section, empty when no
+/// table has two beds.
+pub fn section(sweeps: &[SweepData]) -> (String, Vec<(String, String, String)>) {
+    let mut md = String::new();
+    let mut plots = Vec::new();
+    for (n, s) in sweeps.iter().enumerate() {
+        let p = match parameterise::parameterise(&s.table, &s.name) {
+            Ok(p) => p,
+            // A one-bed table has nothing to fit across beds.
+            Err(parameterise::ParamError::OneBed { .. }) => continue,
+            Err(e) => {
+                let _ = writeln!(
+                    md,
+                    "## Closed forms across beds: {}\n\nNot fitted: {e}\n",
+                    s.name
+                );
+                continue;
+            }
+        };
+        write_section(&mut md, &s.name, &p);
+        plots.push(threshold_plot(n, &s.name, &p));
+        plots.push(lobo_plot(n, &s.name, &p));
+    }
+    (md, plots)
+}
+
+fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
+    let chosen = &p.candidates[p.chosen];
+    let fit = p.chosen_fit();
+    let form = p.chosen_form();
+    let _ = writeln!(
+        md,
+        "## Closed forms across beds: {name}\n\nOne threshold law u*,it(⟨d⟩, σ_d, φ) and one flux coefficient for all {} beds (`saltation parameterise`; docs/model.md §7.7). Chosen by leave-one-bed-out (LOBO) RMSE of Q: **{}**.\n\n| constant | value | standard error | unit |\n|---|---|---|---|",
+        p.beds.len(),
+        chosen.candidate.name
+    );
+    for k in &fit.constants {
+        let se = match (&k.fixed, k.standard_error) {
+            (Some(_), _) => "fixed at 0".to_string(),
+            (None, Some(se)) => format!("{se:.3e}"),
+            (None, None) => "-".to_string(),
+        };
+        let _ = writeln!(md, "| {} | {:.4e} | {se} | {} |", k.name, k.value, k.unit);
+    }
+    if let Some(l) = &chosen.lobo {
+        let _ = writeln!(
+            md,
+            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|",
+            l.rmse_kg_m_s,
+            100.0 * l.relative_rmse,
+            l.per_bed_fit_rmse_kg_m_s
+                .map_or("-".to_string(), |x| format!("{x:.4e} kg/m/s")),
+            l.ratio_to_per_bed
+                .map_or("-".to_string(), |r| format!("{r:.2}")),
+            parameterise::TARGET_RATIO
+        );
+        for (i, (bed, fold)) in p.beds.iter().zip(&l.folds).enumerate() {
+            let b = &bed.inputs;
+            let _ = writeln!(
+                md,
+                "| {} | {:.0} | {:.0} | {:.1e} | {:.4} | {:.4} | {:.3e} |",
+                i + 1,
+                b.mean_diameter * 1e6,
+                b.diameter_sd * 1e6,
+                b.cohesion_energy,
+                bed.u_star_it_m_s,
+                form.threshold(b),
+                fold.rmse_kg_m_s
+            );
+        }
+    }
+    let _ = writeln!(md);
+}
+
+/// u*,it of each bed (crosses) and the closed form for a sorted, cohesionless
+/// bed against ⟨d⟩.
+fn threshold_plot(n: usize, name: &str, p: &Parameterisation) -> (String, String, String) {
+    let form = p.chosen_form();
+    let template = &p.beds[0].inputs;
+    let (lo, hi) = p.beds.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), b| {
+        (
+            lo.min(b.inputs.mean_diameter),
+            hi.max(b.inputs.mean_diameter),
+        )
+    });
+    let (lo, hi) = (0.8 * lo, 1.2 * hi);
+    let curve: Vec<(f64, f64)> = (0..=60)
+        .map(|i| {
+            let d = lo * (hi / lo).powf(i as f64 / 60.0);
+            let mut b = *template;
+            b.mean_diameter = d;
+            b.diameter_sd = 0.0;
+            b.cohesion_energy = 0.0;
+            (d * 1e6, form.threshold(&b))
+        })
+        .collect();
+    let marks: Vec<(f64, f64, String)> = p
+        .beds
+        .iter()
+        .map(|b| {
+            (
+                b.inputs.mean_diameter * 1e6,
+                b.u_star_it_m_s,
+                b.label.clone(),
+            )
+        })
+        .collect();
+    let mut lines = vec![Line {
+        label: "closed form, σ_d = 0, φ = 0".into(),
+        points: curve,
+        dashed: false,
+        markers: false,
+        colour: Some(0),
+    }];
+    // The fitted value at every bed, so σ_d and φ corrections show.
+    let mut fitted: Vec<(f64, f64)> = p
+        .beds
+        .iter()
+        .map(|b| (b.inputs.mean_diameter * 1e6, form.threshold(&b.inputs)))
+        .collect();
+    fitted.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    lines.push(Line {
+        label: "closed form at each bed".into(),
+        points: fitted,
+        dashed: true,
+        markers: true,
+        colour: Some(1),
+    });
+    let svg = chart(
+        &format!("u*,it across beds ({name}): table (x) and closed form"),
+        "mean grain diameter [µm]",
+        "u*,it [m/s]",
+        &lines,
+        true,
+        false,
+        &marks,
+    );
+    (
+        format!("parameterisation_threshold_{n}.svg"),
+        format!("Impact threshold of each bed of {name} (crosses, numbered as in the table: the table's u*,eq at u* = 0.4 m/s) and u*,it of the chosen closed form (line: a sorted, cohesionless bed; dashed: at each bed's own σ_d and φ)."),
+        svg,
+    )
+}
+
+/// Q of every row against its leave-one-bed-out prediction, per bed.
+fn lobo_plot(n: usize, name: &str, p: &Parameterisation) -> (String, String, String) {
+    let chosen = &p.candidates[p.chosen];
+    let mut lines = Vec::new();
+    let mut all = Vec::new();
+    if let Some(l) = &chosen.lobo {
+        for (i, (bed, fold)) in p.beds.iter().zip(&l.folds).enumerate() {
+            let mut pts: Vec<(f64, f64)> = bed
+                .points
+                .iter()
+                .zip(&fold.q)
+                .map(|(pt, q)| (pt.q, *q))
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            all.extend(pts.iter().map(|p| p.0));
+            lines.push(Line {
+                label: format!("bed {}", i + 1),
+                points: pts,
+                dashed: false,
+                markers: true,
+                colour: Some(i),
+            });
+        }
+    }
+    let (lo, hi) = all
+        .iter()
+        .filter(|q| **q > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), q| {
+            (lo.min(*q), hi.max(*q))
+        });
+    if lo.is_finite() && hi > lo {
+        lines.push(Line {
+            label: "1:1".into(),
+            points: vec![(lo, lo), (hi, hi)],
+            dashed: true,
+            markers: false,
+            colour: Some(7),
+        });
+    }
+    let svg = chart(
+        &format!("Leave-one-bed-out ({name})"),
+        "Q of the table [kg/m/s]",
+        "Q predicted without the bed [kg/m/s]",
+        &lines,
+        true,
+        true,
+        &[],
+    );
+    (
+        format!("parameterisation_lobo_{n}.svg"),
+        format!("Q of every row of {name} against the chosen closed form fitted to the other beds only (leave-one-bed-out), one colour per bed; the dashed line is 1:1."),
+        svg,
+    )
+}

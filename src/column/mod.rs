@@ -8,10 +8,10 @@
 //!
 //! Molecular viscosity is left out (the LES, unlike the column, adds it to its
 //! eddy viscosity, where it is about 1 % of ν_T ≈ κ z₁ u*,s at the first level
-//! z₁ = 1.5 cm): the
-//! bed is aerodynamically rough with roughness length z₀, and the rough-wall
-//! log law that sets the wall stress already stands for the stress below the
-//! first level; a viscous term on top of it would lower the column's
+//! z₁ = 1.5 cm): the bed is aerodynamically rough with roughness length z₀,
+//! and the rough-wall log law that sets the wall stress already stands for the
+//! stress below the first level; a viscous term on top of it would lower the
+//! column's
 //! particle-free wind by up to 8 % in the lowest millimetres (where its levels
 //! are 1 mm apart) and break the log law the wall model assumes.
 //!

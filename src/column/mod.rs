@@ -11,9 +11,8 @@
 //! z₁ = 1.5 cm): the bed is aerodynamically rough with roughness length z₀,
 //! and the rough-wall log law that sets the wall stress already stands for the
 //! stress below the first level; a viscous term on top of it would lower the
-//! column's
-//! particle-free wind by up to 8 % in the lowest millimetres (where its levels
-//! are 1 mm apart) and break the log law the wall model assumes.
+//! column's particle-free wind by up to 8 % in the lowest millimetres (where
+//! its levels are 1 mm apart) and break the log law the wall model assumes.
 //!
 //! Two schemes (scene key `column.scheme`):
 //! - `transient`: the equation above stepped with the grains, backward Euler

@@ -345,10 +345,13 @@ pub fn fit_table(table: &Table, source: &str) -> Result<FitReport, FitError> {
     fit_table_with(table, source, FitOptions::default())
 }
 
-/// The values of one provenance column within a bed and the lines holding
-/// each, as `value (line(s) …); value (line(s) …)`, when there is more than
-/// one value. Empty fields and absent columns are unknown and never count.
-fn mixed_values(rows: &[&TableRow], value: impl Fn(&TableRow) -> Option<String>) -> Option<String> {
+/// The distinct values of one provenance column over `rows`, in order of
+/// first appearance, each with the lines holding it. Empty fields and absent
+/// columns are unknown and never count.
+pub(crate) fn distinct_lines(
+    rows: &[&TableRow],
+    value: impl Fn(&TableRow) -> Option<String>,
+) -> Vec<(String, Vec<u64>)> {
     let mut seen: Vec<(String, Vec<u64>)> = Vec::new();
     for r in rows {
         let Some(v) = value(r).filter(|v| !v.is_empty()) else {
@@ -359,16 +362,26 @@ fn mixed_values(rows: &[&TableRow], value: impl Fn(&TableRow) -> Option<String>)
             None => seen.push((v, vec![r.line])),
         }
     }
-    (seen.len() > 1).then(|| {
-        seen.iter()
-            .map(|(v, lines)| {
-                let shown: Vec<String> = lines.iter().take(6).map(u64::to_string).collect();
-                let more = if lines.len() > 6 { ", ..." } else { "" };
-                format!("{v} (line(s) {}{more})", shown.join(", "))
-            })
-            .collect::<Vec<_>>()
-            .join(" and ")
-    })
+    seen
+}
+
+/// Values with their lines, as `value (line(s) …) and value (line(s) …)`.
+pub(crate) fn show_lines(seen: &[(String, Vec<u64>)]) -> String {
+    seen.iter()
+        .map(|(v, lines)| {
+            let shown: Vec<String> = lines.iter().take(6).map(u64::to_string).collect();
+            let more = if lines.len() > 6 { ", ..." } else { "" };
+            format!("{v} (line(s) {}{more})", shown.join(", "))
+        })
+        .collect::<Vec<_>>()
+        .join(" and ")
+}
+
+/// The values of one provenance column within a bed and the lines holding
+/// each, when there is more than one value.
+fn mixed_values(rows: &[&TableRow], value: impl Fn(&TableRow) -> Option<String>) -> Option<String> {
+    let seen = distinct_lines(rows, value);
+    (seen.len() > 1).then(|| show_lines(&seen))
 }
 
 /// [`fit_table`] with `options`. Unless `options.allow_mixed`, every bed's

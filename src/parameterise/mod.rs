@@ -54,7 +54,7 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::fit::{self, FitError, FitLaw, KeyValue, Table, TableRow};
+use crate::fit::{self, distinct_lines, show_lines, FitError, FitLaw, KeyValue, Table, TableRow};
 use crate::models::FluxConditions;
 use form::{A, B, CC, C_FLUX, G, NAMES, UNITS};
 
@@ -394,34 +394,6 @@ impl Parameterisation {
     pub fn chosen_form(&self) -> ClosedForm {
         self.chosen_fit().form
     }
-}
-
-fn distinct_lines(
-    rows: &[&TableRow],
-    value: impl Fn(&TableRow) -> Option<String>,
-) -> Vec<(String, Vec<u64>)> {
-    let mut seen: Vec<(String, Vec<u64>)> = Vec::new();
-    for r in rows {
-        let Some(v) = value(r).filter(|v| !v.is_empty()) else {
-            continue;
-        };
-        match seen.iter_mut().find(|(s, _)| *s == v) {
-            Some((_, l)) => l.push(r.line),
-            None => seen.push((v, vec![r.line])),
-        }
-    }
-    seen
-}
-
-fn show_lines(seen: &[(String, Vec<u64>)]) -> String {
-    seen.iter()
-        .map(|(v, lines)| {
-            let shown: Vec<String> = lines.iter().take(6).map(u64::to_string).collect();
-            let more = if lines.len() > 6 { ", ..." } else { "" };
-            format!("{v} (line(s) {}{more})", shown.join(", "))
-        })
-        .collect::<Vec<_>>()
-        .join(" and ")
 }
 
 fn joined(seen: &[(String, Vec<u64>)]) -> Option<String> {

@@ -3,28 +3,47 @@
 # low priority, and, with --commit, commit each finished case to git as it
 # lands, so that the end of a session loses no finished case:
 #   bash validation/les-sweep-background.sh [--commit]
+#   bash validation/les-sweep-background.sh --park
 # SWEEP and OUT name another sweep file and directory (default: the LES sweep
 # validation/sweeps/les.toml into data/les-sweep).
 # Logs: out/les-sweep.log (the sweep), out/les-sweep-commits.log (commits).
 # Cases in progress checkpoint every 20 s of simulated time into
-# data/les-sweep/cases/<id>.checkpoint.bin (not committed) and resume there.
+# data/les-sweep/cases/<id>.checkpoint.bin and resume there. Those files are
+# git-ignored, so a fresh clone would restart its cases in progress from zero
+# (an hour or more of work each). --park, run before a session ends, commits
+# the latest checkpoints (a few MB each) so that the next clone resumes them;
+# the watcher of --commit commits their removal when the case lands, and
+# never commits a changed checkpoint on its own (that would add MBs a minute).
 # Stop both: kill $(cat out/les-sweep.pids).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+dir=${OUT:-data/les-sweep}
+if [ "${1:-}" = "--park" ]; then
+  # -f: the files are ignored until tracked. A checkpoint is replaced by an
+  # atomic rename, so the committed file is always a complete one.
+  parked=$(ls "$dir"/cases/*.checkpoint.bin 2>/dev/null || true)
+  if [ -z "$parked" ]; then echo "no checkpoint to park in $dir/cases"; exit 0; fi
+  git add -f -- $parked
+  git commit -q --only -m "Sweep: park checkpoints of the cases in progress ($dir)" -- $parked
+  echo "parked: $(echo $parked | tr '\n' ' ')"
+  exit 0
+fi
 cargo build --release
 mkdir -p out
 # A copy of the binary, so that rebuilding while the sweep runs changes nothing.
 cp target/release/saltation out/saltation-les-sweep
 sweep=${SWEEP:-validation/sweeps/les.toml}
-dir=${OUT:-data/les-sweep}
 nohup nice -n 19 out/saltation-les-sweep sweep "$sweep" \
   --out "$dir" --quiet > out/les-sweep.log 2>&1 &
 echo $! > out/les-sweep.pids
 # Commit what the sweep has finished since the last commit, if anything.
 commit_new() {
   local new ids
-  new=$(git status --porcelain --untracked-files=all "$dir" \
-    | awk '{print $2}' | grep -E '(\.csv|sweep\.json|table\.nc)$' || true)
+  # Finished rows, the manifest and the table; of the parked checkpoints only
+  # their removal (a case that landed), never a newer version of one.
+  new=$( (git status --porcelain --untracked-files=all "$dir" \
+    | awk '{print $2}' | grep -E '(\.csv|sweep\.json|table\.nc)$'
+    git ls-files --deleted -- "$dir/cases/*.checkpoint.bin") || true)
   [ -z "$new" ] && return 0
   ids=$(echo "$new" | grep -o 'c[0-9]*\.csv' | sed 's/\.csv//' | tr '\n' ' ' || true)
   # --only: commit just these files, whatever else is staged.

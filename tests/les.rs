@@ -260,15 +260,7 @@ fn adams_bashforth_with_variable_steps_is_second_order() {
 
 #[test]
 fn particle_forces_give_the_air_exactly_their_momentum() {
-    // The semi-implicit stabiliser is conservative (zero flux at bed and
-    // top), so the grains' momentum reaches the air exactly with it too.
-    for scheme in ["explicit", "semi-implicit"] {
-        particle_forces_conserve_momentum(&format!("les.vertical_diffusion={scheme}"));
-    }
-}
-
-fn particle_forces_conserve_momentum(scheme: &str) {
-    let s = small(&["les.closure=lasd", scheme]);
+    let s = small(&["les.closure=lasd"]);
     let mut a = LesFlow::from_scene(&s).unwrap();
     run(&mut a, 3);
     let mut b = LesFlow::from_scene(&s).unwrap();
@@ -310,7 +302,7 @@ fn particle_forces_conserve_momentum(scheme: &str) {
         let gained = (ma1[c] - ma[c]) - (mb1[c] - mb[c]);
         let expected = total[c] * dt;
         let rel = (gained - expected).abs() / expected.abs();
-        println!("{scheme}, component {c}: momentum given {gained:.12e}, Σ F dt {expected:.12e}, rel. diff {rel:.1e}");
+        println!("component {c}: momentum given {gained:.12e}, Σ F dt {expected:.12e}, rel. diff {rel:.1e}");
         assert!(rel < 1e-9, "{rel}");
     }
     assert_eq!(
@@ -723,100 +715,4 @@ fn neutral_surface_layer_equilibrium() {
             );
         }
     }
-}
-
-/// Relative L2 distance of two flows' physical velocities.
-fn velocity_distance(a: &LesFlow, b: &LesFlow) -> f64 {
-    let (ua, va, wa) = a.physical_velocity();
-    let (ub, vb, wb) = b.physical_velocity();
-    let (mut d, mut n) = (0.0, 0.0);
-    for (x, y) in [(ua, ub), (va, vb), (wa, wb)] {
-        for (p, q) in x.iter().zip(y) {
-            d += (p - q) * (p - q);
-            n += q * q;
-        }
-    }
-    (d / n).sqrt()
-}
-
-#[test]
-fn semi_implicit_vertical_diffusion_lifts_the_near_bed_limit_and_converges() {
-    // Flat cells (dz ≈ dx/10): the vertical term 4/dz² of the diffusion
-    // number dominates, and the explicit step is diffusion-bound. Weak noise,
-    // so that the vertical CFL number does not bind before the diffusion does.
-    let base = [
-        "les.closure=smagorinsky",
-        "domain.lz=0.1",
-        "output.profile_top=0.08",
-        "output.flux_top=0.08",
-        "les.stretching=1.0",
-        "les.cfl=0.9",
-        "les.noise=0.01",
-        "les.diffusion_number=1.0",
-    ];
-    let semi_scene = small(&[&base[..], &["les.vertical_diffusion=semi-implicit"]].concat());
-    let explicit_scene = small(&base);
-    let mut dev = LesFlow::from_scene(&semi_scene).unwrap();
-    run(&mut dev, 30);
-    let start = dev.save_state();
-    let at_start = |scene: &Scene| {
-        let mut f = LesFlow::from_scene(scene).unwrap();
-        f.restore_state(&start).unwrap();
-        f
-    };
-    // The explicit limit of the developed field (its own rate, vertical term included).
-    let mut probe = at_start(&explicit_scene);
-    probe.step(1e-6).unwrap();
-    let explicit_limit = 1.0 / probe.diffusion_rate();
-    let semi_probe = {
-        let mut f = at_start(&semi_scene);
-        f.step(1e-6).unwrap();
-        f
-    };
-    let semi_limit = semi_probe.max_stable_dt();
-    println!(
-        "explicit diffusion limit {explicit_limit:.3e} s, semi-implicit step limit {semi_limit:.3e} s (CFL {:.3e} s, horizontal diffusion {:.3e} s)",
-        0.9 / semi_probe.cfl_rate(),
-        1.0 / semi_probe.diffusion_rate()
-    );
-    assert!(
-        semi_limit > 3.0 * explicit_limit,
-        "the stabiliser must lift the step well beyond the explicit limit"
-    );
-    let dt_big = 2.5 * explicit_limit;
-    // Beyond its limit the explicit scheme refuses the step, naming the cause
-    // (after one small step: the restored limit is the semi-implicit run's).
-    let mut refused = at_start(&explicit_scene);
-    refused.step(1e-6).unwrap();
-    let e = refused.step(dt_big).unwrap_err().to_string();
-    assert!(e.contains("diffusion number"), "{e}");
-    let horizon = 8.0 * dt_big;
-    let integrate = |scene: &Scene, dt: f64| {
-        let mut f = at_start(scene);
-        let n = (horizon / dt).round() as usize;
-        for _ in 0..n {
-            f.step(dt).expect("stable step");
-        }
-        f
-    };
-    let reference = integrate(&explicit_scene, explicit_limit / 16.0);
-    let errors: Vec<f64> = [dt_big, dt_big / 2.0, dt_big / 4.0]
-        .iter()
-        .map(|&dt| velocity_distance(&integrate(&semi_scene, dt), &reference))
-        .collect();
-    // Far inside the explicit limit the stabiliser changes little (its error
-    // falls with the step).
-    let small_step = velocity_distance(&integrate(&semi_scene, explicit_limit / 16.0), &reference);
-    println!("semi-implicit error at 2.5, 1.25, 0.625 x the explicit limit: {errors:?}; at 1/16: {small_step:.3e}");
-    assert!(errors.iter().all(|e| e.is_finite()));
-    // the stabiliser's error is first order in the step (Douglas & Dupont 1971)
-    assert!(errors[0] < 0.1, "{errors:?}");
-    for pair in errors.windows(2) {
-        let order = (pair[0] / pair[1]).log2();
-        assert!(order > 0.8, "convergence order {order:.2} ({errors:?})");
-    }
-    assert!(
-        small_step < 0.2 * errors[2],
-        "{small_step:e} against {errors:?}"
-    );
 }

@@ -1,7 +1,7 @@
 //! The parameters of an LES ([`LesConfig`]), read from a scene and checked.
 
 use super::grid::Grid;
-use crate::scene::{Closure, Scene, SceneError, VerticalDiffusion};
+use crate::scene::{Closure, Scene, SceneError};
 
 /// Smallest ratio z₁/z₀ accepted: the first level must lie in the log layer.
 pub const MIN_Z1_OVER_Z0: f64 = 10.0;
@@ -19,8 +19,6 @@ pub struct LesConfig {
     pub cfl: f64,
     /// Diffusion number ν_T,max dt (π²/dx² + π²/dy² + 4/dz²) the step may reach.
     pub diffusion_number: f64,
-    /// Whether the vertical sub-grid diffusion is stabilised implicitly.
-    pub vertical_diffusion: VerticalDiffusion,
     pub closure: Closure,
     pub smagorinsky_constant: f64,
     pub closure_interval: u64,
@@ -80,7 +78,6 @@ impl LesConfig {
             },
             cfl: pos("les.cfl", l.cfl, 1.0)?,
             diffusion_number: pos("les.diffusion_number", l.diffusion_number, 1.0)?,
-            vertical_diffusion: l.vertical_diffusion,
             closure: l.closure,
             smagorinsky_constant: pos("les.smagorinsky_constant", l.smagorinsky_constant, 1.0)?,
             closure_interval: {

@@ -53,7 +53,6 @@ mod config;
 mod coupling;
 mod diagnostics;
 pub mod grid;
-mod implicit;
 pub mod precursor;
 pub mod pressure;
 pub mod sgs;

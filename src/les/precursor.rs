@@ -19,7 +19,7 @@
 use super::{LesConfig, LesFlow};
 use crate::flow::{Flow, FlowError};
 use crate::numerics::fnv1a64;
-use crate::scene::{Closure, VerticalDiffusion};
+use crate::scene::Closure;
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 use std::sync::{Arc, Mutex};
@@ -176,9 +176,6 @@ impl Precursor {
             u_star: U_STAR_REF,
             cfl: PRECURSOR_CFL,
             diffusion_number: PRECURSOR_DIFFUSION_NUMBER,
-            // The shipped precursors were built explicitly; a precursor is
-            // particle-free and reused by scenes of either scheme.
-            vertical_diffusion: VerticalDiffusion::Explicit,
             noise: PRECURSOR_NOISE,
             seed: PRECURSOR_SEED,
             ..cfg.clone()

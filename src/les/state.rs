@@ -4,7 +4,6 @@
 
 use super::diagnostics::{PhaseTimes, StressProfile};
 use super::grid::Grid;
-use super::implicit::VerticalStabiliser;
 use super::pressure::Pressure;
 use super::sgs::{PlaneStats, Sgs};
 use super::spectral::{zero_nyquist, Spectral};
@@ -12,7 +11,7 @@ use super::wall::Wall;
 use super::work::Pool;
 use super::{advection, sgs, LesConfig};
 use crate::flow::{log_law, FlowError};
-use crate::scene::{Scene, SceneError, VerticalDiffusion};
+use crate::scene::{Scene, SceneError};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
@@ -64,10 +63,6 @@ pub struct LesFlow {
     // particle source, physical bundle nz × 3 planes (u, v at uvp, w at faces)
     pub(super) src: Vec<f64>,
     pub(super) pending: [f64; 3],
-    // the step's increments of u, v, w (spectral), and the stabiliser of the
-    // semi-implicit vertical diffusion that acts on them
-    increment: [Vec<Complex64>; 3],
-    stabiliser: VerticalStabiliser,
     pub(super) has_src: bool,
     // profiling
     pub(super) profiling: bool,
@@ -129,7 +124,7 @@ impl LesFlow {
             ru_old: zc.clone(),
             rv_old: zc.clone(),
             rw_old: zc.clone(),
-            phi: zc.clone(),
+            phi: zc,
             dt_prev: 0.0,
             have_history: false,
             steps: 0,
@@ -155,8 +150,6 @@ impl LesFlow {
             mean_ustar: 0.0,
             src: vec![0.0; nz * 3 * pp],
             pending: [0.0; 3],
-            increment: [zc.clone(), zc.clone(), zc],
-            stabiliser: VerticalStabiliser::new(nz),
             has_src: false,
             profiling: false,
             times: PhaseTimes::default(),
@@ -394,13 +387,8 @@ impl LesFlow {
             let st = self.stats[k];
             self.stress.resolved[k] = st.resolved;
             self.stress.sgs[k] = st.sgs;
-            // The semi-implicit scheme stabilises the vertical part (implicit.rs).
-            let vertical = match self.cfg.vertical_diffusion {
-                VerticalDiffusion::Explicit => 4.0 / g.dz_level(k).powi(2),
-                VerticalDiffusion::SemiImplicit => 0.0,
-            };
             let lim = std::f64::consts::PI.powi(2) * (1.0 / (g.dx * g.dx) + 1.0 / (g.dy * g.dy))
-                + vertical;
+                + 4.0 / g.dz_level(k).powi(2);
             vr = vr.max(st.nu_max * lim);
         }
         self.stress.resolved[nz] = [0.0; 2];
@@ -471,11 +459,7 @@ impl LesFlow {
         }
     }
 
-    /// u* = uⁿ + Δt (a Rⁿ + b Rⁿ⁻¹) + Δt S, then projection; with the
-    /// semi-implicit vertical diffusion u* = uⁿ + δ with
-    /// δ = (I − Δt L_s)⁻¹ Δt (a Rⁿ + b Rⁿ⁻¹ + S) (implicit.rs). The grain
-    /// source S goes through the stabiliser too, so that a steady balance
-    /// of the air against the grains (aR + bR' + S = 0) stays steady.
+    /// u* = uⁿ + Δt (a Rⁿ + b Rⁿ⁻¹) + Δt S, then projection.
     fn advance(&mut self, dt: f64) {
         let t0 = Instant::now();
         let g = &self.grid;
@@ -487,68 +471,7 @@ impl LesFlow {
             (1.0, 0.0)
         };
         let has_src = self.has_src;
-        let semi = self.cfg.vertical_diffusion == VerticalDiffusion::SemiImplicit;
         let (sp, pool) = (&self.spec, &self.pool);
-        // Δt S of level k into `parts` (u, v, w), then the source is spent.
-        let add_source = |k: usize, sk: &mut [f64], parts: [&mut [Complex64]; 3]| {
-            pool.with(|wk| {
-                let t = &mut wk.spec[..ns];
-                for (c, x) in parts.into_iter().enumerate() {
-                    if c == 2 && k == 0 {
-                        continue;
-                    }
-                    wk.fx.fwd(&sp.fft, &mut sk[c * pp..(c + 1) * pp], t, nxh);
-                    zero_nyquist(g, t);
-                    for (x, s) in x.iter_mut().zip(t.iter()) {
-                        *x += s * dt;
-                    }
-                }
-            });
-            sk.fill(0.0);
-        };
-        let [du, dv, dw] = &mut self.increment;
-        (
-            du.par_chunks_mut(ns),
-            dv.par_chunks_mut(ns),
-            dw.par_chunks_mut(ns),
-            self.src.par_chunks_mut(3 * pp),
-        )
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(k, (duk, dvk, dwk, sk))| {
-                let rng = k * ns..(k + 1) * ns;
-                for (d, (r, q)) in [
-                    (
-                        &mut *duk,
-                        (&self.ru[rng.clone()], &self.ru_old[rng.clone()]),
-                    ),
-                    (
-                        &mut *dvk,
-                        (&self.rv[rng.clone()], &self.rv_old[rng.clone()]),
-                    ),
-                    (
-                        &mut *dwk,
-                        (&self.rw[rng.clone()], &self.rw_old[rng.clone()]),
-                    ),
-                ] {
-                    for ((d, r), q) in d.iter_mut().zip(r).zip(q) {
-                        *d = (r * a + q * b) * dt;
-                    }
-                }
-                if has_src && semi {
-                    add_source(k, sk, [duk, dvk, dwk]);
-                }
-            });
-        if semi {
-            let stats = &self.stats;
-            self.stabiliser.factor(g, |k| stats[k].nu_max, dt);
-            let st = &self.stabiliser;
-            rayon::join(
-                || st.solve_uvp(du, ns),
-                || rayon::join(|| st.solve_uvp(dv, ns), || st.solve_w(dw, ns)),
-            );
-        }
-        let [du, dv, dw] = &self.increment;
         (
             self.u.par_chunks_mut(ns),
             self.v.par_chunks_mut(ns),
@@ -559,19 +482,33 @@ impl LesFlow {
             .enumerate()
             .for_each(|(k, (uk, vk, wk_, sk))| {
                 let rng = k * ns..(k + 1) * ns;
-                for (x, d) in [
-                    (&mut *uk, &du[rng.clone()]),
-                    (&mut *vk, &dv[rng.clone()]),
-                    (&mut *wk_, &dw[rng.clone()]),
+                for (x, (r, q)) in [
+                    (&mut *uk, (&self.ru[rng.clone()], &self.ru_old[rng.clone()])),
+                    (&mut *vk, (&self.rv[rng.clone()], &self.rv_old[rng.clone()])),
+                    (
+                        &mut *wk_,
+                        (&self.rw[rng.clone()], &self.rw_old[rng.clone()]),
+                    ),
                 ] {
-                    for (x, d) in x.iter_mut().zip(d) {
-                        *x += d;
+                    for ((x, r), q) in x.iter_mut().zip(r).zip(q) {
+                        *x += (r * a + q * b) * dt;
                     }
                 }
-                // Explicitly, the source is added after the increment, in the
-                // order (and so with the rounding) of the earlier versions.
-                if has_src && !semi {
-                    add_source(k, sk, [uk, vk, wk_]);
+                if has_src {
+                    pool.with(|wk| {
+                        let t = &mut wk.spec[..ns];
+                        for (c, x) in [&mut *uk, &mut *vk, &mut *wk_].into_iter().enumerate() {
+                            if c == 2 && k == 0 {
+                                continue;
+                            }
+                            wk.fx.fwd(&sp.fft, &mut sk[c * pp..(c + 1) * pp], t, nxh);
+                            zero_nyquist(g, t);
+                            for (x, s) in x.iter_mut().zip(t.iter()) {
+                                *x += s * dt;
+                            }
+                        }
+                    });
+                    sk.fill(0.0);
                 }
             });
         self.pressure.project(
@@ -616,11 +553,7 @@ impl LesFlow {
             return Err(FlowError::Unstable {
                 time: self.time,
                 what: format!(
-                    "diffusion number {d:.3} exceeds 1, the Adams-Bashforth 2 limit of the explicit sub-grid diffusion, for dt = {dt:.3e} s (nu_T,max (pi^2/dx^2 + pi^2/dy^2{}) = {:.3e} s-1)",
-                    match self.cfg.vertical_diffusion {
-                        VerticalDiffusion::Explicit => " + 4/dz^2",
-                        VerticalDiffusion::SemiImplicit => "",
-                    },
+                    "diffusion number {d:.3} exceeds 1, the Adams-Bashforth 2 limit of the explicit sub-grid diffusion, for dt = {dt:.3e} s (nu_T,max (pi^2/dx^2 + pi^2/dy^2 + 4/dz^2) = {:.3e} s-1)",
                     self.visc_rate
                 ),
             });

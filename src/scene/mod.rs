@@ -146,19 +146,6 @@ pub enum LesInitial {
     LogLaw,
 }
 
-/// How the LES integrates the vertical part of the sub-grid diffusion
-/// (`les.vertical_diffusion`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum VerticalDiffusion {
-    /// Adams–Bashforth 2 like every other term: the step must satisfy the
-    /// diffusion number of the vertical spacing, which binds near the bed.
-    Explicit,
-    /// Adams–Bashforth 2 plus an implicit stabilising operator in z
-    /// (Douglas & Dupont 1971): only the horizontal diffusion limits the step.
-    SemiImplicit,
-}
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
@@ -265,7 +252,6 @@ pub struct LesSection {
     pub stretching: f64,
     pub cfl: f64,
     pub diffusion_number: f64,
-    pub vertical_diffusion: VerticalDiffusion,
     pub closure: Closure,
     pub smagorinsky_constant: f64,
     pub closure_interval: i64,

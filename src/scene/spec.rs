@@ -459,14 +459,7 @@ pub const KEYS: &[KeySpec] = &[
         Float(0.5),
         "-",
         positive(1.0),
-        "largest diffusion number nu_T,max dt (pi^2/dx^2 + pi^2/dy^2 + 4/dz^2) of the explicit sub-grid diffusion (Adams-Bashforth 2 is stable up to 1; without the 4/dz^2 term when les.vertical_diffusion = semi-implicit); the LES step is the smaller of this limit and the CFL step"
-    ),
-    key!(
-        "les.vertical_diffusion",
-        Str("explicit"),
-        "-",
-        Choice(&["explicit", "semi-implicit"]),
-        "time integration of the vertical sub-grid diffusion: explicit (Adams-Bashforth 2; near the bed the vertical spacing sets the step) or semi-implicit (Adams-Bashforth 2 stabilised by an implicit vertical diffusion with the plane-maximum viscosity, Douglas & Dupont 1971: steady states are unchanged and only the horizontal diffusion and the CFL number limit the step; docs/model.md 5.6)"
+        "largest diffusion number nu_T,max dt (pi^2/dx^2 + pi^2/dy^2 + 4/dz^2) of the explicit sub-grid diffusion (Adams-Bashforth 2 is stable up to 1); the LES step is the smaller of this limit and the CFL step"
     ),
     key!(
         "les.closure",

@@ -2,7 +2,7 @@
 //! rescaling, file integrity, grid checks) and the errors a user can meet.
 
 use saltation::flow::Flow;
-use saltation::les::precursor::{self, Precursor};
+use saltation::les::precursor::{self, Precursor, PrecursorError};
 use saltation::les::{LesConfig, LesFlow};
 use saltation::scene::Scene;
 use saltation::sim::{driver, Simulation};
@@ -117,7 +117,8 @@ fn precursor_files_are_checked() {
     let n = flipped.len();
     flipped[n - 100] ^= 0x04;
     let e = Precursor::from_bytes(&flipped).unwrap_err();
-    assert!(e.contains("checksum"), "{e}");
+    assert_eq!(e, PrecursorError::Checksum);
+    assert!(e.to_string().contains("checksum"), "{e}");
     let mut digit = bytes.clone();
     let at = 24
         + digit[24..]
@@ -125,18 +126,27 @@ fn precursor_files_are_checked() {
             .position(|&b| b.is_ascii_digit())
             .unwrap();
     digit[at] = if digit[at] == b'1' { b'2' } else { b'1' };
-    assert!(Precursor::from_bytes(&digit)
-        .unwrap_err()
-        .contains("checksum"));
+    assert_eq!(
+        Precursor::from_bytes(&digit).unwrap_err(),
+        PrecursorError::Checksum
+    );
     let e = Precursor::from_bytes(&bytes[..bytes.len() / 2]).unwrap_err();
-    assert!(e.contains("checksum") || e.contains("truncated"), "{e}");
-    assert!(Precursor::from_bytes(b"not a file at all, no")
-        .unwrap_err()
-        .contains("magic"));
+    assert!(
+        matches!(
+            e,
+            PrecursorError::Checksum | PrecursorError::Truncated { .. }
+        ),
+        "{e}"
+    );
+    let e = Precursor::from_bytes(b"not a file at all, no").unwrap_err();
+    assert_eq!(e, PrecursorError::BadMagic);
+    assert!(e.to_string().contains("magic"), "{e}");
     // A precursor of another grid is refused, naming both grids.
     let other = small_les(&["les.nz=12"]);
     let mut f = LesFlow::from_scene(&other).unwrap();
     let e = p.apply(&mut f, 1).unwrap_err();
+    assert!(matches!(e, PrecursorError::WrongGrid { .. }), "{e}");
+    let e = e.to_string();
     assert!(e.contains("8x8x16") && e.contains("8x8x12"), "{e}");
     let _ = cfg;
 }

@@ -192,8 +192,19 @@ pub enum FitError {
         /// The bed, as `column=value` pairs.
         bed: String,
         /// Why.
-        reason: String,
+        reason: ThresholdError,
     },
+}
+
+/// Why a bed's u\*,it cannot be read off its rows.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ThresholdError {
+    /// No row at the threshold's u\* and the rows' u\* range \[lo, hi\] does not bracket it.
+    #[error(
+        "no row at u* = {THRESHOLD_U_STAR} m s-1 and its u* range [{lo}, {hi}] m s-1 does not \
+         bracket it, so u*,eq there cannot be interpolated"
+    )]
+    NotBracketed { lo: f64, hi: f64 },
 }
 
 /// A number as a person reads it: plain when moderate, else in e-notation
@@ -449,7 +460,7 @@ fn distinct_joined<'a>(values: impl Iterator<Item = Option<&'a String>>) -> Opti
 }
 
 /// u\*,it of a bed whose rows are sorted by u\*.
-fn threshold(rows: &[&TableRow]) -> Result<(f64, ThresholdSource), String> {
+fn threshold(rows: &[&TableRow]) -> Result<(f64, ThresholdSource), ThresholdError> {
     let mean_at = |pred: &dyn Fn(f64) -> bool| {
         let v: Vec<f64> = rows
             .iter()
@@ -475,10 +486,7 @@ fn threshold(rows: &[&TableRow]) -> Result<(f64, ThresholdSource), String> {
     if below.is_nan() || above.is_nan() {
         let lo = rows.first().map_or(f64::NAN, |r| r.u_star);
         let hi = rows.last().map_or(f64::NAN, |r| r.u_star);
-        return Err(format!(
-            "no row at u* = {THRESHOLD_U_STAR} m s-1 and its u* range [{lo}, {hi}] m s-1 does not \
-             bracket it, so u*,eq there cannot be interpolated"
-        ));
+        return Err(ThresholdError::NotBracketed { lo, hi });
     }
     let e_lo = mean_at(&|u| u == below);
     let e_hi = mean_at(&|u| u == above);

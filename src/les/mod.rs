@@ -64,4 +64,5 @@ pub mod work;
 
 pub use config::{LesConfig, MIN_Z1_OVER_Z0};
 pub use diagnostics::{PhaseTimes, StressProfile};
+pub use start::StartError;
 pub use state::LesFlow;

@@ -23,6 +23,38 @@ use crate::scene::Closure;
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 use std::sync::{Arc, Mutex};
+use thiserror::Error;
+
+/// What is wrong with a precursor's bytes, or with using it for a flow.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PrecursorError {
+    #[error("not a saltation precursor file (bad magic)")]
+    BadMagic,
+    #[error("truncated {place}")]
+    Truncated { place: String },
+    #[error("format version {found}; this build reads version {expected}")]
+    Version { found: u64, expected: u64 },
+    #[error("damaged (checksum mismatch) or truncated")]
+    Checksum,
+    #[error("unreadable header: {reason}")]
+    Header { reason: String },
+    #[error("field {field} holds {found} values where its grid needs {expected}")]
+    FieldSize {
+        field: &'static str,
+        found: usize,
+        expected: usize,
+    },
+    #[error("field {field} holds non-finite values")]
+    NonFinite { field: &'static str },
+    #[error("{count} unexpected trailing bytes")]
+    TrailingBytes { count: usize },
+    #[error("reference friction velocity {u_star_ref} is not positive")]
+    BadReference { u_star_ref: f64 },
+    #[error("the precursor was made for {made_for}, this scene's LES is {this}")]
+    WrongGrid { made_for: String, this: String },
+    #[error(transparent)]
+    Start(#[from] super::StartError),
+}
 
 const MAGIC: &[u8; 8] = b"SALTPRE1";
 const VERSION: u64 = 1;
@@ -247,57 +279,62 @@ impl Precursor {
     }
 
     /// Read a precursor file's bytes; any damage is an error saying what.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Precursor, String> {
+    pub fn from_bytes(bytes: &[u8]) -> Result<Precursor, PrecursorError> {
+        use PrecursorError as E;
+        let truncated = |place: String| E::Truncated { place };
         if bytes.len() < 8 || &bytes[..8] != MAGIC {
-            return Err("not a saltation precursor file (bad magic)".into());
+            return Err(E::BadMagic);
         }
         if bytes.len() < 32 {
-            return Err(format!("truncated ({} bytes)", bytes.len()));
+            return Err(truncated(format!("({} bytes)", bytes.len())));
         }
         let (body, tail) = bytes.split_at(bytes.len() - 8);
         let stored = u64::from_le_bytes(tail.try_into().expect("8 bytes"));
-        let word = |at: usize| -> Result<u64, String> {
+        let word = |at: usize| -> Result<u64, PrecursorError> {
             body.get(at..at + 8)
                 .map(|s| u64::from_le_bytes(s.try_into().expect("8 bytes")))
-                .ok_or_else(|| format!("truncated at byte {at}"))
+                .ok_or_else(|| truncated(format!("at byte {at}")))
         };
         let version = word(8)?;
         if version != VERSION {
-            return Err(format!(
-                "format version {version}; this build reads version {VERSION}"
-            ));
+            return Err(E::Version {
+                found: version,
+                expected: VERSION,
+            });
         }
         if fnv1a64(body) != stored {
-            return Err("damaged (checksum mismatch) or truncated".into());
+            return Err(E::Checksum);
         }
         let len = word(16)? as usize;
         let json = body
             .get(24..24 + len)
-            .ok_or_else(|| "truncated in its header".to_string())?;
-        let header: Header =
-            serde_json::from_slice(json).map_err(|e| format!("unreadable header: {e}"))?;
+            .ok_or_else(|| truncated("in its header".into()))?;
+        let header: Header = serde_json::from_slice(json).map_err(|e| E::Header {
+            reason: e.to_string(),
+        })?;
         let mut at = 24 + len;
         let k = &header.key;
         let expected = k.nz * (k.nx / 2 + 1) * k.ny;
-        let mut field = |name: &str| -> Result<Vec<Complex64>, String> {
+        let mut field = |name: &'static str| -> Result<Vec<Complex64>, PrecursorError> {
             let n = word(at)? as usize;
             at += 8;
             if n != 2 * expected {
-                return Err(format!(
-                    "field {name} holds {n} values where its grid needs {}",
-                    2 * expected
-                ));
+                return Err(E::FieldSize {
+                    field: name,
+                    found: n,
+                    expected: 2 * expected,
+                });
             }
             let raw = body
                 .get(at..at + 8 * n)
-                .ok_or_else(|| format!("truncated in field {name}"))?;
+                .ok_or_else(|| truncated(format!("in field {name}")))?;
             at += 8 * n;
             let vals: Vec<f64> = raw
                 .chunks_exact(8)
                 .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
                 .collect();
             if vals.iter().any(|x| !x.is_finite()) {
-                return Err(format!("field {name} holds non-finite values"));
+                return Err(E::NonFinite { field: name });
             }
             Ok(vals
                 .chunks_exact(2)
@@ -306,13 +343,14 @@ impl Precursor {
         };
         let (u, v, w) = (field("u")?, field("v")?, field("w")?);
         if at != body.len() {
-            return Err(format!("{} unexpected trailing bytes", body.len() - at));
+            return Err(E::TrailingBytes {
+                count: body.len() - at,
+            });
         }
         if !(header.u_star_ref.is_finite() && header.u_star_ref > 0.0) {
-            return Err(format!(
-                "reference friction velocity {} is not positive",
-                header.u_star_ref
-            ));
+            return Err(E::BadReference {
+                u_star_ref: header.u_star_ref,
+            });
         }
         Ok(Precursor {
             key: header.key,
@@ -328,19 +366,18 @@ impl Precursor {
 
     /// Start `flow` from this precursor: velocities × u*/u*_ref, shifted by the
     /// cells that the seed picks. Refuses a precursor of another grid.
-    pub fn apply(&self, flow: &mut LesFlow, seed: u64) -> Result<(), String> {
+    pub fn apply(&self, flow: &mut LesFlow, seed: u64) -> Result<(), PrecursorError> {
         let cfg = flow.config();
         let want = PrecursorKey::of(cfg, self.key.duration);
         if want != self.key {
-            return Err(format!(
-                "the precursor was made for {}, this scene's LES is {}",
-                self.key.describe(),
-                want.describe()
-            ));
+            return Err(PrecursorError::WrongGrid {
+                made_for: self.key.describe(),
+                this: want.describe(),
+            });
         }
         let scale = cfg.u_star / self.u_star_ref;
         let shift = seed_shift(seed, cfg.nx, cfg.ny);
-        flow.set_spectral_velocity([&self.u, &self.v, &self.w], scale, shift)
+        Ok(flow.set_spectral_velocity([&self.u, &self.v, &self.w], scale, shift)?)
     }
 }
 

@@ -5,6 +5,22 @@
 
 use super::LesFlow;
 use rustfft::num_complex::Complex64;
+use thiserror::Error;
+
+/// Why an imposed start field was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum StartError {
+    #[error("velocity field {field} holds {found} spectral values, this grid needs {expected}")]
+    FieldSize {
+        field: &'static str,
+        found: usize,
+        expected: usize,
+    },
+    #[error("mean wind {value} at z = {height:.4e} m is not a finite number")]
+    MeanWind { value: f64, height: f64 },
+    #[error("{what} is not finite: {detail}")]
+    NotFinite { what: &'static str, detail: String },
+}
 
 impl LesFlow {
     /// The spectral velocity state (u, v at uvp levels, w at faces 0..nz;
@@ -25,15 +41,16 @@ impl LesFlow {
         fields: [&[Complex64]; 3],
         scale: f64,
         shift: (usize, usize),
-    ) -> Result<(), String> {
+    ) -> Result<(), StartError> {
         let g = &self.grid;
         let n = g.nz * g.splane();
-        for (name, f) in ["u", "v", "w"].iter().zip(fields.iter()) {
+        for (name, f) in ["u", "v", "w"].into_iter().zip(fields.iter()) {
             if f.len() != n {
-                return Err(format!(
-                    "velocity field {name} holds {} spectral values, this grid needs {n}",
-                    f.len()
-                ));
+                return Err(StartError::FieldSize {
+                    field: name,
+                    found: f.len(),
+                    expected: n,
+                });
             }
         }
         let (ns, ny, nxh) = (g.splane(), g.ny, g.nxh());
@@ -61,7 +78,10 @@ impl LesFlow {
         self.reset_history();
         self.sgs.reset_averages();
         if let Some(e) = self.refresh() {
-            return Err(format!("the new velocity field is not finite: {e}"));
+            return Err(StartError::NotFinite {
+                what: "the new velocity field",
+                detail: e,
+            });
         }
         self.evaluate_stresses();
         Ok(())
@@ -71,23 +91,26 @@ impl LesFlow {
     /// the mean of v to zero, keeping every fluctuation. The mean modes do not
     /// enter the divergence, so a divergence-free field stays so. The
     /// Adams–Bashforth history, computed from the old state, is dropped.
-    pub fn set_mean_wind(&mut self, mean_u: impl Fn(f64) -> f64) -> Result<(), String> {
+    pub fn set_mean_wind(&mut self, mean_u: impl Fn(f64) -> f64) -> Result<(), StartError> {
         let g = &self.grid;
         let ns = g.splane();
         for k in 0..g.nz {
             let u = mean_u(g.z_c[k]);
             if !u.is_finite() {
-                return Err(format!(
-                    "mean wind {u} at z = {:.4e} m is not a finite number",
-                    g.z_c[k]
-                ));
+                return Err(StartError::MeanWind {
+                    value: u,
+                    height: g.z_c[k],
+                });
             }
             self.u[k * ns] = Complex64::new(u, 0.0);
             self.v[k * ns] = Complex64::new(0.0, 0.0);
         }
         self.reset_history();
         if let Some(e) = self.refresh() {
-            return Err(format!("the primed velocity field is not finite: {e}"));
+            return Err(StartError::NotFinite {
+                what: "the primed velocity field",
+                detail: e,
+            });
         }
         self.evaluate_stresses();
         Ok(())

@@ -658,8 +658,28 @@ fn rms_scale(y: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
+/// Why a candidate form could not be fitted to the beds, or cross-validated.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CandidateError {
+    #[error("the threshold form could not be fitted to the beds' u*,it")]
+    Threshold,
+    #[error("no row lies above the fitted threshold, so C cannot be fitted")]
+    NoRowAboveThreshold,
+    #[error("the flux form could not be fitted to Q")]
+    Flux,
+    #[error("the fit ends at C = {c} (expected C > 0)")]
+    NonPositiveC { c: f64 },
+    #[error("fold without bed [{bed}]: {reason}")]
+    Fold {
+        bed: String,
+        reason: Box<CandidateError>,
+    },
+    #[error("fold without bed [{bed}]: its threshold form is undefined for that bed")]
+    UndefinedForBed { bed: String },
+}
+
 /// Fit `cand` to `beds`.
-pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, String> {
+pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, CandidateError> {
     let (free, fixed) = free_constants(cand.threshold, beds);
     let mut k = [0.0; 5];
     // Shao & Lu's (2000) gamma as the start where it is free.
@@ -693,8 +713,7 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, St
     };
     let z0: Vec<f64> = tparams.iter().map(|&p| k[p]).collect();
     let tscale = rms_scale(beds.iter().map(|b| b.u_star_it_m_s));
-    let t = solve::least_squares(&threshold_model, tscale, &z0)
-        .ok_or("the threshold form could not be fitted to the beds' u*,it")?;
+    let t = solve::least_squares(&threshold_model, tscale, &z0).ok_or(CandidateError::Threshold)?;
     k = expand(&free, &base, &t.p, &tparams);
     let tcov = solve::covariance(&threshold_model, &t.p);
     let mut solver = vec![t.solver];
@@ -722,7 +741,7 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, St
         den += p.weight * g * g;
     }
     if den.is_nan() || den <= 0.0 {
-        return Err("no row lies above the fitted threshold, so C cannot be fitted".into());
+        return Err(CandidateError::NoRowAboveThreshold);
     }
     k[C_FLUX] = num / den;
     let base = k;
@@ -745,15 +764,11 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, St
         Some((r, j))
     };
     let z0: Vec<f64> = qparams.iter().map(|&p| k[p]).collect();
-    let f = solve::least_squares(&flux_model, qscale, &z0)
-        .ok_or("the flux form could not be fitted to Q")?;
+    let f = solve::least_squares(&flux_model, qscale, &z0).ok_or(CandidateError::Flux)?;
     k = expand(&[true; 5], &base, &f.p, &qparams);
     solver.push(f.solver);
     if k[C_FLUX].is_nan() || k[C_FLUX] <= 0.0 {
-        return Err(format!(
-            "the fit ends at C = {} (expected C > 0)",
-            k[C_FLUX]
-        ));
+        return Err(CandidateError::NonPositiveC { c: k[C_FLUX] });
     }
     let fcov = solve::covariance(&flux_model, &f.p);
 
@@ -830,7 +845,7 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, St
 }
 
 /// Leave-one-bed-out cross-validation of `cand` on `beds`.
-pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, String> {
+pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
     let mut folds = Vec::new();
     let (mut s, mut sw, mut w, mut sq, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
     for (i, out) in beds.iter().enumerate() {
@@ -840,18 +855,19 @@ pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, String> {
             .filter(|(j, _)| *j != i)
             .map(|(_, b)| b)
             .collect();
-        let fit = fit_candidate(cand, &train)
-            .map_err(|e| format!("fold without bed [{}]: {e}", out.label))?;
+        let fit = fit_candidate(cand, &train).map_err(|e| CandidateError::Fold {
+            bed: out.label.clone(),
+            reason: Box::new(e),
+        })?;
         let q: Vec<f64> = out
             .points
             .iter()
             .map(|p| fit.form.flux(p.u_star, &out.inputs))
             .collect();
         if q.iter().any(|x| x.is_nan()) {
-            return Err(format!(
-                "fold without bed [{}]: its threshold form is undefined for that bed",
-                out.label
-            ));
+            return Err(CandidateError::UndefinedForBed {
+                bed: out.label.clone(),
+            });
         }
         let mut fs = 0.0;
         for (p, qp) in out.points.iter().zip(&q) {
@@ -910,8 +926,8 @@ pub fn parameterise(table: &Table, source: &str) -> Result<Parameterisation, Par
             let fit = fit_candidate(c, &refs);
             let lobo = fit.as_ref().ok().map(|_| lobo(c, &beds));
             let failure = match (&fit, &lobo) {
-                (Err(e), _) => Some(e.clone()),
-                (_, Some(Err(e))) => Some(e.clone()),
+                (Err(e), _) => Some(e.to_string()),
+                (_, Some(Err(e))) => Some(e.to_string()),
                 _ => None,
             };
             CandidateResult {

@@ -14,7 +14,10 @@ pub enum PrecursorIoError {
     #[error("les.precursor = \"{path}\": cannot read it ({reason}); write one with `saltation precursor --out {path}` or set les.precursor = \"auto\" or \"none\"")]
     Unreadable { path: String, reason: String },
     #[error("precursor file {path} is {reason}; delete it (auto rebuilds it) or name another with les.precursor")]
-    Damaged { path: String, reason: String },
+    Damaged {
+        path: String,
+        reason: crate::les::precursor::PrecursorError,
+    },
     #[error(transparent)]
     Scene(#[from] crate::scene::SceneError),
     #[error("building the precursor: {0}")]

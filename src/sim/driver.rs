@@ -418,7 +418,7 @@ pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result
     let column = seeding_column(scene)?;
     sim.flow
         .set_mean_wind(|z| column.flow.wind_at(z))
-        .map_err(SimError::Setup)?;
+        .map_err(|e| SimError::Setup(format!("priming the LES from the column: {e}")))?;
     sim.parcels = still_parcels(column.parcels);
     Ok(())
 }

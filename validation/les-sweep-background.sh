@@ -5,8 +5,10 @@
 #   bash validation/les-sweep-background.sh [--commit]
 #   bash validation/les-sweep-background.sh --park
 # SWEEP and OUT name another sweep file and directory (default: the LES sweep
-# validation/sweeps/les.toml into data/les-sweep).
-# Logs: out/les-sweep.log (the sweep), out/les-sweep-commits.log (commits).
+# validation/sweeps/les.toml into data/les-sweep); two sweeps into different
+# directories run side by side.
+# Logs, named by OUT's last component (here les-sweep): out/les-sweep.log (the
+# sweep), out/les-sweep-commits.log (commits); pids in out/les-sweep.pids.
 # Cases in progress checkpoint every 20 s of simulated time into
 # data/les-sweep/cases/<id>.checkpoint.bin and resume there. Those files are
 # git-ignored, so a fresh clone would restart its cases in progress from zero
@@ -18,6 +20,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dir=${OUT:-data/les-sweep}
+name=$(basename "$dir")
 if [ "${1:-}" = "--park" ]; then
   # -f: the files are ignored until tracked. A checkpoint is replaced by an
   # atomic rename, so the committed file is always a complete one.
@@ -31,11 +34,11 @@ fi
 cargo build --release
 mkdir -p out
 # A copy of the binary, so that rebuilding while the sweep runs changes nothing.
-cp target/release/saltation out/saltation-les-sweep
+cp target/release/saltation "out/saltation-$name"
 sweep=${SWEEP:-validation/sweeps/les.toml}
-nohup nice -n 19 out/saltation-les-sweep sweep "$sweep" \
-  --out "$dir" --quiet > out/les-sweep.log 2>&1 &
-echo $! > out/les-sweep.pids
+nohup nice -n 19 "out/saltation-$name" sweep "$sweep" \
+  --out "$dir" --quiet > "out/$name.log" 2>&1 &
+echo $! > "out/$name.pids"
 # Commit what the sweep has finished since the last commit, if anything.
 commit_new() {
   local new ids
@@ -52,12 +55,12 @@ commit_new() {
 }
 if [ "${1:-}" = "--commit" ]; then
   (
-    while kill -0 "$(head -1 out/les-sweep.pids)" 2>/dev/null; do
+    while kill -0 "$(head -1 "out/$name.pids")" 2>/dev/null; do
       sleep 60
       commit_new || true
     done
     commit_new || true # the table, written as the sweep ends
-  ) > out/les-sweep-commits.log 2>&1 &
-  echo $! >> out/les-sweep.pids
+  ) > "out/$name-commits.log" 2>&1 &
+  echo $! >> "out/$name.pids"
 fi
-echo "LES sweep running in the background (pids in out/les-sweep.pids; log out/les-sweep.log)"
+echo "$sweep running in the background into $dir (pids in out/$name.pids; log out/$name.log)"

@@ -194,3 +194,77 @@ fn the_report_compares_every_les_case_with_the_column_case_of_its_bed_and_u_star
     }
     assert!(out.join("plots/les_vs_column_cases.svg").exists());
 }
+
+#[test]
+fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
+    // The shipped LES case S1 at u* = 0.4 (first u-node 15.3 mm), and the
+    // same case as if run on two finer grids (first node 7.6 and 3.5 mm, Q
+    // 1.1 and 1.3 times larger), in another table given first: the report
+    // must group the three and list them coarsest first, ΔQ against the
+    // coarsest. A column row and a case of another u* stay out.
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("data/les-sweep/cases/c0001.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let row: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let coarse = dir.path().join("coarse");
+    std::fs::create_dir_all(&coarse).unwrap();
+    let mut other_u = row.clone();
+    other_u[col("forcing.u_star")] = "5e-1".into();
+    other_u[col("log_law_height_m")] = "1e-3".into();
+    let mut column = row.clone();
+    column[col("model")] = "column".into();
+    column[col("log_law_height_m")] = "2e-3".into();
+    std::fs::write(
+        coarse.join("table.csv"),
+        [header.join(","), row.join(","), other_u.join(","), column.join(",")].join("\n") + "\n",
+    )
+    .unwrap();
+    let fine = dir.path().join("fine");
+    std::fs::create_dir_all(&fine).unwrap();
+    let q: f64 = row[col("Q_kg_m_s")].parse().unwrap();
+    let mut fine_rows = vec![header.join(",")];
+    // finest first, to see the sorting
+    for (z1, factor) in [(3.5e-3, 1.3), (7.6e-3, 1.1)] {
+        let mut r = row.clone();
+        r[col("log_law_height_m")] = format!("{z1:e}");
+        r[col("Q_kg_m_s")] = format!("{:e}", factor * q);
+        fine_rows.push(r.join(","));
+    }
+    std::fs::write(fine.join("table.csv"), fine_rows.join("\n") + "\n").unwrap();
+    let out = dir.path().join("report");
+    let o = saltation(&[
+        "report",
+        fine.to_str().unwrap(),
+        coarse.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let section = md
+        .split("## LES near-bed resolution")
+        .nth(1)
+        .expect("the resolution section")
+        .split("\n## ")
+        .next()
+        .unwrap();
+    let groups: Vec<&str> = section.split("### ").skip(1).collect();
+    assert_eq!(groups.len(), 1, "{section}");
+    assert!(groups[0].starts_with("u* = 0.40 m/s, ⟨d⟩ = 200 µm"), "{section}");
+    let rows: Vec<Vec<&str>> = groups[0]
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| z₁"))
+        .map(|l| l.split('|').map(str::trim).collect())
+        .collect();
+    assert_eq!(rows.len(), 3, "{section}");
+    let heights: Vec<&str> = rows.iter().map(|r| r[1]).collect();
+    assert_eq!(heights, ["15.29", "7.60", "3.50"], "{section}");
+    assert_eq!(rows[0][3], "+0.0 %");
+    assert_eq!(rows[1][3], "+10.0 %");
+    assert_eq!(rows[2][3], "+30.0 %");
+    assert_eq!(rows[0][8], "coarse");
+    assert_eq!(rows[2][8], "fine");
+}

@@ -126,3 +126,103 @@ pub(super) fn rel(a: f64, b: f64) -> String {
         format!("{:+.1} %", 100.0 * (a / b - 1.0))
     }
 }
+
+/// One LES case of a near-bed resolution study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResolutionRow {
+    /// Height of the LES's first u-node z₁ \[m\] (`log_law_height_m`).
+    pub first_node_m: f64,
+    /// Q and its window standard deviation [kg m⁻¹ s⁻¹].
+    pub q: [f64; 2],
+    /// u\*,eq (the wall model's u\*,s) and u\*,log (κU(z₁)/ln(z₁/z₀)) [m s⁻¹].
+    pub u_star_eq: f64,
+    pub u_star_log: f64,
+    /// Height below which 95 % of the grain mass flux lies \[m\].
+    pub z95_m: f64,
+    /// Mean grain speed near the bed [m s⁻¹].
+    pub near_bed_speed: f64,
+    /// The sweep table it comes from.
+    pub table: String,
+}
+
+/// The LES cases of one bed and u\* on two or more vertical grids, coarsest first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResolutionGroup {
+    pub u_star: f64,
+    pub diameter: f64,
+    pub diameter_sd: f64,
+    pub cohesion: f64,
+    pub rows: Vec<ResolutionRow>,
+}
+
+/// Every bed and u\* that the LES rows of the sweep tables give on more than
+/// one first-node height: how the LES's answer moves as its near-bed grid
+/// is refined (the tables may be different sweeps, e.g. the LES sweep and
+/// `validation/sweeps/les-resolution.toml`).
+pub fn resolution_study(sweeps: &[SweepData]) -> Vec<ResolutionGroup> {
+    let mut groups: Vec<ResolutionGroup> = Vec::new();
+    for sw in sweeps {
+        let idx = |name: &str| sw.header.iter().position(|h| h == name);
+        let num = |row: &[String], name: &str, default: f64| {
+            idx(name)
+                .and_then(|i| row.get(i))
+                .and_then(|v| v.parse::<f64>().ok())
+                .unwrap_or(default)
+        };
+        for row in &sw.rows {
+            let model = idx("model").and_then(|i| row.get(i));
+            if model.map(String::as_str) != Some("les") {
+                continue;
+            }
+            let key = [
+                num(row, "forcing.u_star", f64::NAN),
+                num(row, "bed.mean_diameter", 200e-6),
+                num(row, "bed.diameter_sd", 0.0),
+                num(row, "bed.cohesion_energy", 0.0),
+            ];
+            let r = ResolutionRow {
+                first_node_m: num(row, "log_law_height_m", f64::NAN),
+                q: [
+                    num(row, "Q_kg_m_s", f64::NAN),
+                    num(row, "Q_sd_kg_m_s", f64::NAN),
+                ],
+                u_star_eq: num(row, "u_star_eq_m_s", f64::NAN),
+                u_star_log: num(row, "u_star_eq_log_m_s", f64::NAN),
+                z95_m: num(row, "z95_m", f64::NAN),
+                near_bed_speed: num(row, "near_bed_speed_m_s", f64::NAN),
+                table: sw.name.clone(),
+            };
+            if !(r.first_node_m.is_finite() && key[0].is_finite()) {
+                continue;
+            }
+            let same = |g: &ResolutionGroup| {
+                [g.u_star, g.diameter, g.diameter_sd, g.cohesion]
+                    .iter()
+                    .zip(&key)
+                    .all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1e-30))
+            };
+            match groups.iter_mut().find(|g| same(g)) {
+                Some(g) => g.rows.push(r),
+                None => groups.push(ResolutionGroup {
+                    u_star: key[0],
+                    diameter: key[1],
+                    diameter_sd: key[2],
+                    cohesion: key[3],
+                    rows: vec![r],
+                }),
+            }
+        }
+    }
+    for g in &mut groups {
+        g.rows
+            .sort_by(|a, b| b.first_node_m.total_cmp(&a.first_node_m));
+    }
+    groups.retain(|g| {
+        let (hi, lo) = (
+            g.rows[0].first_node_m,
+            g.rows[g.rows.len() - 1].first_node_m,
+        );
+        hi > lo * (1.0 + 1e-6)
+    });
+    groups
+}

@@ -19,7 +19,9 @@ mod parameterisation;
 mod plots;
 mod render;
 pub use checks::{reference_checks, Check};
-pub use compare::{case_comparison, CaseComparison};
+pub use compare::{
+    case_comparison, resolution_study, CaseComparison, ResolutionGroup, ResolutionRow,
+};
 pub use files::{read_inputs, read_run, read_sweep, write_report, InputError, ReadError};
 pub use render::build;
 

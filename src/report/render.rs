@@ -2,7 +2,9 @@
 //! the SVGs inline.
 
 use super::checks::reference_checks;
-use super::compare::{case_comparison, comparison_tables, model_comparison, rel, CaseComparison};
+use super::compare::{
+    case_comparison, comparison_tables, model_comparison, rel, resolution_study, CaseComparison,
+};
 use super::plots::figures;
 use super::{bed_label, parameterisation, Report, RunData, SweepData};
 use std::fmt::Write as _;
@@ -103,6 +105,39 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
                 100.0 * (se / n).sqrt(),
                 100.0 * (sl / n).sqrt()
             );
+        }
+    }
+    let resolution = resolution_study(sweeps);
+    if !resolution.is_empty() {
+        let _ = writeln!(md, "## LES near-bed resolution
+
+LES cases of one bed and u* on different vertical grids, coarsest first: z₁ is the first u-node (the LES's wall-model height), u*,eq the wall model's u*,s, u*,log = κU(z₁)/ln(z₁/z₀), z95 the height below 95 % of the mass flux, u_p the mean grain speed near the bed. Δ: relative to the coarsest grid.\n");
+        for g in &resolution {
+            let _ = writeln!(
+                md,
+                "### u* = {:.2} m/s, ⟨d⟩ = {:.0} µm, σ_d = {:.0} µm, φ = {:e} J\n\n| z₁ [mm] | Q [kg/m/s] | ΔQ | u*,eq [m/s] | u*,log [m/s] | z95 [cm] | u_p [m/s] | table |\n|---|---|---|---|---|---|---|---|",
+                g.u_star,
+                g.diameter * 1e6,
+                g.diameter_sd * 1e6,
+                g.cohesion
+            );
+            let coarse = g.rows[0].q[0];
+            for r in &g.rows {
+                let _ = writeln!(
+                    md,
+                    "| {:.2} | {:.5} ± {:.5} | {} | {:.4} | {:.4} | {:.2} | {:.3} | {} |",
+                    r.first_node_m * 1e3,
+                    r.q[0],
+                    r.q[1],
+                    rel(r.q[0], coarse),
+                    r.u_star_eq,
+                    r.u_star_log,
+                    r.z95_m * 100.0,
+                    r.near_bed_speed,
+                    r.table
+                );
+            }
+            let _ = writeln!(md);
         }
     }
     md.push_str(&parameterisation_md);

@@ -48,23 +48,6 @@ fn run_script(name: &str, sweep: &Path, out: &Path, slurm: &[(&str, &str)]) -> O
     c.output().unwrap()
 }
 
-/// Rows of a table.csv without the wall-time column.
-fn rows(table: &Path) -> Vec<Vec<String>> {
-    let mut r = csv::Reader::from_path(table).unwrap();
-    let header = r.headers().unwrap().clone();
-    let wall = header.iter().position(|h| h == "wall_time_s").unwrap();
-    r.records()
-        .map(|rec| {
-            rec.unwrap()
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| *i != wall)
-                .map(|(_, v)| v.to_string())
-                .collect()
-        })
-        .collect()
-}
-
 #[test]
 fn the_slurm_array_recipe_shards_a_sweep_and_merges_it_to_the_unsharded_table() {
     let dir = tempfile::tempdir().unwrap();
@@ -109,9 +92,12 @@ fn the_slurm_array_recipe_shards_a_sweep_and_merges_it_to_the_unsharded_table() 
     }
     let o = run_script("merge.sbatch", &sweep, &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let merged = rows(&out.join("table/table.csv"));
-    assert_eq!(merged.len(), 4);
-    assert_eq!(merged, rows(&whole.join("table.csv")));
+    let merged = common::table_without_wall_time(&out.join("table/table.csv"));
+    assert_eq!(merged.len(), 1 + 4);
+    assert_eq!(
+        merged,
+        common::table_without_wall_time(&whole.join("table.csv"))
+    );
 }
 
 #[test]

@@ -219,7 +219,14 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
     column[col("log_law_height_m")] = "2e-3".into();
     std::fs::write(
         coarse.join("table.csv"),
-        [header.join(","), row.join(","), other_u.join(","), column.join(",")].join("\n") + "\n",
+        [
+            header.join(","),
+            row.join(","),
+            other_u.join(","),
+            column.join(","),
+        ]
+        .join("\n")
+            + "\n",
     )
     .unwrap();
     let fine = dir.path().join("fine");
@@ -253,7 +260,10 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
         .unwrap();
     let groups: Vec<&str> = section.split("### ").skip(1).collect();
     assert_eq!(groups.len(), 1, "{section}");
-    assert!(groups[0].starts_with("u* = 0.40 m/s, ⟨d⟩ = 200 µm"), "{section}");
+    assert!(
+        groups[0].starts_with("u* = 0.40 m/s, ⟨d⟩ = 200 µm"),
+        "{section}"
+    );
     let rows: Vec<Vec<&str>> = groups[0]
         .lines()
         .filter(|l| l.starts_with("| ") && !l.starts_with("| z₁"))

@@ -4,6 +4,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+
 fn saltation() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_saltation"));
     c.env("CI", "1");
@@ -23,17 +25,7 @@ seed = 7
 
 /// The table without its wall-time column (the one thing that differs between runs).
 fn table_without_wall_time(dir: &Path) -> Vec<Vec<String>> {
-    let text = std::fs::read_to_string(dir.join("table.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let wall = header.iter().position(|h| *h == "wall_time_s").unwrap();
-    std::iter::once(header.iter().map(|s| s.to_string()).collect::<Vec<_>>())
-        .chain(lines.map(|l| l.split(',').map(|s| s.to_string()).collect()))
-        .map(|mut r: Vec<String>| {
-            r.remove(wall);
-            r
-        })
-        .collect()
+    common::table_without_wall_time(&dir.join("table.csv"))
 }
 
 fn sweep(file: &Path, out: &Path, extra: &[&str]) -> std::process::Output {

@@ -109,9 +109,7 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
     }
     let resolution = resolution_study(sweeps);
     if !resolution.is_empty() {
-        let _ = writeln!(md, "## LES near-bed resolution
-
-LES cases of one bed and u* on different vertical grids, coarsest first: z₁ is the first u-node (the LES's wall-model height), u*,eq the wall model's u*,s, u*,log = κU(z₁)/ln(z₁/z₀), z95 the height below 95 % of the mass flux, u_p the mean grain speed near the bed. Δ: relative to the coarsest grid.\n");
+        let _ = writeln!(md, "## LES near-bed resolution\n\nLES cases of one bed and u* on different vertical grids, coarsest first: z₁ is the first u-node (the LES's wall-model height), u*,eq the wall model's u*,s, u*,log = κU(z₁)/ln(z₁/z₀), z95 the height below 95 % of the mass flux, u_p the mean grain speed near the bed. Δ: relative to the coarsest grid.\n");
         for g in &resolution {
             let _ = writeln!(
                 md,

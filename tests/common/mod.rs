@@ -17,3 +17,21 @@ pub fn scene(overrides: &[&str]) -> Scene {
 pub fn saltation() -> Command {
     Command::new(env!("CARGO_BIN_EXE_saltation"))
 }
+
+/// The rows of a sweep's `table.csv` (header first) without the wall-time
+/// column, the one thing that differs between two runs of the same cases.
+pub fn table_without_wall_time(table: &std::path::Path) -> Vec<Vec<String>> {
+    let mut r = csv::Reader::from_path(table).unwrap();
+    let header = r.headers().unwrap().clone();
+    let wall = header.iter().position(|h| h == "wall_time_s").unwrap();
+    let keep = |rec: &csv::StringRecord| -> Vec<String> {
+        rec.iter()
+            .enumerate()
+            .filter(|(i, _)| *i != wall)
+            .map(|(_, v)| v.to_string())
+            .collect()
+    };
+    std::iter::once(keep(&header))
+        .chain(r.records().map(|rec| keep(&rec.unwrap())))
+        .collect()
+}

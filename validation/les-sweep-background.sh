@@ -27,6 +27,10 @@ if [ "${1:-}" = "--park" ]; then
   parked=$(ls "$dir"/cases/*.checkpoint.bin 2>/dev/null || true)
   if [ -z "$parked" ]; then echo "no checkpoint to park in $dir/cases"; exit 0; fi
   git add -f -- $parked
+  if git diff --cached --quiet -- $parked; then
+    echo "already parked, unchanged: $(echo $parked | tr '\n' ' ')"
+    exit 0
+  fi
   git commit -q --only -m "Sweep: park checkpoints of the cases in progress ($dir)" -- $parked
   echo "parked: $(echo $parked | tr '\n' ' ')"
   exit 0

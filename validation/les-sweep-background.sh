@@ -7,8 +7,10 @@
 # SWEEP and OUT name another sweep file and directory (default: the LES sweep
 # validation/sweeps/les.toml into data/les-sweep); two sweeps into different
 # directories run side by side.
-# Logs, named by OUT's last component (here les-sweep): out/les-sweep.log (the
-# sweep), out/les-sweep-commits.log (commits); pids in out/les-sweep.pids.
+# Logs, named by NAME (default: OUT's last component, here les-sweep):
+# out/les-sweep.log (the sweep), out/les-sweep-commits.log (commits); pids in
+# out/les-sweep.pids. SWEEP_ARGS passes options to the sweep, e.g.
+# SWEEP_ARGS="--shard 0/3" NAME=les-resolution-0 to run one shard of it.
 # Cases in progress checkpoint every 20 s of simulated time into
 # data/les-sweep/cases/<id>.checkpoint.bin and resume there. Those files are
 # git-ignored, so a fresh clone would restart its cases in progress from zero
@@ -20,7 +22,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dir=${OUT:-data/les-sweep}
-name=$(basename "$dir")
+name=${NAME:-$(basename "$dir")}
 if [ "${1:-}" = "--park" ]; then
   # -f: the files are ignored until tracked. A checkpoint is replaced by an
   # atomic rename, so the committed file is always a complete one.
@@ -40,8 +42,9 @@ mkdir -p out
 # A copy of the binary, so that rebuilding while the sweep runs changes nothing.
 cp target/release/saltation "out/saltation-$name"
 sweep=${SWEEP:-validation/sweeps/les.toml}
+# shellcheck disable=SC2086 # SWEEP_ARGS is a list of words
 nohup nice -n 19 "out/saltation-$name" sweep "$sweep" \
-  --out "$dir" --quiet > "out/$name.log" 2>&1 &
+  --out "$dir" --quiet ${SWEEP_ARGS:-} > "out/$name.log" 2>&1 &
 echo $! > "out/$name.pids"
 # Commit what the sweep has finished since the last commit, if anything.
 commit_new() {

@@ -275,7 +275,19 @@ fn cmd_run(
             },
         ));
     }
-    let output = sim::run_scene_with_callbacks(&scene, callbacks, resume_bytes)?;
+    let output = match sim::run_scene_with_callbacks(&scene, callbacks, resume_bytes) {
+        Err(e @ sim::SimError::Interrupted { checkpointed, .. }) => {
+            bar.finish_and_clear();
+            if checkpointed {
+                anyhow::bail!(
+                    "{e}: {}; continue with the same command plus --resume",
+                    checkpoint_path.display()
+                );
+            }
+            anyhow::bail!("{e}; nothing was written");
+        }
+        other => other?,
+    };
     bar.finish_and_clear();
     saltation::run_files::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;
@@ -543,6 +555,21 @@ fn cmd_sweep(
         bar.set_message(case.id.clone());
     })?;
     bar.finish_and_clear();
+    if !result.interrupted.is_empty() {
+        anyhow::bail!(
+            "interrupted: cases {} did not finish{}; rerun the same command to resume them",
+            result.interrupted.join(", "),
+            if sweep
+                .cases
+                .iter()
+                .any(|c| c.scene.run.checkpoint_interval > 0.0)
+            {
+                " (those in progress wrote a checkpoint of their last step)"
+            } else {
+                ""
+            }
+        );
+    }
     if let Some(first) = result.failures.first() {
         anyhow::bail!(
             "{} of {} case(s) failed (first: {}{}); all failures in {}; the {} finished case(s) are kept in {}: rerun to retry the failed ones, or `saltation merge {} --out DIR --partial` for a table of the finished cases",
@@ -800,8 +827,25 @@ fn cmd_report(dirs: Vec<PathBuf>, out: PathBuf) -> Result<()> {
     Ok(())
 }
 
+/// SIGTERM (a scheduler's time limit, `kill`), SIGINT (Ctrl-C) and SIGUSR1
+/// (Slurm's `--signal=B:USR1@SECONDS` warning) ask every run to stop after
+/// its step and checkpoint it (`sim::request_interrupt`); a second signal
+/// ends the process at once, as without the handler.
+fn stop_runs_on_signals() {
+    use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1};
+    let flag = sim::interrupt_flag();
+    for sig in [SIGTERM, SIGINT, SIGUSR1] {
+        // Registration fails only for signals that cannot be caught.
+        let _ = signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, flag.clone());
+        let _ = signal_hook::flag::register(sig, flag.clone());
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if matches!(cli.command, Command::Run { .. } | Command::Sweep { .. }) {
+        stop_runs_on_signals();
+    }
     let result = match cli.command {
         Command::Run {
             scene,

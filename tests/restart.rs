@@ -183,6 +183,90 @@ fn a_killed_run_resumes_from_its_checkpoint() {
     assert!(total > last && last > 0.0, "{summary}");
 }
 
+#[test]
+fn a_run_asked_to_stop_checkpoints_its_last_step_and_resumes_bit_identically() {
+    // SIGTERM (what a scheduler sends at its time limit) mid-run, with no
+    // periodic checkpoint due: the run must write one of its last step, stop
+    // with a message naming --resume, and resume to the uninterrupted result.
+    let dir = tempfile::tempdir().unwrap();
+    let args = |out: &Path| {
+        [
+            "run",
+            "--quiet",
+            "--out",
+            &out.display().to_string(),
+            "--set",
+            "run.duration=3",
+            "--set",
+            "run.window=1",
+            "--set",
+            "run.stop_when_steady=false",
+            "--set",
+            "numerics.parcel_mass=5e-5",
+            "--set",
+            "run.checkpoint_interval=1000",
+            "--set",
+            "output.snapshot_interval=0.2",
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let bin = env!("CARGO_BIN_EXE_saltation");
+    let full = dir.path().join("full");
+    assert!(Command::new(bin)
+        .args(args(&full))
+        .env("CI", "1")
+        .status()
+        .unwrap()
+        .success());
+    let stopped = dir.path().join("stopped");
+    let child = Command::new(bin)
+        .args(args(&stopped))
+        .env("CI", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The second snapshot (0.4 s after erosion) says the run is under way.
+    let start = Instant::now();
+    let marker = stopped.join("snapshots/snapshot_0002.nc");
+    while !marker.exists() && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success(),
+        "the run finished before it was stopped"
+    );
+    assert!(
+        err.contains("interrupted at t =") && err.contains("--resume"),
+        "{err}"
+    );
+    assert!(stopped.join("checkpoint.bin").exists(), "{err}");
+    assert!(!stopped.join("summary.json").exists());
+    let mut resume = args(&stopped);
+    resume.push("--resume".into());
+    let o = Command::new(bin)
+        .args(&resume)
+        .env("CI", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["timeseries.csv", "profiles.csv", "wind_profile.csv"] {
+        assert_eq!(
+            std::fs::read(full.join(f)).unwrap(),
+            std::fs::read(stopped.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}
+
 /// A short column scene and the checkpoints it writes.
 fn checkpoints_of(sc: &Scene, interval: f64) -> Vec<Vec<u8>> {
     let mut saved: Vec<Vec<u8>> = Vec::new();

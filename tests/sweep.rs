@@ -658,3 +658,82 @@ fn auto_turbulence_is_resolved_once_per_sweep() {
         parse("set = [\"flow.turbulence=on\"]\n[axes]\n\"forcing.u_star\" = [0.3, 0.8]\n").unwrap();
     assert_eq!(a.fingerprint(), b.fingerprint());
 }
+
+#[test]
+fn a_sweep_asked_to_stop_checkpoints_its_cases_in_progress_and_resumes_to_the_same_table() {
+    // SIGTERM once the first case has landed: the cases in progress write a
+    // checkpoint of their last step (none is due otherwise), the sweep stops
+    // in one line, and the rerun resumes them to the uninterrupted table.
+    let sweep_text = SWEEP.replace(
+        "\"numerics.dt=2e-3\"]",
+        "\"numerics.dt=2e-3\", \"run.checkpoint_interval=1000\", \"run.duration=4\"]",
+    );
+    assert_ne!(sweep_text, SWEEP);
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(&file, &sweep_text).unwrap();
+    let full = dir.path().join("full");
+    let o = sweep(&file, &full, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stopped = dir.path().join("stopped");
+    let child = saltation()
+        .arg("sweep")
+        .arg(&file)
+        .arg("--out")
+        .arg(&stopped)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let landed = |d: &Path| -> usize {
+        std::fs::read_dir(d.join("cases"))
+            .map(|r| {
+                r.filter(|e| {
+                    e.as_ref()
+                        .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "csv"))
+                })
+                .count()
+            })
+            .unwrap_or(0)
+    };
+    let start = Instant::now();
+    while landed(&stopped) == 0 && start.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success(),
+        "the sweep finished before it was stopped"
+    );
+    assert!(err.contains("interrupted: cases"), "{err}");
+    assert!(!stopped.join("table.csv").exists());
+    assert!(
+        !stopped.join("failed.csv").exists() || {
+            let f = std::fs::read_to_string(stopped.join("failed.csv")).unwrap();
+            f.lines().count() <= 1
+        }
+    );
+    let parked = std::fs::read_dir(stopped.join("cases"))
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".checkpoint.bin")
+        })
+        .count();
+    assert!(parked >= 1, "a case in progress checkpointed: {err}");
+    let o = sweep(&file, &stopped, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        table_without_wall_time(&stopped),
+        table_without_wall_time(&full)
+    );
+}

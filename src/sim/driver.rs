@@ -722,6 +722,46 @@ fn call_due<F: Flow>(
     Ok(())
 }
 
+/// When the process was asked to stop ([`super::interrupt_requested`]):
+/// write a checkpoint of the step just taken, if the run keeps them (its
+/// callback named [`CHECKPOINTS`], called out of its schedule, whose count
+/// stays as it is), and end the run with [`SimError::Interrupted`].
+fn stop_if_interrupted<F: Flow>(
+    scene: &Scene,
+    sim: &Simulation<F>,
+    stats: &Statistics,
+    locals: &DriverLocals,
+    triggers: &[(&'static str, Trigger)],
+    callbacks: &mut [Box<dyn Callback + '_>],
+) -> Result<(), SimError> {
+    if !super::interrupt_requested() {
+        return Ok(());
+    }
+    let keeper = triggers.iter().position(|(name, _)| *name == CHECKPOINTS);
+    if let Some(i) = keeper {
+        let view = DriverView {
+            scene,
+            sim,
+            stats,
+            locals,
+            triggers,
+        };
+        let run = RunView {
+            progress: view.progress(),
+            eroding: locals.eroding,
+            steady_since: stats.steady_since,
+            finished: false,
+            state: &view,
+        };
+        let event = triggers[i].1.fired().unwrap_or(0);
+        callbacks[i].call(&run, event)?;
+    }
+    Err(SimError::Interrupted {
+        time: sim.time(),
+        checkpointed: keeper.is_some(),
+    })
+}
+
 /// [`run_simulation`], applying `prime` when the bed becomes erodible (after
 /// the wind before erosion is recorded), and handing back the simulation.
 fn run_simulation_primed<F: Flow>(
@@ -805,6 +845,7 @@ fn run_simulation_primed<F: Flow>(
                 &mut callbacks,
                 &mut due,
             )?;
+            stop_if_interrupted(scene, &sim, &stats, &locals, &triggers, &mut callbacks)?;
         }
         sim.flow.mean_wind(&heights, &mut locals.wind_before);
         stats.record_wind_before(&sim.flow);
@@ -830,6 +871,9 @@ fn run_simulation_primed<F: Flow>(
             &mut due,
         )?;
         over = locals.stop || duration_spent(scene, &sim);
+        if !over {
+            stop_if_interrupted(scene, &sim, &stats, &locals, &triggers, &mut callbacks)?;
+        }
     }
     {
         let view = DriverView {

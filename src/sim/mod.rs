@@ -63,6 +63,35 @@ pub enum SimError {
         #[source]
         source: SinkError,
     },
+    /// The process was asked to stop ([`request_interrupt`], e.g. on SIGTERM):
+    /// the run ended after a whole step, with a checkpoint when it keeps them.
+    #[error("interrupted at t = {time:.3} s{}", if *.checkpointed { ", a checkpoint of that step written" } else { " (no checkpoints kept: run.checkpoint_interval = 0)" })]
+    Interrupted { time: f64, checkpointed: bool },
+}
+
+/// Set once the process has been asked to stop: every run ends after its
+/// current step, writing a checkpoint of it first when it keeps checkpoints,
+/// so that a run killed by a scheduler's time limit (SIGTERM) or by Ctrl-C
+/// loses nothing. The binary sets it from its signal handlers.
+static INTERRUPT: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+    std::sync::OnceLock::new();
+
+/// The process-wide interrupt flag (see [`INTERRUPT`]); a signal handler may
+/// set it.
+pub fn interrupt_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    INTERRUPT.get_or_init(Default::default).clone()
+}
+
+/// Ask every run of this process to stop after its current step.
+pub fn request_interrupt() {
+    interrupt_flag().store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Whether [`request_interrupt`] (or a signal) asked the runs to stop.
+pub fn interrupt_requested() -> bool {
+    INTERRUPT
+        .get()
+        .is_some_and(|f| f.load(std::sync::atomic::Ordering::SeqCst))
 }
 
 /// The error of a callback's sink: whatever the writer failed with, its

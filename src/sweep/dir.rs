@@ -394,6 +394,10 @@ pub fn plan<'a>(
 pub struct Outcome {
     pub failures: Vec<FailedCase>,
     pub missing: Vec<String>,
+    /// Cases not finished because the process was asked to stop
+    /// ([`crate::sim::request_interrupt`]): not failures; a rerun resumes
+    /// them, from their checkpoints where the scene keeps them.
+    pub interrupted: Vec<String>,
 }
 
 /// Run the pending cases of `plan` in parallel, each row written as its case
@@ -408,9 +412,26 @@ pub fn run(
 ) -> Result<Outcome, IoError> {
     let header = sweep.header();
     let failures = std::sync::Mutex::new(Vec::<FailedCase>::new());
+    let interrupted = std::sync::Mutex::new(Vec::<String>::new());
+    let interrupt = |case: &super::Case| {
+        interrupted
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(case.id.clone());
+    };
     super::run_parallel(&plan.pending, &|case| -> Result<(), IoError> {
+        if crate::sim::interrupt_requested() {
+            // Start nothing new once asked to stop.
+            interrupt(case);
+            return Ok(());
+        }
         match run_case(dir, case) {
             Ok(summary) => write_case(dir, &header, &case.id, &super::row(case, &summary))?,
+            Err(super::SweepError::Run { source, .. })
+                if matches!(*source, crate::sim::SimError::Interrupted { .. }) =>
+            {
+                interrupt(case)
+            }
             Err(e) => failures
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
@@ -431,13 +452,19 @@ pub fn run(
     let mut failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
     failures.sort_by(|a, b| a.id.cmp(&b.id));
     write_failed(dir, &failures)?;
-    let missing = if failures.is_empty() {
+    let mut interrupted = interrupted.into_inner().unwrap_or_else(|p| p.into_inner());
+    interrupted.sort();
+    let missing = if failures.is_empty() && interrupted.is_empty() {
         let ids: Vec<String> = plan.mine.iter().map(|c| c.id.clone()).collect();
         write_sweep_table(dir, &header, &ids)?
     } else {
         Vec::new()
     };
-    Ok(Outcome { failures, missing })
+    Ok(Outcome {
+        failures,
+        missing,
+        interrupted,
+    })
 }
 
 /// An error with its causes, on one line (`a: b: c`).

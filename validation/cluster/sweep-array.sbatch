@@ -17,6 +17,10 @@
 #SBATCH --mem=4G
 #SBATCH --time=04:00:00
 #SBATCH --output=saltation-sweep-%A_%a.out
+# Five minutes before the time limit Slurm sends USR1: the cases in progress
+# finish their step, write a checkpoint of it and the task ends (SIGTERM at
+# the limit does the same); resubmitting resumes them there.
+#SBATCH --signal=B:USR1@300
 set -euo pipefail
 : "${SWEEP:?set SWEEP to the sweep file, e.g. SWEEP=validation/sweeps/les.toml}"
 out=${OUT:-out/cluster-sweep}

@@ -18,7 +18,9 @@
 # the latest checkpoints (a few MB each) so that the next clone resumes them;
 # the watcher of --commit commits their removal when the case lands, and
 # never commits a changed checkpoint on its own (that would add MBs a minute).
-# Stop both: kill $(cat out/les-sweep.pids).
+# Stop both: kill $(cat out/les-sweep.pids). SIGTERM makes the cases in
+# progress write a checkpoint of their last step first; wait for the sweep to
+# exit (a few seconds), then --park.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dir=${OUT:-data/les-sweep}

@@ -700,26 +700,38 @@ fn call_due<F: Flow>(
         if !due[i] {
             continue;
         }
-        let view = DriverView {
-            scene,
-            sim,
-            stats,
-            locals,
-            triggers,
-        };
-        let run = RunView {
-            progress: view.progress(),
-            eroding: locals.eroding,
-            steady_since: stats.steady_since,
-            finished: false,
-            state: &view,
-        };
-        let event = triggers[i].1.fired().unwrap_or(0);
-        if callbacks[i].call(&run, event)? == Control::Stop {
+        if call_one(scene, sim, stats, locals, triggers, i, &mut callbacks[i])? == Control::Stop {
             locals.stop = true;
         }
     }
     Ok(())
+}
+
+/// Call callback `i` (of trigger `triggers[i]`) with the run's present view.
+fn call_one<F: Flow>(
+    scene: &Scene,
+    sim: &Simulation<F>,
+    stats: &Statistics,
+    locals: &DriverLocals,
+    triggers: &[(&'static str, Trigger)],
+    i: usize,
+    callback: &mut Box<dyn Callback + '_>,
+) -> Result<Control, SimError> {
+    let view = DriverView {
+        scene,
+        sim,
+        stats,
+        locals,
+        triggers,
+    };
+    let run = RunView {
+        progress: view.progress(),
+        eroding: locals.eroding,
+        steady_since: stats.steady_since,
+        finished: false,
+        state: &view,
+    };
+    callback.call(&run, triggers[i].1.fired().unwrap_or(0))
 }
 
 /// When the process was asked to stop ([`super::interrupt_requested`]):
@@ -739,22 +751,7 @@ fn stop_if_interrupted<F: Flow>(
     }
     let keeper = triggers.iter().position(|(name, _)| *name == CHECKPOINTS);
     if let Some(i) = keeper {
-        let view = DriverView {
-            scene,
-            sim,
-            stats,
-            locals,
-            triggers,
-        };
-        let run = RunView {
-            progress: view.progress(),
-            eroding: locals.eroding,
-            steady_since: stats.steady_since,
-            finished: false,
-            state: &view,
-        };
-        let event = triggers[i].1.fired().unwrap_or(0);
-        callbacks[i].call(&run, event)?;
+        call_one(scene, sim, stats, locals, triggers, i, &mut callbacks[i])?;
     }
     Err(SimError::Interrupted {
         time: sim.time(),

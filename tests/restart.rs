@@ -112,27 +112,41 @@ fn les_run_resumes_bit_identically() {
     resume_matches(&sc, 0.1);
 }
 
+/// The arguments of a 3 s column `saltation run --quiet` into `out` with
+/// small parcels and no steady stop, plus `--set` of each of `extra`.
+fn short_run_args(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = ["run", "--quiet", "--out"].map(String::from).to_vec();
+    a.push(out.display().to_string());
+    for set in [
+        "run.duration=3",
+        "run.window=1",
+        "run.stop_when_steady=false",
+        "numerics.parcel_mass=5e-5",
+    ]
+    .iter()
+    .chain(extra)
+    {
+        a.push("--set".into());
+        a.push(set.to_string());
+    }
+    a
+}
+
+/// The time series and profiles of two run directories are byte-identical.
+fn assert_same_run_files(a: &Path, b: &Path) {
+    for f in ["timeseries.csv", "profiles.csv", "wind_profile.csv"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}
+
 #[test]
 fn a_killed_run_resumes_from_its_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
-    let args = |out: &Path| {
-        vec![
-            "run".to_string(),
-            "--quiet".into(),
-            "--out".into(),
-            out.display().to_string(),
-            "--set".into(),
-            "run.duration=3".into(),
-            "--set".into(),
-            "run.window=1".into(),
-            "--set".into(),
-            "run.stop_when_steady=false".into(),
-            "--set".into(),
-            "numerics.parcel_mass=5e-5".into(),
-            "--set".into(),
-            "run.checkpoint_interval=0.2".into(),
-        ]
-    };
+    let args = |out: &Path| short_run_args(out, &["run.checkpoint_interval=0.2"]);
     let bin = env!("CARGO_BIN_EXE_saltation");
     let full = dir.path().join("full");
     assert!(Command::new(bin)
@@ -166,13 +180,7 @@ fn a_killed_run_resumes_from_its_checkpoint() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["timeseries.csv", "profiles.csv", "wind_profile.csv"] {
-        assert_eq!(
-            std::fs::read(full.join(f)).unwrap(),
-            std::fs::read(killed.join(f)).unwrap(),
-            "{f}"
-        );
-    }
+    assert_same_run_files(&full, &killed);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(killed.join("summary.json")).unwrap())
             .unwrap();
@@ -190,26 +198,13 @@ fn a_run_asked_to_stop_checkpoints_its_last_step_and_resumes_bit_identically() {
     // with a message naming --resume, and resume to the uninterrupted result.
     let dir = tempfile::tempdir().unwrap();
     let args = |out: &Path| {
-        [
-            "run",
-            "--quiet",
-            "--out",
-            &out.display().to_string(),
-            "--set",
-            "run.duration=3",
-            "--set",
-            "run.window=1",
-            "--set",
-            "run.stop_when_steady=false",
-            "--set",
-            "numerics.parcel_mass=5e-5",
-            "--set",
-            "run.checkpoint_interval=1000",
-            "--set",
-            "output.snapshot_interval=0.2",
-        ]
-        .map(String::from)
-        .to_vec()
+        short_run_args(
+            out,
+            &[
+                "run.checkpoint_interval=1000",
+                "output.snapshot_interval=0.2",
+            ],
+        )
     };
     let bin = env!("CARGO_BIN_EXE_saltation");
     let full = dir.path().join("full");
@@ -258,13 +253,7 @@ fn a_run_asked_to_stop_checkpoints_its_last_step_and_resumes_bit_identically() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["timeseries.csv", "profiles.csv", "wind_profile.csv"] {
-        assert_eq!(
-            std::fs::read(full.join(f)).unwrap(),
-            std::fs::read(stopped.join(f)).unwrap(),
-            "{f}"
-        );
-    }
+    assert_same_run_files(&full, &stopped);
 }
 
 /// A short column scene and the checkpoints it writes.

@@ -3,6 +3,44 @@
 
 use super::{bed_label, RunData, SweepData};
 
+/// The number in column `name` of a sweep table's `row`, or `default` where
+/// the table lacks the column or the cell is not a number.
+fn cell(sw: &SweepData, row: &[String], name: &str, default: f64) -> f64 {
+    sw.header
+        .iter()
+        .position(|h| h == name)
+        .and_then(|i| row.get(i))
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(default)
+}
+
+/// The `model` column of a row ("" where absent).
+fn model_of<'a>(sw: &SweepData, row: &'a [String]) -> &'a str {
+    sw.header
+        .iter()
+        .position(|h| h == "model")
+        .and_then(|i| row.get(i))
+        .map_or("", String::as_str)
+}
+
+/// What makes two rows the same case: u*, ⟨d⟩, σ_d, φ (the bed keys a table
+/// omits take the default scene's values).
+fn case_key(sw: &SweepData, row: &[String]) -> [f64; 4] {
+    [
+        cell(sw, row, "forcing.u_star", f64::NAN),
+        cell(sw, row, "bed.mean_diameter", 200e-6),
+        cell(sw, row, "bed.diameter_sd", 0.0),
+        cell(sw, row, "bed.cohesion_energy", 0.0),
+    ]
+}
+
+/// Whether two case keys agree to round-off.
+fn same_case(a: &[f64; 4], b: &[f64; 4]) -> bool {
+    a.iter()
+        .zip(b)
+        .all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1e-30))
+}
+
 /// One LES case of a sweep table and the column case of the same bed and u*.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CaseComparison {
@@ -30,38 +68,19 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
     }
     let mut rows = Vec::new();
     for sw in sweeps {
-        let idx = |name: &str| sw.header.iter().position(|h| h == name);
-        let num = |row: &[String], i: Option<usize>, default: f64| {
-            i.and_then(|i| row.get(i))
-                .and_then(|v| v.parse::<f64>().ok())
-                .unwrap_or(default)
-        };
         for row in &sw.rows {
             rows.push(Row {
-                key: [
-                    num(row, idx("forcing.u_star"), f64::NAN),
-                    num(row, idx("bed.mean_diameter"), 200e-6),
-                    num(row, idx("bed.diameter_sd"), 0.0),
-                    num(row, idx("bed.cohesion_energy"), 0.0),
-                ],
-                model: idx("model")
-                    .and_then(|i| row.get(i))
-                    .cloned()
-                    .unwrap_or_default(),
+                key: case_key(sw, row),
+                model: model_of(sw, row).to_string(),
                 values: [
-                    num(row, idx("Q_kg_m_s"), f64::NAN),
-                    num(row, idx("u_star_eq_m_s"), f64::NAN),
-                    num(row, idx("u_star_eq_log_m_s"), f64::NAN),
+                    cell(sw, row, "Q_kg_m_s", f64::NAN),
+                    cell(sw, row, "u_star_eq_m_s", f64::NAN),
+                    cell(sw, row, "u_star_eq_log_m_s", f64::NAN),
                 ],
                 table: sw.name.clone(),
             });
         }
     }
-    let same = |a: &[f64; 4], b: &[f64; 4]| {
-        a.iter()
-            .zip(b)
-            .all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1e-30))
-    };
     let mut column_tables: Vec<&str> = Vec::new();
     for r in rows.iter().filter(|r| r.model == "column") {
         if !column_tables.contains(&r.table.as_str()) {
@@ -73,7 +92,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
         for l in rows.iter().filter(|r| r.model == "les") {
             if let Some(c) = rows
                 .iter()
-                .find(|r| r.model == "column" && r.table == table && same(&r.key, &l.key))
+                .find(|r| r.model == "column" && r.table == table && same_case(&r.key, &l.key))
             {
                 out.push(CaseComparison {
                     u_star: l.key[0],
@@ -162,24 +181,12 @@ pub struct ResolutionGroup {
 pub fn resolution_study(sweeps: &[SweepData]) -> Vec<ResolutionGroup> {
     let mut groups: Vec<ResolutionGroup> = Vec::new();
     for sw in sweeps {
-        let idx = |name: &str| sw.header.iter().position(|h| h == name);
-        let num = |row: &[String], name: &str, default: f64| {
-            idx(name)
-                .and_then(|i| row.get(i))
-                .and_then(|v| v.parse::<f64>().ok())
-                .unwrap_or(default)
-        };
+        let num = |row: &[String], name: &str, default: f64| cell(sw, row, name, default);
         for row in &sw.rows {
-            let model = idx("model").and_then(|i| row.get(i));
-            if model.map(String::as_str) != Some("les") {
+            if model_of(sw, row) != "les" {
                 continue;
             }
-            let key = [
-                num(row, "forcing.u_star", f64::NAN),
-                num(row, "bed.mean_diameter", 200e-6),
-                num(row, "bed.diameter_sd", 0.0),
-                num(row, "bed.cohesion_energy", 0.0),
-            ];
+            let key = case_key(sw, row);
             let r = ResolutionRow {
                 first_node_m: num(row, "log_law_height_m", f64::NAN),
                 q: [
@@ -196,10 +203,7 @@ pub fn resolution_study(sweeps: &[SweepData]) -> Vec<ResolutionGroup> {
                 continue;
             }
             let same = |g: &ResolutionGroup| {
-                [g.u_star, g.diameter, g.diameter_sd, g.cohesion]
-                    .iter()
-                    .zip(&key)
-                    .all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1e-30))
+                same_case(&[g.u_star, g.diameter, g.diameter_sd, g.cohesion], &key)
             };
             match groups.iter_mut().find(|g| same(g)) {
                 Some(g) => g.rows.push(r),

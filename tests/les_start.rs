@@ -33,8 +33,12 @@ fn tiny_precursor(extra: &[&str]) -> (LesConfig, Precursor) {
 #[test]
 fn the_primed_les_holds_the_column_state() {
     let s = small_les(&[]);
-    let (column, steady) = driver::column_steady_state(&s).unwrap();
-    assert!(steady, "the default column reaches steady state");
+    let (column, steady_window) = driver::column_steady_state(&s).unwrap();
+    assert_eq!(
+        steady_window,
+        Some(driver::PRIMING_WINDOWS[0]),
+        "the default column is steady with the first priming window"
+    );
     let mut sim = Simulation::new(&s, LesFlow::from_scene(&s).unwrap()).unwrap();
     driver::prime_from_column(&s, &mut sim).unwrap();
     // Mass per bed area: the column's parcels, bit for bit (one domain).
@@ -225,13 +229,19 @@ fn bad_precursors_and_unprimable_scenes_are_one_line_errors() {
         ],
         "8x8x16",
     );
-    // A column held to a tolerance no noisy run meets is never steady.
+    // A column held to a tolerance no noisy run meets is never steady, with
+    // any window of the priming ladder (on a small bed: the ladder runs the
+    // column for 1800 s in all).
     check(
         &[
             "--set",
             "les.precursor=none",
             "--set",
             "run.steady_tolerance=1e-9",
+            "--set",
+            "domain.lx=0.4",
+            "--set",
+            "domain.ly=0.4",
         ],
         "les.initial",
     );
@@ -298,4 +308,25 @@ fn the_primed_state_does_not_depend_on_the_les_window_or_duration() {
         driver::column_steady_state(&small_les(&["run.window=60", "run.duration=360"])).unwrap();
     assert_eq!(a.parcels.x, b.parcels.x);
     assert_eq!(a.flow.wind(), b.flow.wind());
+}
+
+/// Case c0018 of the LES sweep (σ_d = 200 µm, u* = 0.4, the laptop LES's
+/// 10 ms step): the few coarse parcels of so wide a bed make 5 s means of Q
+/// too noisy to be called steady within the first rung's 120 s, which once
+/// failed the case; a longer window judges the drift and the case primes.
+#[test]
+fn a_widely_spread_bed_primes_with_a_longer_window() {
+    let s = scene(&[
+        "numerics.dt=0.01",
+        "forcing.u_star=0.4",
+        "bed.mean_diameter=200e-6",
+        "bed.diameter_sd=200e-6",
+    ]);
+    let (column, steady_window) = driver::column_steady_state(&s).unwrap();
+    let window = steady_window.expect("a rung of the ladder is steady");
+    assert!(
+        window > driver::PRIMING_WINDOWS[0],
+        "the 5 s window was steady ({window} s): this bed no longer tests the ladder"
+    );
+    assert!(column.parcels.len() > 100);
 }

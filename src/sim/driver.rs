@@ -445,17 +445,21 @@ fn seeding_column(scene: &Scene) -> Result<Simulation<ColumnFlow>, SimError> {
     if seed > 0.0 {
         s.forcing.u_star = seed;
     }
-    let (column, steady) = column_steady_state(&s)?;
-    if !steady {
+    let (column, steady_window) = column_steady_state(&s)?;
+    if steady_window.is_none() {
+        let tried = PRIMING_WINDOWS
+            .iter()
+            .map(|w| format!("{w} s window within {} s", w * PRIMING_WINDOWS_PER_RUN))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let tolerance = scene.run.steady_tolerance;
         return Err(SimError::Setup(if seed > 0.0 {
             format!(
-                "forcing.seed_u_star = {seed}: the column model of this scene at that u* did not reach steady state within {PRIMING_MAX_DURATION} s (window {PRIMING_WINDOW} s, run.steady_tolerance = {}); loosen run.steady_tolerance or choose another seed",
-                scene.run.steady_tolerance
+                "forcing.seed_u_star = {seed}: the column model of this scene at that u* did not reach steady state ({tried}; run.steady_tolerance = {tolerance}); loosen run.steady_tolerance or choose another seed"
             )
         } else {
             format!(
-                "les.initial = \"column\": the column model of this scene did not reach steady state within {PRIMING_MAX_DURATION} s (window {PRIMING_WINDOW} s, run.steady_tolerance = {}); loosen run.steady_tolerance or use les.initial = \"log-law\"",
-                scene.run.steady_tolerance
+                "les.initial = \"column\": the column model of this scene did not reach steady state ({tried}; run.steady_tolerance = {tolerance}); loosen run.steady_tolerance or use les.initial = \"log-law\""
             )
         }));
     }
@@ -478,28 +482,45 @@ fn seed_from_column(scene: &Scene, sim: &mut Simulation<ColumnFlow>) -> Result<(
     Ok(())
 }
 
-/// The column run that primes an LES: its averaging window and longest
-/// duration [s]. Fixed, not the LES's own `run.window` and `run.duration`, so
-/// that the primed state (and so the LES) does not depend on how long the
-/// LES averages; the default column is steady after about 11 s with a 5 s
-/// window.
-pub const PRIMING_WINDOW: f64 = 5.0;
-pub const PRIMING_MAX_DURATION: f64 = 120.0;
+/// The column runs that prime an LES: their averaging windows [s], tried in
+/// turn, each run for at most [`PRIMING_WINDOWS_PER_RUN`] windows. Fixed, not
+/// the LES's own `run.window` and `run.duration`, so that the primed state
+/// (and so the LES) does not depend on how long the LES averages. The default
+/// column is steady after about 11 s with the first, 5 s window. A bed of
+/// widely spread sizes is not: its few coarse parcels carry much of Q, whose
+/// 5 s means then scatter more than the drift test admits (a noisy series is
+/// never called steady, docs/model.md §7.5), so the window doubles until the
+/// means are quiet enough to judge (σ_d = 200 µm at u* = 0.4: steady with
+/// the 20 s window after 82 s).
+pub const PRIMING_WINDOWS: [f64; 4] = [5.0, 10.0, 20.0, 40.0];
+/// The longest priming run, in windows of its rung of [`PRIMING_WINDOWS`].
+pub const PRIMING_WINDOWS_PER_RUN: f64 = 24.0;
 
-/// Run the column model of `scene` (no spin-up, the priming window and
-/// duration, stop when steady, no checkpoints) and return its final
-/// simulation and whether it was steady.
-pub fn column_steady_state(scene: &Scene) -> Result<(Simulation<ColumnFlow>, bool), SimError> {
-    let mut s = scene.clone();
-    s.flow.model = FlowModel::Column;
-    s.run.spinup = 0.0;
-    s.run.window = PRIMING_WINDOW;
-    s.run.duration = PRIMING_MAX_DURATION;
-    s.run.stop_when_steady = true;
-    s.run.checkpoint_interval = 0.0;
-    let flow = ColumnFlow::from_scene(&s);
-    let (out, sim) = run_simulation_primed(&s, Simulation::new(&s, flow)?, Vec::new(), None, None)?;
-    Ok((sim, out.summary.steady))
+/// Run the column model of `scene` to steady state (no spin-up, no
+/// checkpoints, stop when steady), with each window of [`PRIMING_WINDOWS`] in
+/// turn until one is steady, and return its final simulation and the window
+/// it was steady with (the last rung's simulation and `None` if none was).
+pub fn column_steady_state(
+    scene: &Scene,
+) -> Result<(Simulation<ColumnFlow>, Option<f64>), SimError> {
+    let mut last = None;
+    for window in PRIMING_WINDOWS {
+        let mut s = scene.clone();
+        s.flow.model = FlowModel::Column;
+        s.run.spinup = 0.0;
+        s.run.window = window;
+        s.run.duration = window * PRIMING_WINDOWS_PER_RUN;
+        s.run.stop_when_steady = true;
+        s.run.checkpoint_interval = 0.0;
+        let flow = ColumnFlow::from_scene(&s);
+        let (out, sim) =
+            run_simulation_primed(&s, Simulation::new(&s, flow)?, Vec::new(), None, None)?;
+        if out.summary.steady {
+            return Ok((sim, Some(window)));
+        }
+        last = Some(sim);
+    }
+    Ok((last.expect("PRIMING_WINDOWS is not empty"), None))
 }
 
 /// The model `auto` stands for ("model only what a scene requires"): the

@@ -108,6 +108,56 @@ mod on_mpi {
     }
 
     #[test]
+    fn two_ranks_step_the_les_bit_for_bit_as_one() {
+        if !under_mpirun() {
+            return launch("on_mpi::two_ranks_step_the_les_bit_for_bit_as_one", 2);
+        }
+        use saltation::flow::Flow;
+        use saltation::les::slab_flow::SlabLes;
+        use saltation::les::LesFlow;
+        let world = World::init().expect("MPI starts");
+        let o: Vec<String> = [
+            "domain.lx=2.0",
+            "domain.ly=1.5",
+            "domain.lz=1.0",
+            "les.nx=16",
+            "les.ny=12",
+            "les.nz=14",
+            "les.stretching=2.0",
+            "les.noise=0.3",
+            "les.closure_interval=2",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let scene = saltation::scene::Scene::default()
+            .with_overrides(&o)
+            .unwrap();
+        let start = LesFlow::from_scene(&scene).unwrap();
+        let mut whole = LesFlow::from_scene(&scene).unwrap();
+        let slabs = Slabs::even(start.grid(), world.size()).unwrap();
+        let mut slab = SlabLes::from_whole(&start, &slabs, world.rank());
+        for _ in 0..5 {
+            let dt = whole.max_stable_dt();
+            whole.step(dt).unwrap();
+            slab.step(&world, dt).unwrap();
+        }
+        let ns = start.grid().splane();
+        let r = slab.levels();
+        let (u, v, w) = whole.spectral_velocity();
+        let [su, sv, sw] = slab.owned_velocity();
+        let cut = |f: &[Complex64]| f[r.start * ns..r.end * ns].to_vec();
+        assert_eq!(su, cut(u), "u on rank {}", world.rank());
+        assert_eq!(sv, cut(v), "v on rank {}", world.rank());
+        assert_eq!(sw, cut(w), "w on rank {}", world.rank());
+        assert_eq!(slab.cfl_rate(), whole.cfl_rate());
+        assert_eq!(
+            slab.mean_surface_friction_velocity(),
+            whole.mean_surface_friction_velocity()
+        );
+    }
+
+    #[test]
     fn all_gather_and_all_to_all_on_mpi_match_the_thread_ranks() {
         if !under_mpirun() {
             return launch(

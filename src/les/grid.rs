@@ -62,6 +62,10 @@ pub struct Grid {
     pub kx: Vec<f64>,
     /// y wavenumbers in FFT order, `ny` values, Nyquist set to 0.
     pub ky: Vec<f64>,
+    /// Global index of this grid's level 0: 0 for a whole grid, the first
+    /// level of a slab ([`Grid::levels`]) otherwise. Only level 0 of a grid
+    /// that starts at the bed is the bed.
+    pub first_level: usize,
 }
 
 impl Grid {
@@ -114,7 +118,34 @@ impl Grid {
             dz_w,
             kx,
             ky,
+            first_level: 0,
         }
+    }
+
+    /// The levels `lo..hi` of this grid as a grid of their own (a z-slab with
+    /// its halo planes, les::slab): local level k is level `lo + k` here, with
+    /// the same heights and spacings; `lz` stays the domain's height. Local
+    /// level 0 is the bed only if `lo` is 0, and the local top face is the
+    /// domain's top only if `hi` is nz: the serial kernels then treat the
+    /// slab's first and last levels as bed and top, so a slab keeps halo
+    /// planes beyond the levels it owns and discards what they compute.
+    pub fn levels(&self, lo: usize, hi: usize) -> Grid {
+        assert!(lo < hi && hi <= self.nz, "levels {lo}..{hi} of {}", self.nz);
+        Grid {
+            nz: hi - lo,
+            z_w: self.z_w[lo..=hi].to_vec(),
+            z_c: self.z_c[lo..hi].to_vec(),
+            dz_c: self.dz_c[lo..hi].to_vec(),
+            dz_w: self.dz_w[lo..=hi].to_vec(),
+            first_level: self.first_level + lo,
+            ..self.clone()
+        }
+    }
+
+    /// Whether local level 0 is the bed (the grid starts at global level 0).
+    #[inline]
+    pub fn starts_at_bed(&self) -> bool {
+        self.first_level == 0
     }
 
     /// Number of non-negative x wavenumbers, nx/2 + 1.
@@ -159,7 +190,7 @@ impl Grid {
     /// nodes, and at z₁ where the wall model sets the gradient).
     #[inline]
     pub fn z_level(&self, k: usize) -> f64 {
-        if k == 0 {
+        if k == 0 && self.starts_at_bed() {
             self.z_c[0]
         } else {
             self.z_w[k]
@@ -170,7 +201,7 @@ impl Grid {
     /// the centre distance dz_w[k] above).
     #[inline]
     pub fn dz_level(&self, k: usize) -> f64 {
-        if k == 0 {
+        if k == 0 && self.starts_at_bed() {
             self.dz_c[0]
         } else {
             self.dz_w[k]

@@ -57,6 +57,7 @@ pub mod precursor;
 pub mod pressure;
 pub mod sgs;
 pub mod slab;
+pub mod slab_flow;
 pub mod spectral;
 mod start;
 mod state;

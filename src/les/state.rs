@@ -64,6 +64,10 @@ pub struct LesFlow {
     pub(super) src: Vec<f64>,
     pub(super) pending: [f64; 3],
     pub(super) has_src: bool,
+    /// The levels whose values this flow answers for (local indices): every
+    /// level of a whole grid; a slab's own levels, without its halo planes
+    /// (les::slab_flow), whose values the step's reductions must not see.
+    pub(super) owned: std::ops::Range<usize>,
     // profiling
     pub(super) profiling: bool,
     pub(super) times: PhaseTimes,
@@ -99,6 +103,14 @@ impl LesFlow {
             cfg.lz,
             cfg.stretching,
         );
+        let mut f = LesFlow::allocate(cfg, g);
+        f.initial_state();
+        f
+    }
+
+    /// The LES's operators and zeroed fields on grid `g` (the whole grid or
+    /// a slab of it, [`Grid::levels`]), owning every level, with no state.
+    pub(super) fn allocate(cfg: LesConfig, g: Grid) -> LesFlow {
         let spec = Spectral::new(&g);
         let pool = Pool::new(&g, &spec);
         let pressure = Pressure::new(&g);
@@ -113,7 +125,7 @@ impl LesFlow {
         let wall = Wall::new(&g, cfg.z0);
         let (nz, ns, pp) = (g.nz, g.splane(), g.plane());
         let zc = vec![Complex64::new(0.0, 0.0); nz * ns];
-        let mut f = LesFlow {
+        LesFlow {
             forcing: cfg.u_star * cfg.u_star / cfg.lz,
             u: zc.clone(),
             v: zc.clone(),
@@ -151,6 +163,7 @@ impl LesFlow {
             src: vec![0.0; nz * 3 * pp],
             pending: [0.0; 3],
             has_src: false,
+            owned: 0..nz,
             profiling: false,
             times: PhaseTimes::default(),
             cfg,
@@ -160,9 +173,7 @@ impl LesFlow {
             pressure,
             sgs,
             wall,
-        };
-        f.initial_state();
-        f
+        }
     }
 
     /// Log profile (u*/κ) ln(z/z₀) plus uniform random noise in ±noise·U(z)
@@ -277,7 +288,7 @@ impl LesFlow {
                     wk.fx.inv(&sp.fft, t, a, nxh);
                     t.copy_from_slice(&v[k * ns..(k + 1) * ns]);
                     wk.fx.inv(&sp.fft, t, b, nxh);
-                    if k == 0 {
+                    if k == 0 && g.starts_at_bed() {
                         c.fill(0.0);
                     } else {
                         t.copy_from_slice(&w[k * ns..(k + 1) * ns]);
@@ -297,16 +308,19 @@ impl LesFlow {
             });
         let mut bad = None;
         let mut rate: f64 = 0.0;
-        for k in 0..nz {
+        for k in self.owned.clone() {
             let d = self.diag[k];
             if d[3] > 0.0 && bad.is_none() {
                 bad = Some(format!(
-                    "{} non-finite velocity values at level {k} (z = {:.4} m) after step {}",
-                    d[3], g.z_c[k], self.steps
+                    "{} non-finite velocity values at level {} (z = {:.4} m) after step {}",
+                    d[3],
+                    g.first_level + k,
+                    g.z_c[k],
+                    self.steps
                 ));
             }
             rate = rate.max(d[0] / g.dx).max(d[1] / g.dy);
-            if k > 0 {
+            if k > 0 || !g.starts_at_bed() {
                 rate = rate.max(d[2] / g.dz_w[k]);
             }
         }
@@ -327,7 +341,7 @@ impl LesFlow {
         });
         let s2: f64 = self.wall.ustar.iter().map(|x| x * x).sum();
         self.mean_ustar = (s2 / pp as f64).sqrt();
-        if !self.mean_ustar.is_finite() && bad.is_none() {
+        if g.starts_at_bed() && !self.mean_ustar.is_finite() && bad.is_none() {
             bad = Some(format!(
                 "non-finite surface friction velocity after step {}",
                 self.steps
@@ -387,9 +401,12 @@ impl LesFlow {
             let st = self.stats[k];
             self.stress.resolved[k] = st.resolved;
             self.stress.sgs[k] = st.sgs;
-            let lim = std::f64::consts::PI.powi(2) * (1.0 / (g.dx * g.dx) + 1.0 / (g.dy * g.dy))
-                + 4.0 / g.dz_level(k).powi(2);
-            vr = vr.max(st.nu_max * lim);
+            if self.owned.contains(&k) {
+                let lim = std::f64::consts::PI.powi(2)
+                    * (1.0 / (g.dx * g.dx) + 1.0 / (g.dy * g.dy))
+                    + 4.0 / g.dz_level(k).powi(2);
+                vr = vr.max(st.nu_max * lim);
+            }
         }
         self.stress.resolved[nz] = [0.0; 2];
         self.stress.sgs[nz] = [0.0; 2];
@@ -424,6 +441,13 @@ impl LesFlow {
 
     /// The full right-hand side of the present state: advection − ∇·τ + forcing.
     fn right_hand_side(&mut self) {
+        self.right_hand_side_with(|_| {});
+    }
+
+    /// [`LesFlow::right_hand_side`], calling `after_lasd` on the closure
+    /// right after an update of its coefficients (a slab refreshes its halo
+    /// planes of the Lagrangian averages there).
+    pub(super) fn right_hand_side_with(&mut self, mut after_lasd: impl FnMut(&mut Sgs)) {
         self.advection();
         let t0 = Instant::now();
         self.strain_of_present_state();
@@ -439,6 +463,7 @@ impl LesFlow {
                 &self.strain,
                 &self.sabs,
             );
+            after_lasd(&mut self.sgs);
             if self.profiling {
                 self.times.lasd_update += t1.elapsed().as_secs_f64();
             }
@@ -462,6 +487,28 @@ impl LesFlow {
     /// u* = uⁿ + Δt (a Rⁿ + b Rⁿ⁻¹) + Δt S, then projection.
     fn advance(&mut self, dt: f64) {
         let t0 = Instant::now();
+        self.add_increment(dt);
+        self.pressure.project(
+            &self.grid,
+            &mut self.u,
+            &mut self.v,
+            &mut self.w,
+            &mut self.phi,
+        );
+        self.source_applied();
+        if self.profiling {
+            self.times.pressure += t0.elapsed().as_secs_f64();
+        }
+    }
+
+    /// The particle source has entered the state: clear its bookkeeping.
+    pub(super) fn source_applied(&mut self) {
+        self.has_src = false;
+        self.pending = [0.0; 3];
+    }
+
+    /// u* = uⁿ + Δt (a Rⁿ + b Rⁿ⁻¹) + Δt S on every level, before projection.
+    pub(super) fn add_increment(&mut self, dt: f64) {
         let g = &self.grid;
         let (ns, pp, nxh) = (g.splane(), g.plane(), g.nxh());
         let (a, b) = if self.have_history {
@@ -498,7 +545,7 @@ impl LesFlow {
                     pool.with(|wk| {
                         let t = &mut wk.spec[..ns];
                         for (c, x) in [&mut *uk, &mut *vk, &mut *wk_].into_iter().enumerate() {
-                            if c == 2 && k == 0 {
+                            if c == 2 && k == 0 && g.starts_at_bed() {
                                 continue;
                             }
                             wk.fx.fwd(&sp.fft, &mut sk[c * pp..(c + 1) * pp], t, nxh);
@@ -511,18 +558,6 @@ impl LesFlow {
                     sk.fill(0.0);
                 }
             });
-        self.pressure.project(
-            &self.grid,
-            &mut self.u,
-            &mut self.v,
-            &mut self.w,
-            &mut self.phi,
-        );
-        self.has_src = false;
-        self.pending = [0.0; 3];
-        if self.profiling {
-            self.times.pressure += t0.elapsed().as_secs_f64();
-        }
     }
 
     /// One time step of `dt` ([`Flow::step`] of the LES): refused beyond the
@@ -532,6 +567,22 @@ impl LesFlow {
     ///
     /// [`Flow::step`]: crate::flow::Flow::step
     pub(super) fn time_step(&mut self, dt: f64) -> Result<(), FlowError> {
+        self.check_step(dt)?;
+        self.right_hand_side();
+        self.advance(dt);
+        self.end_step(dt);
+        if let Some(what) = self.refresh() {
+            return Err(FlowError::Unstable {
+                time: self.time,
+                what,
+            });
+        }
+        Ok(())
+    }
+
+    /// Refuse a step `dt` beyond the CFL and diffusion limits of the present
+    /// state, or one that is not a positive number.
+    pub(super) fn check_step(&self, dt: f64) -> Result<(), FlowError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(FlowError::Unstable {
                 time: self.time,
@@ -558,8 +609,12 @@ impl LesFlow {
                 ),
             });
         }
-        self.right_hand_side();
-        self.advance(dt);
+        Ok(())
+    }
+
+    /// After the update of a step `dt`: the right-hand side becomes the
+    /// history, the clocks advance.
+    pub(super) fn end_step(&mut self, dt: f64) {
         std::mem::swap(&mut self.ru, &mut self.ru_old);
         std::mem::swap(&mut self.rv, &mut self.rv_old);
         std::mem::swap(&mut self.rw, &mut self.rw_old);
@@ -571,12 +626,5 @@ impl LesFlow {
         if self.profiling {
             self.times.steps += 1;
         }
-        if let Some(what) = self.refresh() {
-            return Err(FlowError::Unstable {
-                time: self.time,
-                what,
-            });
-        }
-        Ok(())
     }
 }

@@ -1,0 +1,234 @@
+//! The LES time step on one rank's z-slab (docs/distributed.md): the serial
+//! flow's own kernels run on the slab's levels plus [`HALO`] planes of each
+//! neighbour's, the projection is the distributed [`SlabPressure`], and after
+//! each update the halo planes are refreshed from their owners. The step is
+//! then, level for level, the serial step: bit for bit on any rank count and
+//! transport (tested against [`LesFlow::step`] on thread ranks).
+//!
+//! Why two halo planes: the serial kernels treat a grid's first level as the
+//! bed and its last as the top, so the outermost halo plane of a slab is
+//! wrong after any derived pass (the wall model acts there). What the owned
+//! levels read within one step reaches two levels down: the divergence of
+//! τ₃₃ at the first owned face needs the eddy viscosity one level below,
+//! whose Lagrangian average is interpolated from the level below that. The
+//! outer plane's state is a copy of its owner's; only what is derived from
+//! it there is discarded.
+//!
+//! [`LesFlow::step`]: crate::flow::Flow::step
+
+use super::grid::Grid;
+use super::slab::{SlabPressure, Slabs, MIN_LEVELS};
+use super::state::LesFlow;
+use crate::comm::{as_reals_mut, Comm};
+use crate::flow::FlowError;
+use rustfft::num_complex::Complex64;
+use std::ops::Range;
+
+/// Planes of each neighbour a slab keeps below and above its own levels.
+pub const HALO: usize = 2;
+const _: () = assert!(MIN_LEVELS >= HALO, "a neighbour must own every halo plane");
+
+/// Where a slab's planes sit in its local arrays: `below` halo planes, then
+/// its `owned` levels, then `above` halo planes (none at the bed or the top).
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    below: usize,
+    owned: usize,
+    above: usize,
+    rank: usize,
+    ranks: usize,
+}
+
+impl Layout {
+    fn lower(&self) -> Option<usize> {
+        self.rank.checked_sub(1)
+    }
+
+    fn upper(&self) -> Option<usize> {
+        (self.rank + 1 < self.ranks).then_some(self.rank + 1)
+    }
+
+    /// Refresh the halo planes of a level-major field of `plane` reals per
+    /// level from the neighbours that own them: the top [`HALO`] owned
+    /// planes go up (the lower halo comes from below), then the bottom ones
+    /// go down (the upper halo comes from above).
+    fn exchange(&self, comm: &dyn Comm, field: &mut [f64], plane: usize) {
+        debug_assert_eq!(field.len(), (self.below + self.owned + self.above) * plane);
+        let (lower_halo, rest) = field.split_at_mut(self.below * plane);
+        let top = &rest[(self.owned - HALO) * plane..self.owned * plane];
+        let send = if self.upper().is_some() { top } else { &[] };
+        comm.shift(self.upper(), send, self.lower(), lower_halo);
+        let (mine, upper_halo) = field.split_at_mut((self.below + self.owned) * plane);
+        let bottom = &mine[self.below * plane..(self.below + HALO) * plane];
+        let send = if self.lower().is_some() { bottom } else { &[] };
+        comm.shift(self.lower(), send, self.upper(), upper_halo);
+    }
+}
+
+/// One rank's slab of the LES: its levels with halo planes, stepped with the
+/// others of its communicator.
+pub struct SlabLes {
+    flow: LesFlow,
+    /// The whole grid (the distributed projection works in its indices).
+    whole: Grid,
+    levels: Range<usize>,
+    layout: Layout,
+    pressure: SlabPressure,
+    /// φ of the projection, this rank's levels.
+    phi: Vec<Complex64>,
+}
+
+impl SlabLes {
+    /// Rank `rank`'s slab of `whole` split by `slabs`: its levels of the
+    /// state (velocity, Adams–Bashforth history, closure averages and
+    /// coefficients, clocks) copied from `whole`, which every rank builds
+    /// alike (the initial field or a precursor), and its physical fields
+    /// derived from them. The stability rates are `whole`'s, global.
+    pub fn from_whole(whole: &LesFlow, slabs: &Slabs, rank: usize) -> SlabLes {
+        let g = &whole.grid;
+        assert_eq!(
+            slabs.levels.last(),
+            Some(&g.nz),
+            "the slabs are of this grid"
+        );
+        let levels = slabs.levels_of(rank);
+        let below = levels.start.min(HALO);
+        let above = (g.nz - levels.end).min(HALO);
+        let (lo, hi) = (levels.start - below, levels.end + above);
+        let mut flow = LesFlow::allocate(whole.cfg.clone(), g.levels(lo, hi));
+        flow.owned = below..below + levels.len();
+        let (ns, pp) = (g.splane(), g.plane());
+        for (mine, theirs) in [
+            (&mut flow.u, &whole.u),
+            (&mut flow.v, &whole.v),
+            (&mut flow.w, &whole.w),
+            (&mut flow.ru_old, &whole.ru_old),
+            (&mut flow.rv_old, &whole.rv_old),
+            (&mut flow.rw_old, &whole.rw_old),
+        ] {
+            mine.copy_from_slice(&theirs[lo * ns..hi * ns]);
+        }
+        let (s, t) = (&mut flow.sgs, &whole.sgs);
+        if !t.c2.is_empty() {
+            s.c2.copy_from_slice(&t.c2[lo * pp..hi * pp]);
+            s.f_avg.copy_from_slice(&t.f_avg[4 * lo * pp..4 * hi * pp]);
+        }
+        s.initialized = t.initialized;
+        s.lag_dt = t.lag_dt;
+        flow.dt_prev = whole.dt_prev;
+        flow.have_history = whole.have_history;
+        flow.steps = whole.steps;
+        flow.time = whole.time;
+        if let Some(e) = flow.refresh() {
+            panic!("a slab of a finite LES state is not finite: {e}");
+        }
+        flow.evaluate_stresses();
+        flow.rate = whole.rate;
+        flow.visc_rate = whole.visc_rate;
+        flow.mean_ustar = whole.mean_ustar;
+        SlabLes {
+            pressure: SlabPressure::new(g, slabs, rank),
+            phi: vec![Complex64::new(0.0, 0.0); levels.len() * ns],
+            whole: g.clone(),
+            layout: Layout {
+                below,
+                owned: levels.len(),
+                above,
+                rank,
+                ranks: slabs.ranks(),
+            },
+            levels,
+            flow,
+        }
+    }
+
+    /// The levels this rank owns (whole-grid indices).
+    pub fn levels(&self) -> Range<usize> {
+        self.levels.clone()
+    }
+
+    /// The spectral u, v, w of this rank's own levels (level-major planes).
+    pub fn owned_velocity(&self) -> [&[Complex64]; 3] {
+        let ns = self.whole.splane();
+        let r = self.layout.below * ns..(self.layout.below + self.layout.owned) * ns;
+        [
+            &self.flow.u[r.clone()],
+            &self.flow.v[r.clone()],
+            &self.flow.w[r],
+        ]
+    }
+
+    /// max(|u|/dx, |v|/dy, |w|/dz) over the whole grid [s⁻¹].
+    pub fn cfl_rate(&self) -> f64 {
+        self.flow.rate
+    }
+
+    /// The explicit diffusion's rate over the whole grid [s⁻¹].
+    pub fn diffusion_rate(&self) -> f64 {
+        self.flow.visc_rate
+    }
+
+    /// Bed-averaged surface friction velocity of the wall model [m s⁻¹].
+    pub fn mean_surface_friction_velocity(&self) -> f64 {
+        self.flow.mean_ustar
+    }
+
+    /// One time step `dt` of the whole LES, taken by every rank of `comm`
+    /// together (each its own slab): the serial [`LesFlow`] step's checks,
+    /// right-hand side, Adams–Bashforth update, projection and physical
+    /// fields, with the halo planes refreshed after each update of state and
+    /// the stability rates reduced over the ranks. Every rank returns the
+    /// same result.
+    pub fn step(&mut self, comm: &dyn Comm, dt: f64) -> Result<(), FlowError> {
+        let layout = self.layout;
+        let pp = self.whole.plane();
+        let flow = &mut self.flow;
+        flow.check_step(dt)?;
+        flow.right_hand_side_with(|sgs| {
+            layout.exchange(comm, &mut sgs.f_avg, 4 * pp);
+            layout.exchange(comm, &mut sgs.c2, pp);
+        });
+        let visc = comm.all_gather(&[flow.visc_rate]);
+        flow.visc_rate = visc.into_iter().fold(0.0, f64::max);
+        flow.add_increment(dt);
+        let ns = self.whole.splane();
+        let own = layout.below * ns..(layout.below + layout.owned) * ns;
+        self.pressure.project(
+            &self.whole,
+            comm,
+            &mut flow.u[own.clone()],
+            &mut flow.v[own.clone()],
+            &mut flow.w[own],
+            &mut self.phi,
+        );
+        flow.source_applied();
+        for field in [&mut flow.u, &mut flow.v, &mut flow.w] {
+            layout.exchange(comm, as_reals_mut(field), 2 * ns);
+        }
+        flow.end_step(dt);
+        let bad = flow.refresh();
+        // Each rank's CFL rate, whether it found non-finite values, and (from
+        // the rank at the bed) the wall model's mean u*,s.
+        let mine = [
+            flow.rate,
+            if bad.is_some() { 1.0 } else { 0.0 },
+            flow.mean_ustar,
+        ];
+        let all = comm.all_gather(&mine);
+        flow.rate = all.chunks(3).map(|r| r[0]).fold(0.0, f64::max);
+        flow.mean_ustar = all[2];
+        if let Some(what) = bad {
+            return Err(FlowError::Unstable {
+                time: flow.time,
+                what,
+            });
+        }
+        if let Some(q) = all.chunks(3).position(|r| r[1] != 0.0) {
+            return Err(FlowError::Unstable {
+                time: flow.time,
+                what: format!("rank {q} found non-finite velocity values in its slab"),
+            });
+        }
+        Ok(())
+    }
+}

@@ -38,6 +38,11 @@ mod on_mpi {
                 "the mpi feature is on but `mpirun` is not on PATH: install Debian's openmpi-bin"
             );
         }
+        // One mpirun at a time: two starting together race to create Open
+        // MPI's session directory (/tmp/ompi.<host>.<uid>) and one fails
+        // ("mkdir ... File exists", seen once in five runs).
+        static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         let exe = std::env::current_exe().expect("the test binary's path");
         // Under `timeout`: a rank that fails while its partner waits in a
         // collective would otherwise hang the test for ever.
@@ -108,9 +113,12 @@ mod on_mpi {
     }
 
     #[test]
-    fn two_ranks_step_the_les_bit_for_bit_as_one() {
+    fn two_ranks_step_the_les_bit_for_bit_as_one_and_resume_their_checkpoints() {
         if !under_mpirun() {
-            return launch("on_mpi::two_ranks_step_the_les_bit_for_bit_as_one", 2);
+            return launch(
+                "on_mpi::two_ranks_step_the_les_bit_for_bit_as_one_and_resume_their_checkpoints",
+                2,
+            );
         }
         use saltation::flow::Flow;
         use saltation::les::slab_flow::SlabLes;
@@ -137,11 +145,25 @@ mod on_mpi {
         let mut whole = LesFlow::from_scene(&scene).unwrap();
         let slabs = Slabs::even(start.grid(), world.size()).unwrap();
         let mut slab = SlabLes::from_whole(&start, &slabs, world.rank());
-        for _ in 0..5 {
+        let mut saved = Vec::new();
+        let mut later = Vec::new();
+        for n in 0..5 {
             let dt = whole.max_stable_dt();
             whole.step(dt).unwrap();
             slab.step(&world, dt).unwrap();
+            if n == 2 {
+                saved = slab.save_state();
+            } else if n > 2 {
+                later.push(dt);
+            }
         }
+        // Each rank's checkpoint after 3 steps resumes bit for bit.
+        let mut resumed = SlabLes::from_whole(&start, &slabs, world.rank());
+        resumed.restore_state(&world, &saved).unwrap();
+        for &dt in &later {
+            resumed.step(&world, dt).unwrap();
+        }
+        assert_eq!(resumed.owned_velocity(), slab.owned_velocity(), "resumed");
         let ns = start.grid().splane();
         let r = slab.levels();
         let (u, v, w) = whole.spectral_velocity();

@@ -119,3 +119,64 @@ fn slabs_step_the_lasd_les_bit_for_bit_as_the_serial_one() {
 fn slabs_step_the_smagorinsky_les_bit_for_bit_as_the_serial_one() {
     assert_slabs_match_serial("smagorinsky", 1, 5, &[2, 4]);
 }
+
+#[test]
+fn a_slab_checkpoint_resumes_bit_for_bit_on_the_same_ranks_and_only_there() {
+    use saltation::comm::Comm;
+    let start = small("lasd", 2);
+    let slabs = Slabs::even(start.grid(), 3).unwrap();
+    let dt = start.max_stable_dt();
+    let first_dts = [0.4 * dt, 0.4 * dt, 0.3 * dt];
+    let then = [0.3 * dt, 0.4 * dt, 0.4 * dt, 0.4 * dt];
+    let results = Threads::run(3, |comm| {
+        let mut slab = SlabLes::from_whole(&start, &slabs, comm.rank());
+        for &dt in &first_dts {
+            slab.step(comm, dt).unwrap();
+        }
+        let saved = slab.save_state();
+        for &dt in &then {
+            slab.step(comm, dt).unwrap();
+        }
+        // A fresh slab (of the start) restored from the checkpoint.
+        let mut resumed = SlabLes::from_whole(&start, &slabs, comm.rank());
+        resumed.restore_state(comm, &saved).unwrap();
+        for &dt in &then {
+            resumed.step(comm, dt).unwrap();
+        }
+        let same = slab
+            .owned_velocity()
+            .iter()
+            .zip(resumed.owned_velocity())
+            .all(|(a, b)| bits(a) == bits(b))
+            && slab.cfl_rate().to_bits() == resumed.cfl_rate().to_bits()
+            && slab.diffusion_rate().to_bits() == resumed.diffusion_rate().to_bits();
+        // A truncated checkpoint is refused, on every rank at once.
+        let mut other = SlabLes::from_whole(&start, &slabs, comm.rank());
+        let refused = other
+            .restore_state(comm, &saved[..saved.len() - 8])
+            .unwrap_err()
+            .to_string();
+        (same, refused, saved)
+    });
+    for (r, (same, refused, _)) in results.iter().enumerate() {
+        assert!(same, "rank {r} resumed bit for bit");
+        assert!(
+            refused.contains("length") || refused.contains("truncated"),
+            "{refused}"
+        );
+    }
+    // A checkpoint of rank 1 of 3 on rank 0 of 2: one clear line.
+    let two = Slabs::even(start.grid(), 2).unwrap();
+    let e = Threads::run(2, |comm| {
+        let mut s = SlabLes::from_whole(&start, &two, comm.rank());
+        s.restore_state(comm, &results[1].2)
+            .map(|_| ())
+            .unwrap_err()
+            .to_string()
+    });
+    assert!(
+        e[0].contains("rank 1 of 3") && e[0].contains("rank 0 of 2") && !e[0].contains('\n'),
+        "{}",
+        e[0]
+    );
+}

@@ -94,6 +94,11 @@ impl<'a> StateReader<'a> {
         self.reals_into(what, &mut a)?;
         Ok(a)
     }
+    /// Everything not read yet: a body nested in this one, read on by its
+    /// own reader.
+    pub fn rest(self) -> &'a [u8] {
+        &self.bytes[self.at..]
+    }
     /// The body must end here.
     pub fn finish(self) -> Result<(), StateError> {
         if self.at != self.bytes.len() {

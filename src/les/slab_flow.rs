@@ -20,9 +20,14 @@ use super::grid::Grid;
 use super::slab::{SlabPressure, Slabs, MIN_LEVELS};
 use super::state::LesFlow;
 use crate::comm::{as_reals_mut, Comm};
-use crate::flow::FlowError;
+use crate::flow::codec::{StateReader, StateWriter};
+use crate::flow::{FlowError, StateError};
 use rustfft::num_complex::Complex64;
 use std::ops::Range;
+
+/// Magic of a slab checkpoint: a header naming the rank, the rank count and
+/// the slab, then the slab flow's own LES state (les::checkpoint).
+const SLAB_MAGIC: &[u8; 8] = b"SALTSLB1";
 
 /// Planes of each neighbour a slab keeps below and above its own levels.
 pub const HALO: usize = 2;
@@ -206,9 +211,19 @@ impl SlabLes {
             layout.exchange(comm, as_reals_mut(field), 2 * ns);
         }
         flow.end_step(dt);
+        self.refresh(comm).map_err(|what| FlowError::Unstable {
+            time: self.flow.time,
+            what,
+        })
+    }
+
+    /// The physical fields of the present state, and the rates and u*,s
+    /// over all ranks: each rank's CFL rate, whether it found non-finite
+    /// values, and (from the rank at the bed) the wall model's mean u*,s.
+    /// Every rank returns the same verdict.
+    fn refresh(&mut self, comm: &dyn Comm) -> Result<(), String> {
+        let flow = &mut self.flow;
         let bad = flow.refresh();
-        // Each rank's CFL rate, whether it found non-finite values, and (from
-        // the rank at the bed) the wall model's mean u*,s.
         let mine = [
             flow.rate,
             if bad.is_some() { 1.0 } else { 0.0 },
@@ -218,17 +233,80 @@ impl SlabLes {
         flow.rate = all.chunks(3).map(|r| r[0]).fold(0.0, f64::max);
         flow.mean_ustar = all[2];
         if let Some(what) = bad {
-            return Err(FlowError::Unstable {
-                time: flow.time,
-                what,
-            });
+            return Err(what);
         }
         if let Some(q) = all.chunks(3).position(|r| r[1] != 0.0) {
-            return Err(FlowError::Unstable {
-                time: flow.time,
-                what: format!("rank {q} found non-finite velocity values in its slab"),
-            });
+            return Err(format!(
+                "rank {q} found non-finite velocity values in its slab"
+            ));
         }
         Ok(())
+    }
+
+    /// This rank's checkpoint: which slab of how many it is, then its flow's
+    /// state with the halo planes (les::checkpoint's layout). One file per
+    /// rank; the ranks' files together are the run's.
+    pub fn save_state(&self) -> Vec<u8> {
+        let body = self.flow.save_state();
+        let mut w = StateWriter::with_capacity(body.len() + 64);
+        w.bytes(SLAB_MAGIC);
+        for x in [
+            self.layout.rank,
+            self.layout.ranks,
+            self.levels.start,
+            self.levels.end,
+        ] {
+            w.word(x as u64);
+        }
+        w.bytes(&body);
+        w.finish()
+    }
+
+    /// Restore a checkpoint written by [`SlabLes::save_state`] of the same
+    /// rank of the same split, with every rank of `comm` together (the
+    /// rates are reduced again). A checkpoint of another rank, rank count or
+    /// slab is refused and leaves the flow unchanged; restarting on another
+    /// rank count is not supported.
+    pub fn restore_state(&mut self, comm: &dyn Comm, bytes: &[u8]) -> Result<(), StateError> {
+        let mut r = StateReader::new(bytes);
+        if !r.magic(SLAB_MAGIC) {
+            return Err(StateError::NotThisFlow { flow: "slab LES" });
+        }
+        let saved = [r.word()?, r.word()?, r.word()?, r.word()?];
+        let this = [
+            self.layout.rank,
+            self.layout.ranks,
+            self.levels.start,
+            self.levels.end,
+        ]
+        .map(|x| x as u64);
+        let restored = if saved != this {
+            Err(StateError::Mismatch {
+                what: "slab (rank, ranks, levels)",
+                saved: format!(
+                    "rank {} of {}, levels {}..{}",
+                    saved[0], saved[1], saved[2], saved[3]
+                ),
+                this: format!(
+                    "rank {} of {}, levels {}..{}",
+                    this[0], this[1], this[2], this[3]
+                ),
+            })
+        } else {
+            self.flow.restore_state(r.rest())
+        };
+        // Every rank takes part in the reduction, whatever its own verdict,
+        // so that none waits for ever.
+        let ok = comm.all_gather(&[if restored.is_ok() { 1.0 } else { 0.0 }]);
+        restored?;
+        if let Some(q) = ok.iter().position(|&x| x == 0.0) {
+            return Err(StateError::Mismatch {
+                what: "checkpoint of another rank",
+                saved: format!("rank {q}'s could not be restored"),
+                this: format!("rank {}'s was", self.layout.rank),
+            });
+        }
+        self.refresh(comm)
+            .map_err(|what| StateError::NotFinite { what })
     }
 }

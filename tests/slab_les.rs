@@ -48,7 +48,31 @@ fn serial(start: &LesFlow, steps: usize) -> (Vec<f64>, LesFlow) {
 
 /// What a slab run gives on each rank: its levels' u, v, w, and the global
 /// CFL rate, diffusion rate and mean u*,s.
-type RankResult = (std::ops::Range<usize>, [Vec<Complex64>; 3], [f64; 3]);
+type RankResult = (std::ops::Range<usize>, [Vec<Complex64>; 3], [f64; 3], Probe);
+
+/// Points (x, y, z) and the velocity sampled there.
+type Probe = ([Vec<f64>; 3], [Vec<f64>; 3]);
+
+/// Points spread over the heights `[bottom, top)` (clipped to the domain),
+/// every x and y, ending on the slab's edges' neighbourhood.
+fn points_in(bottom: f64, top: f64, lx: f64, ly: f64, lz: f64) -> [Vec<f64>; 3] {
+    let (lo, hi) = (bottom.max(1e-4), top.min(lz));
+    let n = 23;
+    let mut p = [Vec::new(), Vec::new(), Vec::new()];
+    for i in 0..n {
+        let f = (i as f64 + 0.5) / n as f64;
+        p[0].push(lx * ((7.0 * f) % 1.0));
+        p[1].push(ly * ((3.0 * f + 0.1) % 1.0));
+        p[2].push(lo + (hi - lo) * f);
+    }
+    // just inside the slab's edges
+    for z in [lo, hi - 1e-9 * hi] {
+        p[0].push(0.3 * lx);
+        p[1].push(0.6 * ly);
+        p[2].push(z);
+    }
+    p
+}
 
 fn on_slabs(start: &LesFlow, ranks: usize, dts: &[f64]) -> Vec<RankResult> {
     let slabs = Slabs::even(start.grid(), ranks).unwrap();
@@ -59,6 +83,18 @@ fn on_slabs(start: &LesFlow, ranks: usize, dts: &[f64]) -> Vec<RankResult> {
             slab.step(comm, dt).expect("stable slab step");
         }
         let [u, v, w] = slab.owned_velocity();
+        let [bottom, top] = slab.owned_heights();
+        let d = start.domain();
+        let at = points_in(bottom, top, d.lx, d.ly, d.lz);
+        let mut vel = [
+            vec![0.0; at[0].len()],
+            vec![0.0; at[0].len()],
+            vec![0.0; at[0].len()],
+        ];
+        {
+            let [a, b, c] = &mut vel;
+            slab.sample_velocity([&at[0], &at[1], &at[2]], [a, b, c]);
+        }
         (
             slab.levels(),
             [u.to_vec(), v.to_vec(), w.to_vec()],
@@ -67,6 +103,7 @@ fn on_slabs(start: &LesFlow, ranks: usize, dts: &[f64]) -> Vec<RankResult> {
                 slab.diffusion_rate(),
                 slab.mean_surface_friction_velocity(),
             ],
+            (at, vel),
         )
     })
 }
@@ -81,7 +118,20 @@ fn assert_slabs_match_serial(closure: &str, interval: u32, steps: usize, ranks: 
     let ns = whole.grid().splane();
     let (u, v, w) = whole.spectral_velocity();
     for &p in ranks {
-        for (levels, [su, sv, sw], rates) in on_slabs(&start, p, &dts) {
+        for (levels, [su, sv, sw], rates, (at, vel)) in on_slabs(&start, p, &dts) {
+            let n = at[0].len();
+            let mut want = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+            {
+                let [a, b, c] = &mut want;
+                whole.sample_velocity(&at[0], &at[1], &at[2], a, b, c);
+            }
+            for c in 0..3 {
+                let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert!(
+                    bits(&vel[c]) == bits(&want[c]),
+                    "{closure}, {p} ranks, levels {levels:?}: sampled component {c} differs"
+                );
+            }
             let r = levels.start * ns..levels.end * ns;
             for (name, mine, theirs) in [
                 ("u", &su, &u[r.clone()]),
@@ -179,4 +229,108 @@ fn a_slab_checkpoint_resumes_bit_for_bit_on_the_same_ranks_and_only_there() {
         "{}",
         e[0]
     );
+}
+
+fn refs(a: &[Vec<f64>; 3]) -> [&[f64]; 3] {
+    [a[0].as_slice(), a[1].as_slice(), a[2].as_slice()]
+}
+
+/// Parcels at fixed points, among them exactly on faces and centres where
+/// slabs meet, each pushing the air with its own force.
+fn parcels(start: &LesFlow) -> ([Vec<f64>; 3], [Vec<f64>; 3]) {
+    let g = start.grid();
+    let d = start.domain();
+    let mut heights: Vec<f64> = (0..37).map(|i| 0.002 + 0.0265 * i as f64).collect();
+    for k in [5, 6, 7, 10, 13, 14] {
+        heights.push(g.z_w[k]);
+        heights.push(g.z_c[k]);
+    }
+    let n = heights.len();
+    let mut pos = [Vec::new(), Vec::new(), heights];
+    let mut force = [Vec::new(), Vec::new(), Vec::new()];
+    for i in 0..n {
+        let f = (i as f64 + 0.5) / n as f64;
+        pos[0].push(d.lx * ((5.0 * f) % 1.0));
+        pos[1].push(d.ly * ((11.0 * f + 0.2) % 1.0));
+        force[0].push(-0.2 * (1.0 + f));
+        force[1].push(0.05 * (f - 0.5));
+        force[2].push(0.03 * (0.5 - f));
+    }
+    (pos, force)
+}
+
+#[test]
+fn grain_forces_on_slabs_drive_the_les_as_on_one_rank() {
+    use saltation::comm::Comm;
+    let start = small("lasd", 2);
+    let (pos, force) = parcels(&start);
+    let dt = 0.4 * start.max_stable_dt();
+    let steps = 4;
+    let mut whole = LesFlow::new(start.config().clone());
+    let mut free = LesFlow::new(start.config().clone());
+    for _ in 0..steps {
+        let [x, y, z] = refs(&pos);
+        let [fx, fy, fz] = refs(&force);
+        whole.add_particle_forces(x, y, z, fx, fy, fz);
+        whole.step(dt).unwrap();
+        free.step(dt).unwrap();
+    }
+    let ns = whole.grid().splane();
+    let (u, v, w) = whole.spectral_velocity();
+    let largest = |f: &[Complex64]| f.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let diff = |a: &[Complex64], b: &[Complex64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).norm())
+            .fold(0.0, f64::max)
+    };
+    // The forces matter: far beyond the tolerance below.
+    assert!(diff(u, free.spectral_velocity().0) > 1e-4 * largest(u));
+    for ranks in [2, 3, 5] {
+        let slabs = Slabs::even(start.grid(), ranks).unwrap();
+        let got = Threads::run(ranks, |comm| {
+            let mut slab = SlabLes::from_whole(&start, &slabs, comm.rank());
+            let [bottom, top] = slab.owned_heights();
+            let mine: Vec<usize> = (0..pos[2].len())
+                .filter(|&i| (bottom..top).contains(&pos[2][i]))
+                .collect();
+            let pick = |a: &[Vec<f64>; 3]| {
+                a.clone()
+                    .map(|c| mine.iter().map(|&i| c[i]).collect::<Vec<f64>>())
+            };
+            let (p, f) = (pick(&pos), pick(&force));
+            for _ in 0..steps {
+                slab.add_particle_forces(comm, refs(&p), refs(&f));
+                slab.step(comm, dt).unwrap();
+            }
+            let [u, v, w] = slab.owned_velocity();
+            (
+                slab.levels(),
+                [u.to_vec(), v.to_vec(), w.to_vec()],
+                mine.len(),
+            )
+        });
+        assert_eq!(
+            got.iter().map(|r| r.2).sum::<usize>(),
+            pos[2].len(),
+            "every parcel owned once"
+        );
+        for (levels, [su, sv, sw], _) in got {
+            let r = levels.start * ns..levels.end * ns;
+            for (name, mine, theirs) in [
+                ("u", &su, &u[r.clone()]),
+                ("v", &sv, &v[r.clone()]),
+                ("w", &sw, &w[r.clone()]),
+            ] {
+                // The sources differ by the order of two sums at the slab
+                // edges (1e-15 of the largest); four steps carry that.
+                let bound = 1e-12 * largest(theirs).max(1e-30);
+                assert!(
+                    diff(mine, theirs) <= bound,
+                    "{ranks} ranks, levels {levels:?}: {name} differs by {:e} > {bound:e}",
+                    diff(mine, theirs)
+                );
+            }
+        }
+    }
 }

@@ -17,11 +17,11 @@
 //! [`LesFlow::step`]: crate::flow::Flow::step
 
 use super::grid::Grid;
-use super::slab::{SlabPressure, Slabs, MIN_LEVELS};
+use super::slab::{SlabForces, SlabPressure, Slabs, MIN_LEVELS};
 use super::state::LesFlow;
 use crate::comm::{as_reals_mut, Comm};
 use crate::flow::codec::{StateReader, StateWriter};
-use crate::flow::{FlowError, StateError};
+use crate::flow::{Flow, FlowError, StateError};
 use rustfft::num_complex::Complex64;
 use std::ops::Range;
 
@@ -79,6 +79,7 @@ pub struct SlabLes {
     levels: Range<usize>,
     layout: Layout,
     pressure: SlabPressure,
+    forces: SlabForces,
     /// φ of the projection, this rank's levels.
     phi: Vec<Complex64>,
 }
@@ -133,6 +134,7 @@ impl SlabLes {
         flow.mean_ustar = whole.mean_ustar;
         SlabLes {
             pressure: SlabPressure::new(g, slabs, rank),
+            forces: SlabForces::new(g, slabs, rank),
             phi: vec![Complex64::new(0.0, 0.0); levels.len() * ns],
             whole: g.clone(),
             layout: Layout {
@@ -161,6 +163,60 @@ impl SlabLes {
             &self.flow.v[r.clone()],
             &self.flow.w[r],
         ]
+    }
+
+    /// The heights whose parcels this rank owns, [bottom, top): from the
+    /// face below its first level to the face above its last, open-ended
+    /// at the bed and the top. A parcel that leaves them migrates
+    /// (`grains::migrate`).
+    pub fn owned_heights(&self) -> [f64; 2] {
+        self.forces.owned_heights(&self.whole)
+    }
+
+    /// The air velocity at parcels this rank owns ([`SlabLes::owned_heights`]),
+    /// as the serial [`LesFlow`] samples it: the interpolation reaches at most
+    /// one level beyond the slab, which its halo planes hold.
+    pub fn sample_velocity(&self, [x, y, z]: [&[f64]; 3], [u, v, w]: [&mut [f64]; 3]) {
+        let [bottom, top] = self.owned_heights();
+        debug_assert!(
+            z.iter().all(|z| (bottom..top).contains(z)),
+            "a parcel outside its rank's slab: migrate first"
+        );
+        self.flow.sample_velocity(x, y, z, u, v, w);
+    }
+
+    /// Spread the forces [N] of this rank's parcels onto the grid as the
+    /// momentum source of the next step, with every rank of `comm` together:
+    /// a parcel's weights that fall on a neighbour's nodes reach it
+    /// ([`SlabForces`]), so the source equals the serial one up to the order
+    /// of the sums at the slab edges.
+    pub fn add_particle_forces(
+        &mut self,
+        comm: &dyn Comm,
+        position: [&[f64]; 3],
+        force: [&[f64]; 3],
+    ) {
+        let flow = &mut self.flow;
+        let plane = 3 * self.whole.plane();
+        let own = self.layout.below * plane..(self.layout.below + self.layout.owned) * plane;
+        let rho = flow.cfg.density;
+        let any = self.forces.spread(
+            &self.whole,
+            rho,
+            comm,
+            position,
+            force,
+            &mut flow.src[own],
+            &mut flow.pending,
+        );
+        // A neighbour's parcels may have reached this slab's nodes.
+        let anywhere = comm.all_gather(&[if any { 1.0 } else { 0.0 }]);
+        flow.has_src |= anywhere.iter().any(|&a| a != 0.0);
+    }
+
+    /// The force of this rank's parcels spread since the last step [N].
+    pub fn particle_force_total(&self) -> [f64; 3] {
+        self.flow.pending
     }
 
     /// max(|u|/dx, |v|/dy, |w|/dz) over the whole grid [s⁻¹].

@@ -160,8 +160,13 @@ enum Command {
         out: Option<PathBuf>,
         /// Build nothing: describe this precursor file (grid, the name `auto`
         /// looks for, how its turbulence equilibrated).
-        #[arg(long, value_name = "FILE", conflicts_with_all = ["scene", "out", "set"])]
+        #[arg(long, value_name = "FILE", conflicts_with_all = ["scene", "out", "set", "mpi"])]
         inspect: Option<PathBuf>,
+        /// Build on the ranks of an MPI job, one z-slab each, the same file
+        /// bit for bit (`mpirun -np P saltation precursor --mpi ...`; needs a
+        /// binary built with `--features mpi`, docs/distributed.md).
+        #[arg(long)]
+        mpi: bool,
     },
     /// Print the default scene as commented TOML (every key, unit, default, range).
     Scene {
@@ -395,6 +400,7 @@ fn cmd_precursor(
     scene_path: Option<PathBuf>,
     set: Vec<String>,
     out: Option<PathBuf>,
+    mpi: bool,
 ) -> Result<()> {
     use saltation::les::precursor::{Precursor, PrecursorKey};
     let mut set = set;
@@ -411,15 +417,35 @@ fn cmd_precursor(
             .join(key.file_name()),
     };
     saltation::run_files::precursor::check_writable(&path)?;
-    eprintln!(
-        "building the LES precursor for {} into {}",
-        key.describe(),
-        path.display()
-    );
-    let bar = progress_bar(false, scene.les.precursor_time);
+    #[cfg(feature = "mpi")]
+    let world = if mpi {
+        Some(saltation::comm::mpi::World::init()?)
+    } else {
+        None
+    };
+    #[cfg(not(feature = "mpi"))]
+    if mpi {
+        anyhow::bail!(
+            "--mpi: this saltation was built without the mpi feature; rebuild with `cargo build --release --features mpi` (needs Debian's libopenmpi-dev, openmpi-bin and libclang-dev) and start it under mpirun"
+        );
+    }
+    #[cfg(feature = "mpi")]
+    let lead = world
+        .as_ref()
+        .is_none_or(|w| saltation::comm::Comm::rank(w) == 0);
+    #[cfg(not(feature = "mpi"))]
+    let lead = true;
+    if lead {
+        eprintln!(
+            "building the LES precursor for {} into {}",
+            key.describe(),
+            path.display()
+        );
+    }
+    let bar = progress_bar(!lead, scene.les.precursor_time);
     let started = std::time::Instant::now();
-    let plain = bar.is_hidden();
-    let p = Precursor::build(&cfg, scene.les.precursor_time, &mut |t| {
+    let plain = lead && bar.is_hidden();
+    let mut progress = |t: f64| {
         bar.set_position((t * 1000.0) as u64);
         // Without a terminal, a line every 10 s of simulated time.
         if plain && (t.round() as i64) % 10 == 0 {
@@ -428,8 +454,39 @@ fn cmd_precursor(
                 started.elapsed().as_secs_f64()
             );
         }
-    })?;
+    };
+    #[cfg(feature = "mpi")]
+    let built = match &world {
+        Some(w) => {
+            match Precursor::build_on_slabs(&cfg, scene.les.precursor_time, w, &mut progress) {
+                Ok(p) => p,
+                // Every rank meets the same error (a rank count the grid
+                // cannot hold, an unstable step: both decided on values
+                // all ranks share); the lowest reports it, once, and its
+                // exit status fails the job. The others end quietly: one
+                // that exited with an error first would have mpirun kill
+                // the lowest before it says why.
+                Err(e) if lead => return Err(e.into()),
+                Err(_) => return Ok(()),
+            }
+        }
+        None => Some(Precursor::build(
+            &cfg,
+            scene.les.precursor_time,
+            &mut progress,
+        )?),
+    };
+    #[cfg(not(feature = "mpi"))]
+    let built = Some(Precursor::build(
+        &cfg,
+        scene.les.precursor_time,
+        &mut progress,
+    )?);
     bar.finish_and_clear();
+    // On an MPI job, only the lowest rank holds the field and writes.
+    let Some(p) = built else {
+        return Ok(());
+    };
     saltation::run_files::precursor::write(&path, &p)?;
     let record = path.with_extension("spinup.csv");
     saltation::run_files::precursor::write_spinup(&record, &p)?;
@@ -888,13 +945,18 @@ fn main() -> ExitCode {
             set,
             out,
             inspect: Some(file),
+            mpi,
         } => {
-            let _ = (scene, set, out);
+            let _ = (scene, set, out, mpi);
             cmd_inspect_precursor(file)
         }
         Command::Precursor {
-            scene, set, out, ..
-        } => cmd_precursor(scene, set, out),
+            scene,
+            set,
+            out,
+            mpi,
+            ..
+        } => cmd_precursor(scene, set, out, mpi),
         Command::Scene { set } => {
             if set.is_empty() {
                 say_raw!("{}", scene::documented_default());

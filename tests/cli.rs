@@ -359,3 +359,24 @@ fn fit_refuses_a_bed_of_mixed_turbulence_unless_allowed() {
         "{csv}"
     );
 }
+
+/// `precursor --mpi` from a binary built without the mpi feature says how to
+/// get one, in one line, before any work.
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn the_mpi_precursor_without_the_mpi_feature_says_how_to_build_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.bin");
+    let (ok, _, err) = run(&[
+        "precursor",
+        "--mpi",
+        "--set",
+        "les.nx=8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("--features mpi"), "{err}");
+    assert!(!out.exists());
+}

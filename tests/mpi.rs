@@ -30,6 +30,14 @@ mod on_mpi {
         std::env::var_os("OMPI_COMM_WORLD_SIZE").is_some()
     }
 
+    /// One mpirun at a time: two starting together race to create Open
+    /// MPI's session directory (/tmp/ompi.<host>.<uid>) and one fails
+    /// ("mkdir ... File exists", seen once in five runs).
+    fn mpirun_turn() -> std::sync::MutexGuard<'static, ()> {
+        static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     /// Run test `name` of this binary on `ranks` MPI ranks; panics with the
     /// ranks' output if any of them failed.
     fn launch(name: &str, ranks: usize) {
@@ -38,11 +46,7 @@ mod on_mpi {
                 "the mpi feature is on but `mpirun` is not on PATH: install Debian's openmpi-bin"
             );
         }
-        // One mpirun at a time: two starting together race to create Open
-        // MPI's session directory (/tmp/ompi.<host>.<uid>) and one fails
-        // ("mkdir ... File exists", seen once in five runs).
-        static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-        let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+        let _turn = mpirun_turn();
         let exe = std::env::current_exe().expect("the test binary's path");
         // Under `timeout`: a rank that fails while its partner waits in a
         // collective would otherwise hang the test for ever.
@@ -177,6 +181,82 @@ mod on_mpi {
             slab.mean_surface_friction_velocity(),
             whole.mean_surface_friction_velocity()
         );
+    }
+
+    /// The Slurm recipe for an MPI precursor, run as a job of 2 tasks would
+    /// run it (mpirun as the launcher), writes the file a single process
+    /// writes, byte for byte.
+    #[test]
+    fn the_mpi_precursor_recipe_writes_the_serial_file() {
+        if under_mpirun() {
+            return; // this test starts its own job
+        }
+        let dir =
+            std::env::temp_dir().join(format!("saltation-mpi-precursor-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let scene = dir.join("scene.toml");
+        std::fs::write(
+            &scene,
+            "[flow]\nmodel = \"les\"\n[les]\nnx = 16\nny = 16\nnz = 16\nprecursor_time = 2.0\n",
+        )
+        .unwrap();
+        let exe = env!("CARGO_BIN_EXE_saltation");
+        let serial = dir.join("serial.bin");
+        let o = Command::new(exe)
+            .args(["precursor", scene.to_str().unwrap(), "--out"])
+            .arg(&serial)
+            .env("CI", "1")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let ranks = dir.join("ranks.bin");
+        let recipe = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/validation/cluster/precursor-mpi.sbatch"
+        );
+        let _turn = mpirun_turn();
+        let o = Command::new("timeout")
+            .args(["300", "bash", recipe])
+            .env("SCENE", &scene)
+            .env("OUT", &ranks)
+            .env("SALTATION", exe)
+            .env("SLURM_NTASKS", "2")
+            .env("MPI_LAUNCHER", "mpirun --oversubscribe -np 2")
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .env("CI", "1")
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(
+            std::fs::read(&serial).unwrap() == std::fs::read(&ranks).unwrap(),
+            "the 2-rank precursor differs from the serial one"
+        );
+        // A job of more ranks than the grid has level pairs: one line.
+        let o = Command::new("timeout")
+            .args(["300", "bash", recipe])
+            .env("SCENE", &scene)
+            .env("OUT", dir.join("too-many.bin"))
+            .env("SALTATION", exe)
+            .env("SLURM_NTASKS", "9")
+            .env("MPI_LAUNCHER", "mpirun --oversubscribe -np 9")
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .env("CI", "1")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success());
+        assert!(
+            err.contains("9 ranks cannot share the grid's 16 z levels"),
+            "{err}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

@@ -334,3 +334,42 @@ fn grain_forces_on_slabs_drive_the_les_as_on_one_rank() {
         }
     }
 }
+
+#[test]
+fn a_precursor_built_on_slabs_is_the_serial_one_byte_for_byte() {
+    use saltation::comm::Comm;
+    use saltation::les::precursor::Precursor;
+    let cfg = small("lasd", 5).config().clone();
+    // Past one record of the spin-up (every simulated second).
+    let duration = 1.1;
+    let serial = Precursor::build(&cfg, duration, &mut |_| {}).unwrap();
+    assert_eq!(serial.spinup.len(), 2);
+    for ranks in [2, 3] {
+        let built = Threads::run(ranks, |comm| {
+            Precursor::build_on_slabs(&cfg, duration, comm, &mut |_| {})
+                .unwrap()
+                .map(|p| (comm.rank(), p.to_bytes()))
+        });
+        assert!(
+            built[1..].iter().all(Option::is_none),
+            "only rank 0 holds it"
+        );
+        let (rank, bytes) = built[0].clone().expect("rank 0 holds the precursor");
+        assert_eq!(rank, 0);
+        assert!(
+            bytes == serial.to_bytes(),
+            "{ranks} ranks: the file differs"
+        );
+    }
+    // A rank count the grid cannot hold: one line, before any step.
+    let e = Threads::run(11, |comm| {
+        Precursor::build_on_slabs(&cfg, duration, comm, &mut |_| {})
+            .unwrap_err()
+            .to_string()
+    });
+    assert!(
+        e[0].contains("11 ranks") && !e[0].contains('\n'),
+        "{}",
+        e[0]
+    );
+}

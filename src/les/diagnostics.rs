@@ -91,30 +91,32 @@ impl LesFlow {
     /// Volume-weighted inner product Σ V (a·b) of two staggered spectral
     /// vector fields (Parseval), per unit density [m⁵ s⁻²].
     fn inner(&self, a: [&[Complex64]; 3], b: [&[Complex64]; 3]) -> f64 {
+        (0..self.grid.nz).fold(0.0, |total, k| total + self.inner_level(a, b, k))
+    }
+
+    /// Level k's term of [`LesFlow::inner`]: its uvp cell's u and v and its
+    /// lower face's w (none at the bed).
+    pub(super) fn inner_level(&self, a: [&[Complex64]; 3], b: [&[Complex64]; 3], k: usize) -> f64 {
         let g = &self.grid;
         let (ns, ny) = (g.splane(), g.ny);
         let area = g.lx * g.ly;
-        let mut total = 0.0;
-        for k in 0..g.nz {
-            let mut plane = [0.0; 3];
-            for (c, p) in plane.iter_mut().enumerate() {
-                if c == 2 && k == 0 {
-                    continue;
-                }
-                let (fa, fb) = (&a[c][k * ns..(k + 1) * ns], &b[c][k * ns..(k + 1) * ns]);
-                for ix in 0..g.nxh() {
-                    let m = if ix == 0 { 1.0 } else { 2.0 };
-                    let mut s = 0.0;
-                    for jy in 0..ny {
-                        let i = ix * ny + jy;
-                        s += fa[i].re * fb[i].re + fa[i].im * fb[i].im;
-                    }
-                    *p += m * s;
-                }
+        let mut plane = [0.0; 3];
+        for (c, p) in plane.iter_mut().enumerate() {
+            if c == 2 && k == 0 && g.starts_at_bed() {
+                continue;
             }
-            total += area * (g.dz_c[k] * (plane[0] + plane[1]) + g.dz_w[k] * plane[2]);
+            let (fa, fb) = (&a[c][k * ns..(k + 1) * ns], &b[c][k * ns..(k + 1) * ns]);
+            for ix in 0..g.nxh() {
+                let m = if ix == 0 { 1.0 } else { 2.0 };
+                let mut s = 0.0;
+                for jy in 0..ny {
+                    let i = ix * ny + jy;
+                    s += fa[i].re * fb[i].re + fa[i].im * fb[i].im;
+                }
+                *p += m * s;
+            }
         }
-        total
+        area * (g.dz_c[k] * (plane[0] + plane[1]) + g.dz_w[k] * plane[2])
     }
 
     /// Resolved kinetic energy per unit density, ½ Σ V |u|² [m⁵ s⁻²].

@@ -16,7 +16,10 @@
 //! re/im f64 pairs, little-endian), then the FNV-1a 64 checksum of every
 //! byte before it. A file that fails any check is refused, never half-used.
 
+use super::slab::Slabs;
+use super::slab_flow::SlabLes;
 use super::{LesConfig, LesFlow};
+use crate::comm::Comm;
 use crate::flow::{Flow, FlowError};
 use crate::numerics::fnv1a64;
 use crate::scene::Closure;
@@ -203,43 +206,11 @@ impl Precursor {
         duration: f64,
         progress: &mut dyn FnMut(f64),
     ) -> Result<Precursor, FlowError> {
-        let key = PrecursorKey::of(cfg, duration);
-        let run_cfg = LesConfig {
-            u_star: U_STAR_REF,
-            cfl: PRECURSOR_CFL,
-            diffusion_number: PRECURSOR_DIFFUSION_NUMBER,
-            noise: PRECURSOR_NOISE,
-            seed: PRECURSOR_SEED,
-            ..cfg.clone()
-        };
-        let mut flow = LesFlow::new(run_cfg);
-        let mut spinup = Vec::new();
-        let mut next_record = 0.0;
-        let mut steps = 0u64;
-        let record = |flow: &LesFlow, next: &mut f64, out: &mut Vec<SpinupSample>| {
-            out.push(SpinupSample {
-                time: flow.time(),
-                resolved_tke: flow.resolved_tke(),
-                stress_deviation: flow.stress_deviation(),
-                u_star_s: flow.mean_surface_friction_velocity(),
-            });
-            *next += RECORD_INTERVAL;
-        };
-        record(&flow, &mut next_record, &mut spinup);
-        while flow.time() < duration {
-            let dt = flow.max_stable_dt().min(duration - flow.time());
-            // The last step may be a sliver; never below a millionth of the CFL step.
-            let dt = dt.max(1e-6 * flow.max_stable_dt());
-            flow.step(dt)?;
-            steps += 1;
-            if flow.time() >= next_record - 1e-9 {
-                record(&flow, &mut next_record, &mut spinup);
-                progress(flow.time());
-            }
-        }
+        let mut flow = LesFlow::new(precursor_run_config(cfg));
+        let (spinup, steps) = develop(&mut flow, duration, progress)?;
         let (u, v, w) = flow.spectral_velocity();
         Ok(Precursor {
-            key,
+            key: PrecursorKey::of(cfg, duration),
             u_star_ref: U_STAR_REF,
             simulated_s: flow.time(),
             steps,
@@ -248,6 +219,37 @@ impl Precursor {
             v: v.to_vec(),
             w: w.to_vec(),
         })
+    }
+
+    /// [`Precursor::build`] with every rank of `comm` together, each
+    /// stepping its z-slab (les::slab_flow): the same steps, records and
+    /// field bit for bit, gathered on the lowest rank, which gets
+    /// `Some(precursor)` (the others `None`). A rank count the grid cannot
+    /// be split into is refused before any step.
+    pub fn build_on_slabs(
+        cfg: &LesConfig,
+        duration: f64,
+        comm: &dyn Comm,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<Option<Precursor>, SlabBuildError> {
+        let whole = LesFlow::new(precursor_run_config(cfg));
+        let slabs = Slabs::even(whole.grid(), comm.size())?;
+        let mut on = OnSlabs {
+            slab: SlabLes::from_whole(&whole, &slabs, comm.rank()),
+            comm,
+        };
+        drop(whole);
+        let (spinup, steps) = develop(&mut on, duration, progress)?;
+        Ok(on.slab.gather_velocity(comm).map(|[u, v, w]| Precursor {
+            key: PrecursorKey::of(cfg, duration),
+            u_star_ref: U_STAR_REF,
+            simulated_s: on.slab.time(),
+            steps,
+            spinup,
+            u,
+            v,
+            w,
+        }))
     }
 
     /// The file's bytes (see the module documentation).
@@ -492,3 +494,104 @@ pub fn equilibration(record: &[SpinupSample]) -> Equilibration {
 
 /// Records in the running mean of [`equilibration`] (10 s at one record a second).
 pub const SMOOTHING: usize = 10;
+/// Why a precursor could not be built on slabs.
+#[derive(Debug, thiserror::Error)]
+pub enum SlabBuildError {
+    #[error(transparent)]
+    Ranks(#[from] super::slab::SlabError),
+    #[error(transparent)]
+    Flow(#[from] FlowError),
+}
+
+/// The particle-free run a precursor develops: the scene's grid and closure
+/// at u*_ref, the precursor's CFL and diffusion numbers, noise and seed.
+fn precursor_run_config(cfg: &LesConfig) -> LesConfig {
+    LesConfig {
+        u_star: U_STAR_REF,
+        cfl: PRECURSOR_CFL,
+        diffusion_number: PRECURSOR_DIFFUSION_NUMBER,
+        noise: PRECURSOR_NOISE,
+        seed: PRECURSOR_SEED,
+        ..cfg.clone()
+    }
+}
+
+/// What developing a precursor needs of the flow: the whole LES on one
+/// rank, or one rank's slab of it with its communicator.
+trait Developing {
+    fn time(&self) -> f64;
+    fn max_stable_dt(&self) -> f64;
+    fn advance(&mut self, dt: f64) -> Result<(), FlowError>;
+    fn sample(&self) -> SpinupSample;
+}
+
+impl Developing for LesFlow {
+    fn time(&self) -> f64 {
+        LesFlow::time(self)
+    }
+    fn max_stable_dt(&self) -> f64 {
+        Flow::max_stable_dt(self)
+    }
+    fn advance(&mut self, dt: f64) -> Result<(), FlowError> {
+        self.step(dt)
+    }
+    fn sample(&self) -> SpinupSample {
+        SpinupSample {
+            time: self.time(),
+            resolved_tke: self.resolved_tke(),
+            stress_deviation: self.stress_deviation(),
+            u_star_s: self.mean_surface_friction_velocity(),
+        }
+    }
+}
+
+struct OnSlabs<'a> {
+    slab: SlabLes,
+    comm: &'a dyn Comm,
+}
+
+impl Developing for OnSlabs<'_> {
+    fn time(&self) -> f64 {
+        self.slab.time()
+    }
+    fn max_stable_dt(&self) -> f64 {
+        self.slab.max_stable_dt()
+    }
+    fn advance(&mut self, dt: f64) -> Result<(), FlowError> {
+        self.slab.step(self.comm, dt)
+    }
+    fn sample(&self) -> SpinupSample {
+        SpinupSample {
+            time: self.slab.time(),
+            resolved_tke: self.slab.resolved_tke(self.comm),
+            stress_deviation: self.slab.stress_deviation(self.comm),
+            u_star_s: self.slab.mean_surface_friction_velocity(),
+        }
+    }
+}
+
+/// Step `flow` from its start to `duration`, recording a [`SpinupSample`]
+/// at the start and every [`RECORD_INTERVAL`]; returns the record and the
+/// number of steps.
+fn develop(
+    flow: &mut impl Developing,
+    duration: f64,
+    progress: &mut dyn FnMut(f64),
+) -> Result<(Vec<SpinupSample>, u64), FlowError> {
+    let mut spinup = vec![flow.sample()];
+    let mut next_record = RECORD_INTERVAL;
+    let mut steps = 0u64;
+    while flow.time() < duration {
+        let dt = flow.max_stable_dt().min(duration - flow.time());
+        // The last step may be a sliver; never below a millionth of the CFL step.
+        let dt = dt.max(1e-6 * flow.max_stable_dt());
+        flow.advance(dt)?;
+        steps += 1;
+        if flow.time() >= next_record - 1e-9 {
+            spinup.push(flow.sample());
+            next_record += RECORD_INTERVAL;
+            progress(flow.time());
+        }
+    }
+    Ok((spinup, steps))
+}

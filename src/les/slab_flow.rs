@@ -78,6 +78,7 @@ pub struct SlabLes {
     whole: Grid,
     levels: Range<usize>,
     layout: Layout,
+    slabs: Slabs,
     pressure: SlabPressure,
     forces: SlabForces,
     /// φ of the projection, this rank's levels.
@@ -145,6 +146,7 @@ impl SlabLes {
                 ranks: slabs.ranks(),
             },
             levels,
+            slabs: slabs.clone(),
             flow,
         }
     }
@@ -217,6 +219,76 @@ impl SlabLes {
     /// The force of this rank's parcels spread since the last step [N].
     pub fn particle_force_total(&self) -> [f64; 3] {
         self.flow.pending
+    }
+
+    /// Simulated time [s].
+    pub fn time(&self) -> f64 {
+        self.flow.time
+    }
+
+    /// The largest stable step of the whole LES [s] (the serial flow's rule
+    /// on the rates reduced over the ranks).
+    pub fn max_stable_dt(&self) -> f64 {
+        self.flow.max_stable_dt()
+    }
+
+    /// `m` values per owned level of every rank, in level order, on every
+    /// rank (padded to the largest slab for the gather, the padding dropped).
+    fn gather_levels(&self, comm: &dyn Comm, mine: &[f64], m: usize) -> Vec<f64> {
+        let widest = (0..self.layout.ranks)
+            .map(|q| self.slabs.levels_of(q).len())
+            .max()
+            .unwrap_or(0);
+        let mut padded = vec![0.0; widest * m];
+        padded[..mine.len()].copy_from_slice(mine);
+        let all = comm.all_gather(&padded);
+        (0..self.layout.ranks)
+            .flat_map(|q| {
+                let n = self.slabs.levels_of(q).len() * m;
+                all[q * widest * m..q * widest * m + n].iter().copied()
+            })
+            .collect()
+    }
+
+    /// [`LesFlow::resolved_tke`] of the whole LES, on every rank: each
+    /// level's terms, summed in level order as the serial flow sums them.
+    pub fn resolved_tke(&self, comm: &dyn Comm) -> f64 {
+        let mine: Vec<f64> = self
+            .flow
+            .owned
+            .clone()
+            .flat_map(|k| self.flow.tke_terms(k))
+            .collect();
+        let all = self.gather_levels(comm, &mine, 2);
+        super::start::resolved_tke_of_levels(&self.whole, all.chunks(2).map(|c| [c[0], c[1]]))
+    }
+
+    /// [`LesFlow::stress_deviation`] of the whole LES, on every rank.
+    pub fn stress_deviation(&self, comm: &dyn Comm) -> f64 {
+        let total = self.flow.stress.total();
+        let all = self.gather_levels(comm, &total[self.flow.owned.clone()], 1);
+        super::start::stress_deviation_of_faces(&self.whole, self.flow.cfg.u_star, &all)
+    }
+
+    /// The whole spectral u, v, w, on the lowest rank (`None` on the
+    /// others), gathered from every rank's own levels.
+    pub fn gather_velocity(&self, comm: &dyn Comm) -> Option<[Vec<Complex64>; 3]> {
+        let ns = self.whole.splane();
+        let ranks = self.layout.ranks;
+        let root = self.layout.rank == 0;
+        let reals = |q: usize| 2 * self.slabs.levels_of(q).len() * ns;
+        let mut send = vec![0; ranks];
+        send[0] = reals(self.layout.rank);
+        let recv: Vec<usize> = (0..ranks)
+            .map(|q| if root { reals(q) } else { 0 })
+            .collect();
+        let zero = Complex64::new(0.0, 0.0);
+        let whole = if root { self.whole.nz * ns } else { 0 };
+        let mut out = [vec![zero; whole], vec![zero; whole], vec![zero; whole]];
+        for (mine, all) in self.owned_velocity().into_iter().zip(out.iter_mut()) {
+            comm.all_to_all_v(crate::comm::as_reals(mine), &send, as_reals_mut(all), &recv);
+        }
+        root.then_some(out)
     }
 
     /// max(|u|/dx, |v|/dy, |w|/dz) over the whole grid [s⁻¹].

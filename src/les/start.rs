@@ -3,6 +3,7 @@
 //! column-primed start), with the diagnostics that measure how far from
 //! equilibrium the turbulence is.
 
+use super::grid::Grid;
 use super::LesFlow;
 use rustfft::num_complex::Complex64;
 use thiserror::Error;
@@ -129,19 +130,25 @@ impl LesFlow {
     /// the kinetic energy less that of the mean modes, per unit volume.
     pub fn resolved_tke(&self) -> f64 {
         let g = &self.grid;
+        resolved_tke_of_levels(g, (0..g.nz).map(|k| self.tke_terms(k)))
+    }
+
+    /// Level k's terms of [`LesFlow::resolved_tke`]: its share of Σ V |u|²
+    /// and of the mean modes' dz-weighted |ū|².
+    pub(super) fn tke_terms(&self, k: usize) -> [f64; 2] {
+        let g = &self.grid;
         let ns = g.splane();
-        let mut mean = 0.0;
-        for k in 0..g.nz {
-            let (u, v) = (self.u[k * ns].norm_sqr(), self.v[k * ns].norm_sqr());
-            let w = if k == 0 {
-                0.0
-            } else {
-                self.w[k * ns].norm_sqr()
-            };
-            mean += g.dz_c[k] * (u + v) + g.dz_w[k] * w;
-        }
-        let area = g.lx * g.ly;
-        (self.kinetic_energy() - 0.5 * area * mean) / (area * g.lz)
+        let (u, v) = (self.u[k * ns].norm_sqr(), self.v[k * ns].norm_sqr());
+        let w = if k == 0 && g.starts_at_bed() {
+            0.0
+        } else {
+            self.w[k * ns].norm_sqr()
+        };
+        let all = [&self.u[..], &self.v[..], &self.w[..]];
+        [
+            self.inner_level(all, all, k),
+            g.dz_c[k] * (u + v) + g.dz_w[k] * w,
+        ]
     }
 
     /// Root-mean-square relative deviation of the total (resolved + SGS) shear
@@ -149,22 +156,38 @@ impl LesFlow {
     /// half of the domain: zero for a boundary layer in equilibrium with the
     /// imposed pressure gradient (docs/model.md §1, eq. 1.1), large while it spins up.
     pub fn stress_deviation(&self) -> f64 {
-        let g = &self.grid;
-        let total = self.stress.total();
-        let us2 = self.cfg.u_star * self.cfg.u_star;
-        let (mut s, mut n) = (0.0, 0.0);
-        for (&z, &t) in g.z_w.iter().zip(&total).skip(1).take(g.nz - 1) {
-            if z > 0.5 * g.lz {
-                break;
-            }
-            let target = us2 * (1.0 - z / g.lz);
-            s += ((t - target) / target).powi(2);
-            n += 1.0;
+        stress_deviation_of_faces(&self.grid, self.cfg.u_star, &self.stress.total())
+    }
+}
+
+/// [`LesFlow::resolved_tke`] from every level's [`LesFlow::tke_terms`], in
+/// level order (whichever rank computed them).
+pub(super) fn resolved_tke_of_levels(g: &Grid, terms: impl Iterator<Item = [f64; 2]>) -> f64 {
+    let (mut twice_ke, mut mean) = (0.0, 0.0);
+    for [e, m] in terms {
+        twice_ke += e;
+        mean += m;
+    }
+    let area = g.lx * g.ly;
+    (0.5 * twice_ke - 0.5 * area * mean) / (area * g.lz)
+}
+
+/// [`LesFlow::stress_deviation`] from the total shear stress at every face
+/// of the whole grid `g` (faces 0..nz, as [`super::StressProfile::total`]).
+pub(super) fn stress_deviation_of_faces(g: &Grid, u_star: f64, total: &[f64]) -> f64 {
+    let us2 = u_star * u_star;
+    let (mut s, mut n) = (0.0f64, 0.0f64);
+    for (&z, &t) in g.z_w.iter().zip(total).skip(1).take(g.nz - 1) {
+        if z > 0.5 * g.lz {
+            break;
         }
-        if n > 0.0 {
-            (s / n).sqrt()
-        } else {
-            0.0
-        }
+        let target = us2 * (1.0 - z / g.lz);
+        s += ((t - target) / target).powi(2);
+        n += 1.0;
+    }
+    if n > 0.0 {
+        (s / n).sqrt()
+    } else {
+        0.0
     }
 }

@@ -13,6 +13,7 @@
 use super::grid::Grid;
 use super::pressure::{correct_level, divergence_level, Pressure};
 use crate::comm::{as_reals, as_reals_mut, Comm};
+use rayon::prelude::*;
 use rustfft::num_complex::Complex64;
 use std::ops::Range;
 use thiserror::Error;
@@ -213,24 +214,27 @@ impl SlabPressure {
             self.above(),
             as_reals_mut(&mut self.halo),
         );
-        for k in 0..levels {
-            let kg = mine.start + k;
-            let w_above = if k + 1 < levels {
-                Some(&w[(k + 1) * ns..(k + 2) * ns])
-            } else if kg + 1 < g.nz {
-                Some(&self.halo[..])
-            } else {
-                None
-            };
-            divergence_level(
-                g,
-                kg,
-                &u[k * ns..(k + 1) * ns],
-                &v[k * ns..(k + 1) * ns],
-                &w[k * ns..(k + 1) * ns],
-                w_above,
-                &mut phi[k * ns..(k + 1) * ns],
-            );
+        {
+            let (u, v, w, halo) = (&*u, &*v, &*w, &self.halo[..]);
+            phi.par_chunks_mut(ns).enumerate().for_each(|(k, rk)| {
+                let kg = mine.start + k;
+                let w_above = if k + 1 < levels {
+                    Some(&w[(k + 1) * ns..(k + 2) * ns])
+                } else if kg + 1 < g.nz {
+                    Some(halo)
+                } else {
+                    None
+                };
+                divergence_level(
+                    g,
+                    kg,
+                    &u[k * ns..(k + 1) * ns],
+                    &v[k * ns..(k + 1) * ns],
+                    &w[k * ns..(k + 1) * ns],
+                    w_above,
+                    rk,
+                );
+            });
         }
         self.solve(g, comm, phi);
         // The correction of the first level needs φ of the previous rank's last level.
@@ -240,26 +244,25 @@ impl SlabPressure {
             self.below(),
             as_reals_mut(&mut self.halo),
         );
-        for k in 0..levels {
-            let kg = mine.start + k;
-            let p_below = if k > 0 {
-                Some(&phi[(k - 1) * ns..k * ns])
-            } else if kg > 0 {
-                Some(&self.halo[..])
-            } else {
-                None
-            };
-            let r = k * ns..(k + 1) * ns;
-            correct_level(
-                g,
-                kg,
-                &mut u[r.clone()],
-                &mut v[r.clone()],
-                &mut w[r.clone()],
-                &phi[r],
-                p_below,
-            );
-        }
+        let (phi, halo) = (&*phi, &self.halo[..]);
+        (
+            u.par_chunks_mut(ns),
+            v.par_chunks_mut(ns),
+            w.par_chunks_mut(ns),
+        )
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(k, (uk, vk, wk))| {
+                let kg = mine.start + k;
+                let p_below = if k > 0 {
+                    Some(&phi[(k - 1) * ns..k * ns])
+                } else if kg > 0 {
+                    Some(halo)
+                } else {
+                    None
+                };
+                correct_level(g, kg, uk, vk, wk, &phi[k * ns..(k + 1) * ns], p_below);
+            });
     }
 }
 

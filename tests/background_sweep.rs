@@ -110,3 +110,53 @@ fn parking_commits_the_checkpoints_in_progress_and_only_them() {
     .stdout;
     assert_eq!(parked, vec![3u8; 64]);
 }
+
+#[test]
+fn pinning_records_the_commit_whose_binary_runs_the_sweep() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = dir.path();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::create_dir_all(repo.join("validation")).unwrap();
+    std::fs::copy(
+        root.join("validation/les-sweep-background.sh"),
+        repo.join("validation/les-sweep-background.sh"),
+    )
+    .unwrap();
+    std::fs::copy(root.join(".gitignore"), repo.join(".gitignore")).unwrap();
+    std::fs::write(repo.join("notes.txt"), "one\n").unwrap();
+    git(repo, &["init", "-q"]);
+    git(repo, &["add", "."]);
+    git(repo, &["commit", "-q", "-m", "first"]);
+    let first = String::from_utf8(git(repo, &["rev-parse", "HEAD"]).stdout).unwrap();
+    std::fs::write(repo.join("notes.txt"), "two\n").unwrap();
+    git(repo, &["commit", "-q", "-am", "second"]);
+    let pin = |args: &[&str]| {
+        Command::new("bash")
+            .arg(repo.join("validation/les-sweep-background.sh"))
+            .args(args)
+            .env("GIT_AUTHOR_NAME", "test")
+            .env("GIT_AUTHOR_EMAIL", "test@example.org")
+            .env("GIT_COMMITTER_NAME", "test")
+            .env("GIT_COMMITTER_EMAIL", "test@example.org")
+            .env("OUT", "data/les-resolution")
+            .output()
+            .unwrap()
+    };
+    // The first commit, by a short name, into the directory OUT names.
+    let o = pin(&["--pin", "HEAD~1"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let file = repo.join("data/les-resolution/build-commit");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), first);
+    let shown = git(repo, &["show", "--name-only", "--format=%s", "HEAD"]);
+    let shown = String::from_utf8_lossy(&shown.stdout);
+    assert!(shown.contains("pin data/les-resolution"), "{shown}");
+    assert!(
+        shown.contains("data/les-resolution/build-commit"),
+        "{shown}"
+    );
+    assert!(!shown.contains("notes.txt"), "{shown}");
+    // Not a commit: refused, the pin unchanged.
+    let o = pin(&["--pin", "no-such-commit"]);
+    assert!(!o.status.success());
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), first);
+}

@@ -21,6 +21,13 @@
 # Stop both: kill $(cat out/les-sweep.pids). SIGTERM makes the cases in
 # progress write a checkpoint of their last step first; wait for the sweep to
 # exit (a few seconds), then --park.
+# A sweep directory may pin the commit whose binary runs it:
+#   bash validation/les-sweep-background.sh --pin [COMMIT]   (default HEAD)
+# writes and commits $dir/build-commit. Every later start then builds that
+# commit in a git worktree (out/pinned-<commit>, target out/pinned-target)
+# and runs its binary, so that work on main that changes outputs or the
+# checkpoints' contents (the random generator, say) never reaches a sweep in
+# progress; the table is then one version's. Remove the file to unpin.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dir=${OUT:-data/les-sweep}
@@ -39,10 +46,29 @@ if [ "${1:-}" = "--park" ]; then
   echo "parked: $(echo $parked | tr '\n' ' ')"
   exit 0
 fi
-cargo build --release
+if [ "${1:-}" = "--pin" ]; then
+  commit=$(git rev-parse --verify "${2:-HEAD}^{commit}")
+  mkdir -p "$dir"
+  echo "$commit" > "$dir/build-commit"
+  git add -- "$dir/build-commit"
+  git commit -q --only -m "Sweep: pin $dir to the binary of ${commit:0:12}" -- "$dir/build-commit"
+  echo "pinned $dir to $commit"
+  exit 0
+fi
 mkdir -p out
+if [ -f "$dir/build-commit" ]; then
+  pin=$(tr -d '[:space:]' < "$dir/build-commit")
+  tree=out/pinned-$pin
+  if [ ! -d "$tree" ]; then git worktree add --detach "$tree" "$pin"; fi
+  cargo build --release --manifest-path "$tree/Cargo.toml" --target-dir out/pinned-target
+  binary=out/pinned-target/release/saltation
+  echo "running the binary of pinned commit $pin ($dir/build-commit)"
+else
+  cargo build --release
+  binary=target/release/saltation
+fi
 # A copy of the binary, so that rebuilding while the sweep runs changes nothing.
-cp target/release/saltation "out/saltation-$name"
+cp "$binary" "out/saltation-$name"
 sweep=${SWEEP:-validation/sweeps/les.toml}
 # shellcheck disable=SC2086 # SWEEP_ARGS is a list of words
 nohup nice -n 19 "out/saltation-$name" sweep "$sweep" \

@@ -38,6 +38,18 @@ fn park(repo: &Path) -> Output {
         .unwrap()
 }
 
+/// The script and the repository's .gitignore, copied into `repo`.
+fn copy_script(repo: &Path) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::create_dir_all(repo.join("validation")).unwrap();
+    std::fs::copy(
+        root.join("validation/les-sweep-background.sh"),
+        repo.join("validation/les-sweep-background.sh"),
+    )
+    .unwrap();
+    std::fs::copy(root.join(".gitignore"), repo.join(".gitignore")).unwrap();
+}
+
 fn text(o: &Output) -> String {
     format!(
         "{}{}",
@@ -50,14 +62,7 @@ fn text(o: &Output) -> String {
 fn parking_commits_the_checkpoints_in_progress_and_only_them() {
     let dir = tempfile::tempdir().unwrap();
     let repo = dir.path();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    std::fs::create_dir_all(repo.join("validation")).unwrap();
-    std::fs::copy(
-        root.join("validation/les-sweep-background.sh"),
-        repo.join("validation/les-sweep-background.sh"),
-    )
-    .unwrap();
-    std::fs::copy(root.join(".gitignore"), repo.join(".gitignore")).unwrap();
+    copy_script(repo);
     let cases = repo.join("data/les-sweep/cases");
     std::fs::create_dir_all(&cases).unwrap();
     std::fs::write(cases.join("c0000.csv"), "case\nc0000\n").unwrap();
@@ -115,14 +120,7 @@ fn parking_commits_the_checkpoints_in_progress_and_only_them() {
 fn pinning_records_the_commit_whose_binary_runs_the_sweep() {
     let dir = tempfile::tempdir().unwrap();
     let repo = dir.path();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    std::fs::create_dir_all(repo.join("validation")).unwrap();
-    std::fs::copy(
-        root.join("validation/les-sweep-background.sh"),
-        repo.join("validation/les-sweep-background.sh"),
-    )
-    .unwrap();
-    std::fs::copy(root.join(".gitignore"), repo.join(".gitignore")).unwrap();
+    copy_script(repo);
     std::fs::write(repo.join("notes.txt"), "one\n").unwrap();
     git(repo, &["init", "-q"]);
     git(repo, &["add", "."]);

@@ -10,26 +10,13 @@ use saltation::les::LesFlow;
 use saltation::scene::Scene;
 use std::f64::consts::PI;
 
-fn scene(overrides: &[&str]) -> Scene {
-    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scene::default()
-        .with_overrides(&o)
-        .expect("valid test scene")
-}
+mod common;
+use common::{scene, STRETCHED_TEST_LES};
 
 /// A small stretched LES scene: 16 × 12 × 20 cells over 2 × 1.5 × 1 m.
 fn small(extra: &[&str]) -> Scene {
-    let mut o = vec![
-        "domain.lx=2.0",
-        "domain.ly=1.5",
-        "domain.lz=1.0",
-        "les.nx=16",
-        "les.ny=12",
-        "les.nz=20",
-        "les.stretching=2.0",
-        "les.noise=0.3",
-        "les.cfl=0.2",
-    ];
+    let mut o = STRETCHED_TEST_LES.to_vec();
+    o.push("les.cfl=0.2");
     o.extend_from_slice(extra);
     scene(&o)
 }

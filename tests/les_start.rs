@@ -249,18 +249,13 @@ fn bad_precursors_and_unprimable_scenes_are_one_line_errors() {
 
 /// The 16 × 12 × 20 stretched test LES of tests/les.rs, developed for 2 s.
 fn developed(cfl: f64, diffusion: f64) -> LesFlow {
-    let s = scene(&[
-        "domain.lx=2.0",
-        "domain.ly=1.5",
-        "domain.lz=1.0",
-        "les.nx=16",
-        "les.ny=12",
-        "les.nz=20",
-        "les.stretching=2.0",
-        "les.noise=0.3",
-        &format!("les.cfl={cfl}"),
-        &format!("les.diffusion_number={diffusion}"),
-    ]);
+    let (cfl, diffusion) = (
+        format!("les.cfl={cfl}"),
+        format!("les.diffusion_number={diffusion}"),
+    );
+    let mut o = common::STRETCHED_TEST_LES.to_vec();
+    o.extend([cfl.as_str(), diffusion.as_str()]);
+    let s = scene(&o);
     LesFlow::from_scene(&s).unwrap()
 }
 

@@ -6,6 +6,8 @@
 //!
 //!   cargo test --release --features mpi --test mpi
 
+mod common;
+
 #[cfg(not(feature = "mpi"))]
 #[test]
 fn mpi_tests_need_the_mpi_feature() {
@@ -128,23 +130,9 @@ mod on_mpi {
         use saltation::les::slab_flow::SlabLes;
         use saltation::les::LesFlow;
         let world = World::init().expect("MPI starts");
-        let o: Vec<String> = [
-            "domain.lx=2.0",
-            "domain.ly=1.5",
-            "domain.lz=1.0",
-            "les.nx=16",
-            "les.ny=12",
-            "les.nz=14",
-            "les.stretching=2.0",
-            "les.noise=0.3",
-            "les.closure_interval=2",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        let scene = saltation::scene::Scene::default()
-            .with_overrides(&o)
-            .unwrap();
+        let mut o = crate::common::STRETCHED_TEST_LES.to_vec();
+        o.push("les.closure_interval=2");
+        let scene = crate::common::scene(&o);
         let start = LesFlow::from_scene(&scene).unwrap();
         let mut whole = LesFlow::from_scene(&scene).unwrap();
         let slabs = Slabs::even(start.grid(), world.size()).unwrap();

@@ -7,31 +7,20 @@ use saltation::flow::Flow;
 use saltation::les::slab::Slabs;
 use saltation::les::slab_flow::SlabLes;
 use saltation::les::LesFlow;
-use saltation::scene::Scene;
+
+mod common;
+use common::{scene, STRETCHED_TEST_LES};
 
 /// The 16 × 12 × 20 stretched test LES of tests/les.rs, with the closure
 /// given (the LASD coefficients updated every `interval` steps).
 fn small(closure: &str, interval: u32) -> LesFlow {
-    let o: Vec<String> = [
-        "domain.lx=2.0",
-        "domain.ly=1.5",
-        "domain.lz=1.0",
-        "les.nx=16",
-        "les.ny=12",
-        "les.nz=20",
-        "les.stretching=2.0",
-        "les.noise=0.3",
-        "les.cfl=0.3",
-        &format!("les.closure={closure}"),
-        &format!("les.closure_interval={interval}"),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let s = Scene::default()
-        .with_overrides(&o)
-        .expect("valid test scene");
-    LesFlow::from_scene(&s).unwrap()
+    let (closure, interval) = (
+        format!("les.closure={closure}"),
+        format!("les.closure_interval={interval}"),
+    );
+    let mut o = STRETCHED_TEST_LES.to_vec();
+    o.extend(["les.cfl=0.3", closure.as_str(), interval.as_str()]);
+    LesFlow::from_scene(&scene(&o)).unwrap()
 }
 
 /// The serial run: its steps and final state.

@@ -160,30 +160,82 @@ impl Pressure {
             0..g.nxh(),
             "the serial projection needs every column"
         );
-        let (nz, ns) = (g.nz, g.splane());
-        {
-            let (u, v, w) = (&*u, &*v, &*w);
-            phi.par_chunks_mut(ns).enumerate().for_each(|(k, rk)| {
-                let plane = |k: usize| k * ns..(k + 1) * ns;
-                let w_above = (k + 1 < nz).then(|| &w[plane(k + 1)]);
-                divergence_level(g, k, &u[plane(k)], &v[plane(k)], &w[plane(k)], w_above, rk);
-            });
-        }
+        divergence_levels(g, 0, u, v, w, None, phi);
         self.solve(g, phi);
-        let phi = &*phi;
-        (
-            u.par_chunks_mut(ns),
-            v.par_chunks_mut(ns),
-            w.par_chunks_mut(ns),
-        )
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(k, (uk, vk, wk))| {
-                let pk = &phi[k * ns..(k + 1) * ns];
-                let p_below = (k > 0).then(|| &phi[(k - 1) * ns..k * ns]);
-                correct_level(g, k, uk, vk, wk, pk, p_below);
-            });
+        correct_levels(g, 0, u, v, w, phi, None);
     }
+}
+
+/// [`divergence_level`] of every level of `u`, `v`, `w` (planes of levels
+/// `first..`, all of the grid or one rank's slab) into `phi`, in parallel
+/// over the levels; `w_top` is w of the face above the last level, from the
+/// next rank (`None` when the last level is the grid's, under the top).
+pub fn divergence_levels(
+    g: &Grid,
+    first: usize,
+    u: &[Complex64],
+    v: &[Complex64],
+    w: &[Complex64],
+    w_top: Option<&[Complex64]>,
+    phi: &mut [Complex64],
+) {
+    let ns = g.splane();
+    let levels = phi.len() / ns;
+    let plane = |k: usize| k * ns..(k + 1) * ns;
+    phi.par_chunks_mut(ns).enumerate().for_each(|(k, rk)| {
+        let w_above = if k + 1 < levels {
+            Some(&w[plane(k + 1)])
+        } else {
+            w_top
+        };
+        divergence_level(
+            g,
+            first + k,
+            &u[plane(k)],
+            &v[plane(k)],
+            &w[plane(k)],
+            w_above,
+            rk,
+        );
+    });
+}
+
+/// [`correct_level`] of every level (planes of levels `first..`), in
+/// parallel over the levels; `phi_below` is φ of the level below the first,
+/// from the previous rank (`None` when the first level is the bed's).
+pub fn correct_levels(
+    g: &Grid,
+    first: usize,
+    u: &mut [Complex64],
+    v: &mut [Complex64],
+    w: &mut [Complex64],
+    phi: &[Complex64],
+    phi_below: Option<&[Complex64]>,
+) {
+    let ns = g.splane();
+    (
+        u.par_chunks_mut(ns),
+        v.par_chunks_mut(ns),
+        w.par_chunks_mut(ns),
+    )
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(k, (uk, vk, wk))| {
+            let p_below = if k > 0 {
+                Some(&phi[(k - 1) * ns..k * ns])
+            } else {
+                phi_below
+            };
+            correct_level(
+                g,
+                first + k,
+                uk,
+                vk,
+                wk,
+                &phi[k * ns..(k + 1) * ns],
+                p_below,
+            );
+        });
 }
 
 /// The right-hand side of level `k`: r = i kx u* + i ky v* + (w*_{k+1} − w*_k)/dz_c[k]

@@ -11,9 +11,8 @@
 //! any rank count and any transport (the tests compare them).
 
 use super::grid::Grid;
-use super::pressure::{correct_level, divergence_level, Pressure};
+use super::pressure::{correct_levels, divergence_levels, Pressure};
 use crate::comm::{as_reals, as_reals_mut, Comm};
-use rayon::prelude::*;
 use rustfft::num_complex::Complex64;
 use std::ops::Range;
 use thiserror::Error;
@@ -214,28 +213,8 @@ impl SlabPressure {
             self.above(),
             as_reals_mut(&mut self.halo),
         );
-        {
-            let (u, v, w, halo) = (&*u, &*v, &*w, &self.halo[..]);
-            phi.par_chunks_mut(ns).enumerate().for_each(|(k, rk)| {
-                let kg = mine.start + k;
-                let w_above = if k + 1 < levels {
-                    Some(&w[(k + 1) * ns..(k + 2) * ns])
-                } else if kg + 1 < g.nz {
-                    Some(halo)
-                } else {
-                    None
-                };
-                divergence_level(
-                    g,
-                    kg,
-                    &u[k * ns..(k + 1) * ns],
-                    &v[k * ns..(k + 1) * ns],
-                    &w[k * ns..(k + 1) * ns],
-                    w_above,
-                    rk,
-                );
-            });
-        }
+        let top = mine.end < g.nz;
+        divergence_levels(g, mine.start, u, v, w, top.then_some(&self.halo[..]), phi);
         self.solve(g, comm, phi);
         // The correction of the first level needs φ of the previous rank's last level.
         comm.shift(
@@ -244,25 +223,16 @@ impl SlabPressure {
             self.below(),
             as_reals_mut(&mut self.halo),
         );
-        let (phi, halo) = (&*phi, &self.halo[..]);
-        (
-            u.par_chunks_mut(ns),
-            v.par_chunks_mut(ns),
-            w.par_chunks_mut(ns),
-        )
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(k, (uk, vk, wk))| {
-                let kg = mine.start + k;
-                let p_below = if k > 0 {
-                    Some(&phi[(k - 1) * ns..k * ns])
-                } else if kg > 0 {
-                    Some(halo)
-                } else {
-                    None
-                };
-                correct_level(g, kg, uk, vk, wk, &phi[k * ns..(k + 1) * ns], p_below);
-            });
+        let bottom = mine.start > 0;
+        correct_levels(
+            g,
+            mine.start,
+            u,
+            v,
+            w,
+            phi,
+            bottom.then_some(&self.halo[..]),
+        );
     }
 }
 

@@ -229,13 +229,7 @@ impl LesFlow {
             self.w[k * ns] = Complex64::new(0.0, 0.0);
         }
         if project {
-            self.pressure.project(
-                &self.grid,
-                &mut self.u,
-                &mut self.v,
-                &mut self.w,
-                &mut self.phi,
-            );
+            self.project();
         }
         self.have_history = false;
         self.dt_prev = 0.0;
@@ -488,6 +482,15 @@ impl LesFlow {
     fn advance(&mut self, dt: f64) {
         let t0 = Instant::now();
         self.add_increment(dt);
+        self.project();
+        self.source_applied();
+        if self.profiling {
+            self.times.pressure += t0.elapsed().as_secs_f64();
+        }
+    }
+
+    /// Make the velocity divergence-free (the serial projection, every level).
+    fn project(&mut self) {
         self.pressure.project(
             &self.grid,
             &mut self.u,
@@ -495,10 +498,6 @@ impl LesFlow {
             &mut self.w,
             &mut self.phi,
         );
-        self.source_applied();
-        if self.profiling {
-            self.times.pressure += t0.elapsed().as_secs_f64();
-        }
     }
 
     /// The particle source has entered the state: clear its bookkeeping.

@@ -13,6 +13,19 @@ pub fn scene(overrides: &[&str]) -> Scene {
         .expect("valid test scene")
 }
 
+/// The stretched test LES: 16 × 12 × 20 cells over 2 × 1.5 × 1 m,
+/// stretching 2, noisy start (the scene keys; add the closure, CFL...).
+pub const STRETCHED_TEST_LES: [&str; 8] = [
+    "domain.lx=2.0",
+    "domain.ly=1.5",
+    "domain.lz=1.0",
+    "les.nx=16",
+    "les.ny=12",
+    "les.nz=20",
+    "les.stretching=2.0",
+    "les.noise=0.3",
+];
+
 /// The `saltation` binary of this build.
 pub fn saltation() -> Command {
     Command::new(env!("CARGO_BIN_EXE_saltation"))

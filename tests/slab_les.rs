@@ -362,3 +362,36 @@ fn a_precursor_built_on_slabs_is_the_serial_one_byte_for_byte() {
         e[0]
     );
 }
+
+/// A whole state with a source spread but not yet applied splits into slabs
+/// that apply it: the next step matches the serial one.
+#[test]
+fn a_pending_source_is_split_with_the_state() {
+    use saltation::comm::Comm;
+    let start = small("lasd", 2);
+    let (pos, force) = parcels(&start);
+    let mut primed = LesFlow::new(start.config().clone());
+    let [x, y, z] = refs(&pos);
+    let [fx, fy, fz] = refs(&force);
+    primed.add_particle_forces(x, y, z, fx, fy, fz);
+    let total = primed.particle_force_total();
+    let slabs = Slabs::even(start.grid(), 3).unwrap();
+    let dt = 0.4 * start.max_stable_dt();
+    let got = Threads::run(3, |comm| {
+        let mut slab = SlabLes::from_whole(&primed, &slabs, comm.rank());
+        let pending = slab.particle_force_total();
+        slab.step(comm, dt).unwrap();
+        let [u, ..] = slab.owned_velocity();
+        (slab.levels(), u.to_vec(), pending)
+    });
+    let mut whole = LesFlow::new(start.config().clone());
+    whole.add_particle_forces(x, y, z, fx, fy, fz);
+    whole.step(dt).unwrap();
+    let ns = whole.grid().splane();
+    let (u, _, _) = whole.spectral_velocity();
+    for (r, (levels, su, pending)) in got.iter().enumerate() {
+        let want = &u[levels.start * ns..levels.end * ns];
+        assert!(bits(su) == bits(want), "rank {r}: u differs");
+        assert_eq!(*pending, if r == 0 { total } else { [0.0; 3] });
+    }
+}

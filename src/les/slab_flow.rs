@@ -88,7 +88,8 @@ pub struct SlabLes {
 impl SlabLes {
     /// Rank `rank`'s slab of `whole` split by `slabs`: its levels of the
     /// state (velocity, Adams–Bashforth history, closure averages and
-    /// coefficients, clocks) copied from `whole`, which every rank builds
+    /// coefficients, a particle source not yet applied, clocks) copied from
+    /// `whole`, which every rank builds
     /// alike (the initial field or a precursor), and its physical fields
     /// derived from them. The stability rates are `whole`'s, global.
     pub fn from_whole(whole: &LesFlow, slabs: &Slabs, rank: usize) -> SlabLes {
@@ -122,6 +123,12 @@ impl SlabLes {
         }
         s.initialized = t.initialized;
         s.lag_dt = t.lag_dt;
+        // A particle source spread but not yet applied: its planes, and its
+        // total counted once, on the lowest rank.
+        flow.src
+            .copy_from_slice(&whole.src[3 * lo * pp..3 * hi * pp]);
+        flow.has_src = whole.has_src;
+        flow.pending = if rank == 0 { whole.pending } else { [0.0; 3] };
         flow.dt_prev = whole.dt_prev;
         flow.have_history = whole.have_history;
         flow.steps = whole.steps;

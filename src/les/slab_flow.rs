@@ -89,9 +89,10 @@ impl SlabLes {
     /// Rank `rank`'s slab of `whole` split by `slabs`: its levels of the
     /// state (velocity, Adams–Bashforth history, closure averages and
     /// coefficients, a particle source not yet applied, clocks) copied from
-    /// `whole`, which every rank builds
-    /// alike (the initial field or a precursor), and its physical fields
-    /// derived from them. The stability rates are `whole`'s, global.
+    /// `whole`, which every rank builds alike (the initial field or a
+    /// precursor), and its physical fields derived from them. The stability
+    /// rates are `whole`'s, global. `whole` is finite (every state a step or
+    /// a start leaves is, or it stopped with a diagnosis).
     pub fn from_whole(whole: &LesFlow, slabs: &Slabs, rank: usize) -> SlabLes {
         let g = &whole.grid;
         assert_eq!(

@@ -50,6 +50,14 @@ mod on_mpi {
         }
         let _turn = mpirun_turn();
         let exe = std::env::current_exe().expect("the test binary's path");
+        // Each rank's output to its own file: on one stream the ranks'
+        // writes interleave within lines (a summary split in two was seen).
+        let logs = std::env::temp_dir().join(format!(
+            "saltation-mpi-{}-{}",
+            std::process::id(),
+            name.replace("::", "-")
+        ));
+        std::fs::remove_dir_all(&logs).ok();
         // Under `timeout`: a rank that fails while its partner waits in a
         // collective would otherwise hang the test for ever.
         let out = Command::new("timeout")
@@ -59,7 +67,9 @@ mod on_mpi {
                 "-np",
                 &ranks.to_string(),
                 "--oversubscribe",
+                "--output-filename",
             ])
+            .arg(&logs)
             // The CI and these machines run as root, which Open MPI refuses
             // unless told twice.
             .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
@@ -68,19 +78,33 @@ mod on_mpi {
             .args([name, "--exact", "--test-threads=1", "--nocapture"])
             .output()
             .unwrap_or_else(|e| panic!("`timeout` (coreutils) cannot be started ({e})"));
+        // Open MPI 4 writes <dir>/1/rank.<r>/stdout (and stderr).
+        let rank_output = |r: usize, stream: &str| {
+            std::fs::read_to_string(logs.join(format!("1/rank.{r}/{stream}"))).unwrap_or_default()
+        };
+        let all = (0..ranks)
+            .map(|r| {
+                format!(
+                    "rank {r} stdout:\n{}\nrank {r} stderr:\n{}",
+                    rank_output(r, "stdout"),
+                    rank_output(r, "stderr")
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
         assert!(
             out.status.success(),
-            "{ranks} ranks of {name} failed:\n{}\n{}",
+            "{ranks} ranks of {name} failed:\n{}\n{}\n{all}",
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );
-        let text = String::from_utf8_lossy(&out.stdout);
-        assert_eq!(
-            // The ranks' lines interleave; each ends with its own summary.
-            text.matches("test result: ok. 1 passed").count(),
-            ranks,
-            "every rank ran the test:\n{text}"
-        );
+        for r in 0..ranks {
+            assert!(
+                rank_output(r, "stdout").contains("test result: ok. 1 passed"),
+                "rank {r} did not run the test:\n{all}"
+            );
+        }
+        std::fs::remove_dir_all(&logs).ok();
     }
 
     /// Random velocities as the LES keeps them, the same on every rank.

@@ -403,6 +403,13 @@ fn cmd_precursor(
     mpi: bool,
 ) -> Result<()> {
     use saltation::les::precursor::{Precursor, PrecursorKey};
+    // Before anything is read or written.
+    #[cfg(not(feature = "mpi"))]
+    if mpi {
+        anyhow::bail!(
+            "--mpi: this saltation was built without the mpi feature; rebuild with `cargo build --release --features mpi` (needs Debian's libopenmpi-dev, openmpi-bin and libclang-dev) and start it under mpirun"
+        );
+    }
     let mut set = set;
     if scene_path.is_none() {
         set.insert(0, "flow.model=les".to_string());
@@ -423,12 +430,6 @@ fn cmd_precursor(
     } else {
         None
     };
-    #[cfg(not(feature = "mpi"))]
-    if mpi {
-        anyhow::bail!(
-            "--mpi: this saltation was built without the mpi feature; rebuild with `cargo build --release --features mpi` (needs Debian's libopenmpi-dev, openmpi-bin and libclang-dev) and start it under mpirun"
-        );
-    }
     #[cfg(feature = "mpi")]
     let lead = world
         .as_ref()

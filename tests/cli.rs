@@ -366,7 +366,7 @@ fn fit_refuses_a_bed_of_mixed_turbulence_unless_allowed() {
 #[test]
 fn the_mpi_precursor_without_the_mpi_feature_says_how_to_build_it() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("p.bin");
+    let out = dir.path().join("not-yet").join("p.bin");
     let (ok, _, err) = run(&[
         "precursor",
         "--mpi",
@@ -378,5 +378,8 @@ fn the_mpi_precursor_without_the_mpi_feature_says_how_to_build_it() {
     assert!(!ok);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("--features mpi"), "{err}");
-    assert!(!out.exists());
+    assert!(
+        !out.parent().unwrap().exists(),
+        "nothing made before the refusal"
+    );
 }

@@ -503,8 +503,7 @@ pub const PRIMING_WINDOWS_PER_RUN: f64 = 24.0;
 pub fn column_steady_state(
     scene: &Scene,
 ) -> Result<(Simulation<ColumnFlow>, Option<f64>), SimError> {
-    let mut last = None;
-    for window in PRIMING_WINDOWS {
+    let run = |window: f64| -> Result<(Simulation<ColumnFlow>, bool), SimError> {
         let mut s = scene.clone();
         s.flow.model = FlowModel::Column;
         s.run.spinup = 0.0;
@@ -515,12 +514,16 @@ pub fn column_steady_state(
         let flow = ColumnFlow::from_scene(&s);
         let (out, sim) =
             run_simulation_primed(&s, Simulation::new(&s, flow)?, Vec::new(), None, None)?;
-        if out.summary.steady {
+        Ok((sim, out.summary.steady))
+    };
+    let (rungs, longest) = PRIMING_WINDOWS.split_at(PRIMING_WINDOWS.len() - 1);
+    for &window in rungs {
+        if let (sim, true) = run(window)? {
             return Ok((sim, Some(window)));
         }
-        last = Some(sim);
     }
-    Ok((last.expect("PRIMING_WINDOWS is not empty"), None))
+    let (sim, steady) = run(longest[0])?;
+    Ok((sim, steady.then_some(longest[0])))
 }
 
 /// The model `auto` stands for ("model only what a scene requires"): the

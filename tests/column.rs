@@ -46,22 +46,40 @@ fn without_grains_both_schemes_hold_the_log_law() {
     }
 }
 
+/// The bed momentum balance of steady saltation: the air stress at the bed plus
+/// the grains' stress there carry the imposed ρ u*² (Kok & Renno 2009, the
+/// steady-state condition of COMSALT). The grain step hands the air exactly the
+/// momentum the grains gain, so the balance closes to the window's noise; a
+/// reaction of the whole step for an impacting grain (not only its part before
+/// the crossing) put it 1 % (S1, u* = 0.4) and 4 % (100 µm, u* = 0.8) high.
 #[test]
 fn steady_saltation_carries_the_imposed_stress_to_the_bed() {
-    let s = run(&["run.window=4"]);
-    assert!(s.steady);
-    let rho = 1.34;
-    let imposed = rho * 0.4f64.powi(2);
-    let air = rho * (s.u_star_eq.powi(2) + s.u_star_eq_sd.powi(2));
-    let carried = air + s.grain_stress_bed;
-    assert!(
-        (carried / imposed - 1.0).abs() < 0.02,
-        "air {air} + grains {} vs {imposed}",
-        s.grain_stress_bed
-    );
-    // Grains carry most of it: the air stress at the bed is near the impact threshold.
-    assert!(s.grain_stress_bed > air);
-    assert!(s.mass_budget_residual.abs() < 1e-12);
+    for (overrides, u_star) in [
+        (vec!["run.window=4"], 0.4),
+        (
+            vec![
+                "run.window=4",
+                "bed.mean_diameter=100e-6",
+                "forcing.u_star=0.8",
+            ],
+            0.8,
+        ),
+    ] {
+        let s = run(&overrides);
+        assert!(s.steady, "{overrides:?}: not steady");
+        let rho = 1.34;
+        let imposed = rho * u_star * u_star;
+        let air = rho * (s.u_star_eq.powi(2) + s.u_star_eq_sd.powi(2));
+        let carried = air + s.grain_stress_bed;
+        assert!(
+            (carried / imposed - 1.0).abs() < 0.003,
+            "{overrides:?}: air {air} + grains {} = {carried} vs {imposed}",
+            s.grain_stress_bed
+        );
+        // Grains carry most of it: the air stress at the bed is near the impact threshold.
+        assert!(s.grain_stress_bed > air, "{overrides:?}");
+        assert!(s.mass_budget_residual.abs() < 1e-12, "{overrides:?}");
+    }
 }
 
 #[test]

@@ -304,3 +304,67 @@ fn uniform_bed_and_fluid_threshold() {
         max_relative = 1e-12
     );
 }
+
+/// Newton's third law across the grain step: over whole hops, launch to impact,
+/// the horizontal momentum the parcels gain from the air equals what the air is
+/// handed as reaction, to round-off. An impacting parcel keeps only the part of
+/// its last step before the bed crossing (its state is interpolated there), so
+/// the air must be handed only that part of the last step's drag; handing it
+/// the whole step's breaks the balance at first order in dt.
+#[test]
+fn air_and_parcels_exchange_streamwise_momentum_exactly_up_to_the_impact() {
+    use saltation::flow::{Domain, Flow, PrescribedFlow};
+    use saltation::grains::{step_parcels, GrainStep, Launch, Parcels, StepEvents, StepScratch};
+    let drag = air();
+    let domain = Domain {
+        lx: 1.0,
+        ly: 1.0,
+        lz: 1.0,
+    };
+    let mut flow = PrescribedFlow::new(domain, 0.4, 1e-4);
+    let mut parcels = Parcels::default();
+    let mut launched = [0.0; 2];
+    for k in 0..40 {
+        let d = 100e-6 + 5e-6 * k as f64;
+        let grain_mass = drag.grain_density * std::f64::consts::PI / 6.0 * d.powi(3);
+        let launch = Launch {
+            position: [0.025 * k as f64, 0.5, 1e-4 * (1 + k % 3) as f64],
+            // Some slower than the wind, some faster, some across it.
+            velocity: [0.2 + 0.15 * k as f64, 0.3 - 0.02 * k as f64, 0.4 + 0.03 * k as f64],
+            diameter: d,
+            count: 1.0 + k as f64,
+        };
+        launched[0] += launch.count * grain_mass * launch.velocity[0];
+        launched[1] += launch.count * grain_mass * launch.velocity[1];
+        parcels.push(&launch, grain_mass, &drag);
+    }
+    let cfg = GrainStep {
+        scheme: Integrator::Exponential,
+        drag,
+        dt: 2e-3,
+    };
+    let (mut scratch, mut events) = (StepScratch::default(), StepEvents::default());
+    let (mut to_air, mut landed) = ([0.0; 2], [0.0; 2]);
+    let mut steps = 0;
+    while !parcels.is_empty() {
+        step_parcels(&mut flow, &mut parcels, &mut scratch, &mut events, &cfg);
+        let force = flow.particle_force_total();
+        for a in 0..2 {
+            to_air[a] += force[a] * cfg.dt;
+        }
+        for impact in &events.impacts {
+            for a in 0..2 {
+                landed[a] += impact.count * impact.grain_mass * impact.velocity[a];
+            }
+        }
+        assert_eq!(events.exited_mass, 0.0, "a parcel left through the top");
+        flow.step(cfg.dt).unwrap();
+        steps += 1;
+        assert!(steps < 100_000, "the parcels never landed");
+    }
+    for a in 0..2 {
+        let gained = landed[a] - launched[a];
+        assert!(gained.abs() > 1e-7, "axis {a}: the test exchanges no momentum");
+        approx::assert_relative_eq!(gained, -to_air[a], max_relative = 1e-12);
+    }
+}

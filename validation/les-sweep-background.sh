@@ -15,9 +15,13 @@
 # data/les-sweep/cases/<id>.checkpoint.bin and resume there. Those files are
 # git-ignored, so a fresh clone would restart its cases in progress from zero
 # (an hour or more of work each). --park, run before a session ends, commits
-# the latest checkpoints (a few MB each) so that the next clone resumes them;
+# the latest checkpoints (8-16 MB each) so that the next clone resumes them;
 # the watcher of --commit commits their removal when the case lands, and
 # never commits a changed checkpoint on its own (that would add MBs a minute).
+# Park once per session, at its end: every park and every landing counts the
+# checkpoints' size again against a submission's diff limit (256 MiB), and a
+# session that parked five times was refused whole. Check with
+#   bash validation/submission-size.sh BASE   (BASE: the session's first commit)
 # Stop both: kill $(cat out/les-sweep.pids). SIGTERM makes the cases in
 # progress write a checkpoint of their last step first; wait for the sweep to
 # exit (a few seconds), then --park.

@@ -408,29 +408,34 @@ pub fn step_parcels<F: Flow>(
                     drag.gravity,
                     dt,
                 );
-                // Reaction on the air: minus the drag impulse over the step.
-                let m = count[i] * mass[i] / dt;
+                // The fraction of the step the grain spends in the air: 1, or for
+                // an impact the part before the bed crossing.
+                let mut airborne = 1.0;
+                if pos[2] <= 0.0 {
+                    // Impact: position and velocity linearly interpolated to the
+                    // bed crossing (COMSALT); z keeps its sign as the marker.
+                    if start_pos[2] > pos[2] {
+                        airborne = start_pos[2] / (start_pos[2] - pos[2]);
+                    }
+                    for a in 0..2 {
+                        pos[a] = start_pos[a] + airborne * (pos[a] - start_pos[a]);
+                    }
+                    for a in 0..3 {
+                        vel[a] = start_vel[a] + airborne * (vel[a] - start_vel[a]);
+                    }
+                }
+                // Reaction on the air: minus the drag impulse the grain kept. An
+                // impacting grain keeps the fraction `airborne` of its step's drag
+                // change (its velocity is interpolated to the crossing), so the air
+                // gets that fraction too: momentum is exchanged exactly (Newton's
+                // third law, as in the two-way coupling of Kok & Renno 2009).
+                let m = airborne * count[i] * mass[i] / dt;
                 if want_conductance {
-                    conductance[i] = count[i] * mass[i] * rate_used;
+                    conductance[i] = airborne * count[i] * mass[i] * rate_used;
                 }
                 fx[i] = -m * dv[0];
                 fy[i] = -m * dv[1];
                 fz[i] = -m * dv[2];
-                if pos[2] <= 0.0 {
-                    // Impact: position and velocity linearly interpolated to the
-                    // bed crossing (COMSALT); z keeps its sign as the marker.
-                    let f = if start_pos[2] > pos[2] {
-                        start_pos[2] / (start_pos[2] - pos[2])
-                    } else {
-                        1.0
-                    };
-                    for a in 0..2 {
-                        pos[a] = start_pos[a] + f * (pos[a] - start_pos[a]);
-                    }
-                    for a in 0..3 {
-                        vel[a] = start_vel[a] + f * (vel[a] - start_vel[a]);
-                    }
-                }
                 x[i] = wrap(pos[0], domain.lx);
                 y[i] = wrap(pos[1], domain.ly);
                 z[i] = pos[2];

@@ -330,7 +330,11 @@ fn air_and_parcels_exchange_streamwise_momentum_exactly_up_to_the_impact() {
         let launch = Launch {
             position: [0.025 * k as f64, 0.5, 1e-4 * (1 + k % 3) as f64],
             // Some slower than the wind, some faster, some across it.
-            velocity: [0.2 + 0.15 * k as f64, 0.3 - 0.02 * k as f64, 0.4 + 0.03 * k as f64],
+            velocity: [
+                0.2 + 0.15 * k as f64,
+                0.3 - 0.02 * k as f64,
+                0.4 + 0.03 * k as f64,
+            ],
             diameter: d,
             count: 1.0 + k as f64,
         };
@@ -364,7 +368,10 @@ fn air_and_parcels_exchange_streamwise_momentum_exactly_up_to_the_impact() {
     }
     for a in 0..2 {
         let gained = landed[a] - launched[a];
-        assert!(gained.abs() > 1e-7, "axis {a}: the test exchanges no momentum");
+        assert!(
+            gained.abs() > 1e-7,
+            "axis {a}: the test exchanges no momentum"
+        );
         approx::assert_relative_eq!(gained, -to_air[a], max_relative = 1e-12);
     }
 }

@@ -526,6 +526,31 @@ fn bad_tables_get_one_clear_line() {
             && err.contains("les (line(s) 20, 21"),
         "{err}"
     );
+    // Rows that differ in a grid, not a bed: the same beds on two column grids.
+    let grid_text: String = synthetic_table(&truth, &BEDS[..4], "column")
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            // A column after fluid.gravity (the seventh), alternating row by row.
+            let extra = match i {
+                0 => "column.first_cell",
+                _ if i % 2 == 1 => "3.059e-2",
+                _ => "1e-3",
+            };
+            let mut cells: Vec<&str> = l.split(',').collect();
+            cells.insert(7, extra);
+            cells.join(",") + "\n"
+        })
+        .collect();
+    let grids = write(dir.path(), "grids.csv", &grid_text);
+    let (ok, _, err) = run(&["parameterise", &grids, "--out", o]);
+    assert!(!ok);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("column \"column.first_cell\" varies (0.03059, 0.001)")
+            && err.contains("describes neither the bed nor the air"),
+        "{err}"
+    );
     // Beds that do not vary sorting or cohesion: b and c are fixed, and said so.
     let loose = write(
         dir.path(),

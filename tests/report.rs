@@ -201,7 +201,8 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
     // same case as if run on two finer grids (first node 7.6 and 3.5 mm, Q
     // 1.1 and 1.3 times larger), in another table given first: the report
     // must group the three and list them coarsest first, ΔQ against the
-    // coarsest. A column row and a case of another u* stay out.
+    // coarsest. A column row whose table sets no grid and a case of another
+    // u* stay out.
     let dir = tempfile::tempdir().unwrap();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(root.join("data/les-sweep/cases/c0001.csv")).unwrap();
@@ -241,11 +242,37 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
         fine_rows.push(r.join(","));
     }
     std::fs::write(fine.join("table.csv"), fine_rows.join("\n") + "\n").unwrap();
+    // The column on the grids of the coarsest and the finest LES (first cells
+    // twice their first nodes) and on its own 1 mm grid, with Q 1.2, 1.25 and
+    // 1.5 times the coarse LES's; its table names `column.first_cell`. A
+    // column row of another u* stays out.
+    let columns = dir.path().join("columns");
+    std::fs::create_dir_all(&columns).unwrap();
+    let at = col("fluid.gravity") + 1;
+    let mut column_header: Vec<&str> = header.clone();
+    column_header.insert(at, "column.first_cell");
+    let mut column_rows = vec![column_header.join(",")];
+    let z1_coarse: f64 = row[col("log_law_height_m")].parse().unwrap();
+    for (first_cell, factor, u_star) in [
+        (1e-3, 1.5, "4e-1"),
+        (2.0 * z1_coarse, 1.2, "4e-1"),
+        (2.0 * 3.5e-3, 1.25, "4e-1"),
+        (2.0 * z1_coarse, 9.0, "5e-1"),
+    ] {
+        let mut r = row.clone();
+        r[col("model")] = "column".into();
+        r[col("forcing.u_star")] = u_star.into();
+        r[col("Q_kg_m_s")] = format!("{:e}", factor * q);
+        r.insert(at, format!("{first_cell:e}"));
+        column_rows.push(r.join(","));
+    }
+    std::fs::write(columns.join("table.csv"), column_rows.join("\n") + "\n").unwrap();
     let out = dir.path().join("report");
     let o = saltation(&[
         "report",
         fine.to_str().unwrap(),
         coarse.to_str().unwrap(),
+        columns.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -266,15 +293,81 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
     );
     let rows: Vec<Vec<&str>> = groups[0]
         .lines()
-        .filter(|l| l.starts_with("| ") && !l.starts_with("| z₁"))
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| model"))
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
-    assert_eq!(rows.len(), 3, "{section}");
-    let heights: Vec<&str> = rows.iter().map(|r| r[1]).collect();
-    assert_eq!(heights, ["15.29", "7.60", "3.50"], "{section}");
-    assert_eq!(rows[0][3], "+0.0 %");
-    assert_eq!(rows[1][3], "+10.0 %");
-    assert_eq!(rows[2][3], "+30.0 %");
-    assert_eq!(rows[0][8], "coarse");
-    assert_eq!(rows[2][8], "fine");
+    assert_eq!(rows.len(), 6, "{section}");
+    let models: Vec<&str> = rows.iter().map(|r| r[1]).collect();
+    assert_eq!(
+        models,
+        ["les", "les", "les", "column", "column", "column"],
+        "{section}"
+    );
+    let heights: Vec<&str> = rows.iter().map(|r| r[2]).collect();
+    assert_eq!(
+        heights,
+        ["15.29", "7.60", "3.50", "15.29", "3.50", "0.50"],
+        "{section}"
+    );
+    // ΔQ against the coarsest grid of the same model.
+    let delta: Vec<&str> = rows.iter().map(|r| r[4]).collect();
+    assert_eq!(
+        delta,
+        ["+0.0 %", "+10.0 %", "+30.0 %", "+0.0 %", "+4.2 %", "+25.0 %"],
+        "{section}"
+    );
+    // LES over column on the same grid: 1/1.2 and 1.3/1.25; no column on 7.6 mm.
+    let paired: Vec<&str> = rows.iter().map(|r| r[5]).collect();
+    assert_eq!(paired, ["0.833", "–", "1.040", "–", "–", "–"], "{section}");
+    assert_eq!(rows[0][10], "coarse");
+    assert_eq!(rows[2][10], "fine");
+    assert_eq!(rows[3][10], "columns");
+    // Case by case, the column resolution table pairs each LES row with its
+    // row on the LES's own grid (none for 7.6 mm), and u*,log compares only
+    // where both took it at the same height: the column's 15.3 mm, not the
+    // finer LES's 3.5 mm.
+    let cases = md
+        .split("## LES against column, every case")
+        .nth(1)
+        .expect("the case-by-case section")
+        .split("\n## ")
+        .next()
+        .unwrap();
+    let group = |table: &str| -> &str {
+        cases
+            .split("### Column table ")
+            .find(|g| g.starts_with(&format!("`{table}`")))
+            .unwrap_or_else(|| panic!("no group for {table}: {cases}"))
+    };
+    let cells = |g: &str| -> Vec<Vec<String>> {
+        g.lines()
+            .filter(|l| l.starts_with("| 0."))
+            .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
+            .collect()
+    };
+    // In the order of the LES tables: 3.5 mm (fine), then c0001 and the
+    // u* = 0.5 row (coarse), whose column is the table's only row of it.
+    let paired = cells(group("columns"));
+    assert_eq!(paired.len(), 3, "{cases}");
+    assert_eq!([&paired[0][7], &paired[0][13]], ["-3.8 %", "–"], "{cases}");
+    assert_eq!(
+        [&paired[1][7], &paired[1][13]],
+        ["+20.0 %", "+0.0 %"],
+        "{cases}"
+    );
+    assert_eq!(
+        [&paired[2][7], &paired[2][13]],
+        ["+800.0 %", "–"],
+        "{cases}"
+    );
+    assert!(
+        group("columns").contains("Δu*,log 0.0 % (over the 1 cases with both at the same height)"),
+        "{cases}"
+    );
+    // The coarse table's column row took u*,log at 2 mm, no LES row did.
+    assert_eq!(cells(group("coarse")).len(), 3, "{cases}");
+    assert!(
+        group("coarse").contains("Δu*,log – (no case has both at the same height)"),
+        "{cases}"
+    );
 }

@@ -6,12 +6,12 @@
  *   d^4)) (Shao & Lu 2000 with the sorting and bond-energy corrections)
  * Q = C (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 (Duran, Claudin & Andreotti 2011)
  * Constants (value +- standard error; gamma in kg s-2, the others dimensionless):
- *   A = 1.3081512170801340e-1 +- 5.357e-3
- *   b = 1.8730982765090301e-1 +- 5.728e-2
- *   c = 1.2490563932591600e-3 +- 4.432e-4
- *   gamma = 3.5865978386061536e-4 +- 5.620e-5
- *   C = 6.5195419099341541e0 +- 1.000e-1
- * Leave-one-bed-out RMSE of Q: 4.7266e-3 kg m-1 s-1 (6.4 % of RMS Q).
+ *   A = 1.3191891471884737e-1 +- 5.269e-3
+ *   b = 2.0760354657928454e-1 +- 6.002e-2
+ *   c = 1.0168458373533344e-3 +- 4.348e-4
+ *   gamma = 3.3961469062054731e-4 +- 5.038e-5
+ *   C = 6.4888978327031976e0 +- 9.918e-2
+ * Leave-one-bed-out RMSE of Q: 4.6065e-3 kg m-1 s-1 (6.2 % of RMS Q).
  * Fitted range: mean_diameter 1e-4..4e-4 m, diameter_sd 0e0..2e-4 m, cohesion_energy 0e0..5e-9 J,
  *   u_star 3e-1..8e-1 m s-1.
  * Units: u_star, u*,it [m s-1]; mean_diameter, diameter_sd [m]; cohesion_energy [J] (bond energy
@@ -27,11 +27,11 @@
 #include <math.h>
 #include "saltation_flux.h"
 
-#define COEF_A 1.3081512170801340e-1
-#define COEF_B 1.8730982765090301e-1
-#define COEF_C 1.2490563932591600e-3
-#define COEF_CFLUX 6.5195419099341541e0
-#define COEF_GAMMA 3.5865978386061536e-4 /* kg s-2 */
+#define COEF_A 1.3191891471884737e-1
+#define COEF_B 2.0760354657928454e-1
+#define COEF_C 1.0168458373533344e-3
+#define COEF_CFLUX 6.4888978327031976e0
+#define COEF_GAMMA 3.3961469062054731e-4 /* kg s-2 */
 #define REFERENCE_DIAMETER 2.5000000000000001e-4 /* m (Bagnold's d_R) */
 #define FIT_D_MIN 1.0000000000000000e-4
 #define FIT_D_MAX 4.0000000000000002e-4

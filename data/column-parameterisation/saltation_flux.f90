@@ -6,12 +6,12 @@
 !   d^4)) (Shao & Lu 2000 with the sorting and bond-energy corrections)
 ! Q = C (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 (Duran, Claudin & Andreotti 2011)
 ! Constants (value +- standard error; gamma in kg s-2, the others dimensionless):
-!   A = 1.3081512170801340e-1 +- 5.357e-3
-!   b = 1.8730982765090301e-1 +- 5.728e-2
-!   c = 1.2490563932591600e-3 +- 4.432e-4
-!   gamma = 3.5865978386061536e-4 +- 5.620e-5
-!   C = 6.5195419099341541e0 +- 1.000e-1
-! Leave-one-bed-out RMSE of Q: 4.7266e-3 kg m-1 s-1 (6.4 % of RMS Q).
+!   A = 1.3191891471884737e-1 +- 5.269e-3
+!   b = 2.0760354657928454e-1 +- 6.002e-2
+!   c = 1.0168458373533344e-3 +- 4.348e-4
+!   gamma = 3.3961469062054731e-4 +- 5.038e-5
+!   C = 6.4888978327031976e0 +- 9.918e-2
+! Leave-one-bed-out RMSE of Q: 4.6065e-3 kg m-1 s-1 (6.2 % of RMS Q).
 ! Fitted range: mean_diameter 1e-4..4e-4 m, diameter_sd 0e0..2e-4 m, cohesion_energy 0e0..5e-9 J,
 !   u_star 3e-1..8e-1 m s-1.
 ! Units: u_star, u*,it [m s-1]; mean_diameter, diameter_sd [m]; cohesion_energy [J] (bond energy
@@ -33,11 +33,11 @@ module saltation_flux_mod
   public :: saltation_flux, saltation_threshold, saltation_in_range
 
   integer, parameter :: dp = real64
-  real(dp), parameter :: coef_a = 1.3081512170801340e-1_dp
-  real(dp), parameter :: coef_b = 1.8730982765090301e-1_dp
-  real(dp), parameter :: coef_c = 1.2490563932591600e-3_dp
-  real(dp), parameter :: coef_cflux = 6.5195419099341541e0_dp
-  real(dp), parameter :: coef_gamma = 3.5865978386061536e-4_dp ! kg s-2
+  real(dp), parameter :: coef_a = 1.3191891471884737e-1_dp
+  real(dp), parameter :: coef_b = 2.0760354657928454e-1_dp
+  real(dp), parameter :: coef_c = 1.0168458373533344e-3_dp
+  real(dp), parameter :: coef_cflux = 6.4888978327031976e0_dp
+  real(dp), parameter :: coef_gamma = 3.3961469062054731e-4_dp ! kg s-2
   real(dp), parameter :: reference_diameter = 2.5000000000000001e-4_dp ! m (Bagnold's d_R)
   real(dp), parameter :: default_air_density = 1.3400000000000001e0_dp ! kg m-3
   real(dp), parameter :: default_particle_density = 9.1839999999999998e2_dp ! kg m-3

@@ -87,9 +87,19 @@ impl ExtremeCase {
     }
 }
 
+/// Accepted relative difference from the converged reference for the default
+/// step on a 50 µm bed, dt/τ_p = 0.26, just past the accurate range (the run
+/// warns): Q is biased by +14 % there (4 s windows against dt/τ_p = 0.033, see
+/// [`crate::sim::COARSE_STEP_RATIO`]), and a 1 s window adds up to about 10 %.
+/// It was inside [`NUMERICS_TOLERANCE`] only while the grain step handed the
+/// air the whole last step of an impacting grain, an error that offset part
+/// of the bias.
+pub const DEFAULT_STEP_50UM_TOLERANCE: f64 = 0.3;
+
 /// Accepted relative difference from the converged reference for a step far
-/// beyond the accurate one (dt/τ_p ≈ 1.3, where Q is biased by +50 %, measured).
-pub const COARSE_STEP_TOLERANCE: f64 = 0.6;
+/// beyond the accurate one (dt/τ_p ≈ 1.3, where Q is biased by +62 % in 4 s
+/// windows, measured; +66 % in the matrix's 1 s window).
+pub const COARSE_STEP_TOLERANCE: f64 = 0.8;
 
 /// The reference of the default bed at the default step.
 pub const DEFAULT_CASE: &str = "default scene";
@@ -129,7 +139,7 @@ pub fn matrix() -> Vec<ExtremeCase> {
             &["bed.mean_diameter=50e-6", "bed.min_diameter=10e-6"],
             Bounded,
         )
-        .against(FINE_50UM_CASE, numerics),
+        .against(FINE_50UM_CASE, DEFAULT_STEP_50UM_TOLERANCE),
         case(
             "d=50um u*=1.2",
             &[
@@ -223,7 +233,7 @@ pub fn matrix() -> Vec<ExtremeCase> {
             Bounded,
         )
         // dt = 1.3 τ_p of the mean grain, far beyond the accurate step (the run
-        // warns, `sim::coarse_step_warning`): Q is biased by +50 %. The
+        // warns, `sim::coarse_step_warning`): Q is biased by +62 %. The
         // reference guards against what this case once hid, a coupling that
         // flipped the wind every step (u*,eq = 0, Q at 3.4×).
         .against(FINE_50UM_CASE, COARSE_STEP_TOLERANCE),

@@ -95,6 +95,17 @@ pub enum ParamError {
         /// Each value with its lines.
         detail: String,
     },
+    /// The rows differ in an input that describes neither the bed nor the air
+    /// (a grid, a step, a seed): their "beds" would be one bed run differently.
+    #[error("{path}: column \"{column}\" varies ({values}) but describes neither the bed nor the air: the closed forms take beds (bed.*) in an air (fluid.*), and rows that differ in {column} would be fitted as different beds; parameterise a table with one value of it (a sweep that sets it in `set`)")]
+    NotABedKey {
+        /// The file.
+        path: String,
+        /// The column.
+        column: String,
+        /// Its distinct values.
+        values: String,
+    },
     /// A bed mixes turbulence on and off.
     #[error("{path}: bed [{bed}] mixes column \"turbulence\" {detail}: its points come from two models; rerun the sweep with flow.turbulence set explicitly")]
     MixedTurbulence {
@@ -421,6 +432,25 @@ pub fn beds_of(table: &Table, source: &str) -> Result<(Vec<Bed>, Provenance, boo
             path: source.to_string(),
             detail: show_lines(&models),
         });
+    }
+    for (i, column) in table.key_columns.iter().enumerate() {
+        if column.starts_with("bed.") || column.starts_with("fluid.") {
+            continue;
+        }
+        let mut values: Vec<String> = Vec::new();
+        for row in &table.rows {
+            let v = key_text(&row.key[i]);
+            if !values.contains(&v) {
+                values.push(v);
+            }
+        }
+        if values.len() > 1 {
+            return Err(ParamError::NotABedKey {
+                path: source.to_string(),
+                column: column.clone(),
+                values: values.join(", "),
+            });
+        }
     }
     let col = |name: &str| table.key_columns.iter().position(|c| c == name);
     let (cohesion, density) = (col(COHESION), col(GRAIN_DENSITY));

@@ -32,6 +32,9 @@ pub struct CaseComparison {
     /// (Q, u*,eq, u*,log) of each model; u*,log is NaN where a table lacks it.
     pub les: [f64; 3],
     pub column: [f64; 3],
+    /// The heights each model took its u*,log at \[m\] (`log_law_height_m`;
+    /// NaN where a table lacks it): the two compare only where they agree.
+    pub log_heights: [f64; 2],
     /// The sweep table the column row comes from (several column tables, e.g.
     /// on the column's own grid and on the LES's, are each compared).
     pub column_table: String,
@@ -45,16 +48,27 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
         key: [f64; 4],
         model: String,
         values: [f64; 3],
+        log_height: f64,
+        /// The first u-node \[m\]: the LES's wall-model height, the column's
+        /// first cell centre where its table names `column.first_cell`.
+        first_node: f64,
         table: String,
     }
     let mut rows = Vec::new();
     for sw in sweeps {
         for row in &sw.rows {
             let o = &row.outputs;
+            let first_node = if o.model == "les" {
+                o.log_law_height_m
+            } else {
+                0.5 * row.input_or("column.first_cell", f64::NAN)
+            };
             rows.push(Row {
                 key: case_key(row),
                 model: o.model.clone(),
                 values: [o.q, o.u_star_eq, o.u_star_eq_log],
+                log_height: o.log_law_height_m,
+                first_node,
                 table: sw.name.clone(),
             });
         }
@@ -68,10 +82,20 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
     let mut out = Vec::new();
     for table in column_tables {
         for l in rows.iter().filter(|r| r.model == "les") {
-            if let Some(c) = rows
+            let same: Vec<&Row> = rows
                 .iter()
-                .find(|r| r.model == "column" && r.table == table && same_case(&r.key, &l.key))
-            {
+                .filter(|r| r.model == "column" && r.table == table && same_case(&r.key, &l.key))
+                .collect();
+            // A table with the case on several grids (a resolution series)
+            // pairs the LES with the row on its own grid, or not at all.
+            let column = match same.as_slice() {
+                [one] => Some(*one),
+                _ => same
+                    .iter()
+                    .find(|c| same_height(c.first_node, l.first_node))
+                    .copied(),
+            };
+            if let Some(c) = column {
                 out.push(CaseComparison {
                     u_star: l.key[0],
                     diameter: l.key[1],
@@ -79,12 +103,25 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
                     cohesion: l.key[3],
                     les: l.values,
                     column: c.values,
+                    log_heights: [l.log_height, c.log_height],
                     column_table: table.to_string(),
                 });
             }
         }
     }
     out
+}
+
+/// Whether two heights agree within 5 % (the same grid node in both models).
+pub(super) fn same_height(a: f64, b: f64) -> bool {
+    (a / b - 1.0).abs() < 0.05
+}
+
+impl CaseComparison {
+    /// Whether both models took u\*,log at the same height (within 5 %).
+    pub fn log_heights_agree(&self) -> bool {
+        same_height(self.log_heights[0], self.log_heights[1])
+    }
 }
 
 /// The column tables of a comparison, in order.
@@ -124,14 +161,19 @@ pub(super) fn rel(a: f64, b: f64) -> String {
     }
 }
 
-/// One LES case of a near-bed resolution study.
+/// One case of a near-bed resolution study, LES or column.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResolutionRow {
-    /// Height of the LES's first u-node z₁ \[m\] (`log_law_height_m`).
+    /// `les` or `column`.
+    pub model: String,
+    /// Height of the first u-node z₁ \[m\]: the LES's wall-model height
+    /// (`log_law_height_m`), the column's first cell centre
+    /// (`column.first_cell`/2, docs/model.md §4.1).
     pub first_node_m: f64,
     /// Q and its window standard deviation [kg m⁻¹ s⁻¹].
     pub q: [f64; 2],
-    /// u\*,eq (the wall model's u\*,s) and u\*,log (κU(z₁)/ln(z₁/z₀)) [m s⁻¹].
+    /// u\*,eq (the model's own u\*,s) and u\*,log (κU(z₁)/ln(z₁/z₀) at the
+    /// height the table names) [m s⁻¹].
     pub u_star_eq: f64,
     pub u_star_log: f64,
     /// Height below which 95 % of the grain mass flux lies \[m\].
@@ -142,7 +184,8 @@ pub struct ResolutionRow {
     pub table: String,
 }
 
-/// The LES cases of one bed and u\* on two or more vertical grids, coarsest first.
+/// The cases of one bed and u\* on two or more vertical grids: the LES rows
+/// coarsest first, then the column rows coarsest first.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResolutionGroup {
     pub u_star: f64,
@@ -152,21 +195,53 @@ pub struct ResolutionGroup {
     pub rows: Vec<ResolutionRow>,
 }
 
+impl ResolutionGroup {
+    /// The rows of one model, coarsest first.
+    pub fn of_model<'a>(&'a self, model: &'a str) -> impl Iterator<Item = &'a ResolutionRow> {
+        self.rows.iter().filter(move |r| r.model == model)
+    }
+
+    /// The column row on the grid of `les` (first nodes within 5 %), if any:
+    /// the same vertical resolution in both models, so their ratio is what
+    /// the models differ by, not what the grid does.
+    pub fn column_on_grid_of(&self, les: &ResolutionRow) -> Option<&ResolutionRow> {
+        self.of_model("column")
+            .find(|c| same_height(c.first_node_m, les.first_node_m))
+    }
+
+    /// Whether the rows of `model` span more than one first-node height.
+    fn spans(&self, model: &str) -> bool {
+        let heights: Vec<f64> = self.of_model(model).map(|r| r.first_node_m).collect();
+        let (hi, lo) = heights
+            .iter()
+            .fold((f64::MIN, f64::MAX), |(h, l), &z| (h.max(z), l.min(z)));
+        heights.len() > 1 && hi > lo * (1.0 + 1e-6)
+    }
+}
+
 /// Every bed and u\* that the LES rows of the sweep tables give on more than
-/// one first-node height: how the LES's answer moves as its near-bed grid
-/// is refined (the tables may be different sweeps, e.g. the LES sweep and
-/// `validation/sweeps/les-resolution.toml`).
+/// one first-node height, or that an LES row and column rows on more than one
+/// column grid give: how each model's answer moves as its near-bed grid is
+/// refined (the tables may be different sweeps, e.g. the LES sweep,
+/// `validation/sweeps/les-resolution.toml` and
+/// `validation/sweeps/column-resolution.toml`). A column row counts only where
+/// its table names `column.first_cell` (a column table that sets no grid is
+/// on the default one, and says nothing of resolution).
 pub fn resolution_study(sweeps: &[SweepData]) -> Vec<ResolutionGroup> {
     let mut groups: Vec<ResolutionGroup> = Vec::new();
+    let mut columns: Vec<([f64; 4], ResolutionRow)> = Vec::new();
     for sw in sweeps {
         for row in &sw.rows {
             let o = &row.outputs;
-            if o.model != "les" {
-                continue;
-            }
+            let first_node_m = match o.model.as_str() {
+                "les" => o.log_law_height_m,
+                "column" => 0.5 * row.input_or("column.first_cell", f64::NAN),
+                _ => continue,
+            };
             let key = case_key(row);
             let r = ResolutionRow {
-                first_node_m: o.log_law_height_m,
+                model: o.model.clone(),
+                first_node_m,
                 q: [o.q, o.q_sd],
                 u_star_eq: o.u_star_eq,
                 u_star_log: o.u_star_eq_log,
@@ -175,6 +250,10 @@ pub fn resolution_study(sweeps: &[SweepData]) -> Vec<ResolutionGroup> {
                 table: sw.name.clone(),
             };
             if !(r.first_node_m.is_finite() && key[0].is_finite()) {
+                continue;
+            }
+            if r.model == "column" {
+                columns.push((key, r));
                 continue;
             }
             let same = |g: &ResolutionGroup| {
@@ -192,16 +271,22 @@ pub fn resolution_study(sweeps: &[SweepData]) -> Vec<ResolutionGroup> {
             }
         }
     }
-    for g in &mut groups {
-        g.rows
-            .sort_by(|a, b| b.first_node_m.total_cmp(&a.first_node_m));
+    for (key, r) in columns {
+        if let Some(g) = groups
+            .iter_mut()
+            .find(|g| same_case(&[g.u_star, g.diameter, g.diameter_sd, g.cohesion], &key))
+        {
+            g.rows.push(r);
+        }
     }
-    groups.retain(|g| {
-        let (hi, lo) = (
-            g.rows[0].first_node_m,
-            g.rows[g.rows.len() - 1].first_node_m,
-        );
-        hi > lo * (1.0 + 1e-6)
-    });
+    for g in &mut groups {
+        // LES first (the study's subject), each model coarsest first.
+        g.rows.sort_by(|a, b| {
+            (a.model != "les")
+                .cmp(&(b.model != "les"))
+                .then(b.first_node_m.total_cmp(&a.first_node_m))
+        });
+    }
+    groups.retain(|g| g.spans("les") || g.spans("column"));
     groups
 }

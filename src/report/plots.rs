@@ -440,9 +440,16 @@ pub(super) fn figures(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, St
                 markers: true,
                 colour: None,
             });
+            // Only the cases whose two models took u*,log at the same height.
+            let log_points: Vec<(f64, f64)> = group
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.log_heights_agree())
+                .map(|(i, c)| (i as f64, pct(c.column[2], c.les[2])))
+                .collect();
             lines.push(Line {
                 label: label("Δu*,log at the LES's first node"),
-                points: pts(&|c| pct(c.column[2], c.les[2])),
+                points: log_points,
                 dashed: false,
                 markers: true,
                 colour: None,

@@ -68,13 +68,18 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
     }
     let cases = case_comparison(sweeps);
     if !cases.is_empty() {
-        let _ = writeln!(md, "## LES against column, every case\n\nEvery LES row of the sweep tables against the column row of the same bed and u*, from each column table given (a column table on the LES's vertical grid, e.g. `validation/sweeps/column-on-les-grid.toml`, separates what the grid does from what the models do). u*,eq is each model's own u*,s (LES: the wall model at its first node; column: the air stress at the bed); u*,log is κU(z₁)/ln(z₁/z₀) at the LES's first node in both, the like-for-like definition. Δ: column relative to LES.\n");
+        let _ = writeln!(md, "## LES against column, every case\n\nEvery LES row of the sweep tables against the column row of the same bed and u*, from each column table given (a column table on the LES's vertical grid, e.g. `validation/sweeps/column-on-les-grid.toml`, separates what the grid does from what the models do). u*,eq is each model's own u*,s (LES: the wall model at its first node; column: the air stress at the bed); u*,log is κU(z₁)/ln(z₁/z₀) at the LES's first node in both, the like-for-like definition; where the two tables took it at different heights (an LES on a finer grid against a column's fixed 1.53 cm) Δu*,log is \"–\" and left out of its RMS. A column table holding one case on several grids (`column.first_cell`) pairs each LES row with its row on the LES's own grid. Δ: column relative to LES.\n");
         for table in comparison_tables(&cases) {
             let group: Vec<&CaseComparison> =
                 cases.iter().filter(|c| c.column_table == table).collect();
             let _ = writeln!(md, "### Column table `{table}`\n\n| u* | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | Q LES | Q column | ΔQ | u*,eq LES | u*,eq column | Δu*,eq | u*,log LES | u*,log column | Δu*,log |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-            let (mut sq, mut se, mut sl) = (0.0, 0.0, 0.0);
+            let (mut sq, mut se, mut sl, mut nl) = (0.0, 0.0, 0.0, 0);
             for c in &group {
+                let log = if c.log_heights_agree() {
+                    rel(c.column[2], c.les[2])
+                } else {
+                    "–".into()
+                };
                 let _ = writeln!(
                 md,
                 "| {:.2} | {:.0} | {:.0} | {:e} | {:.5} | {:.5} | {} | {:.4} | {:.4} | {} | {:.4} | {:.4} | {} |",
@@ -90,50 +95,73 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
                 rel(c.column[1], c.les[1]),
                 c.les[2],
                 c.column[2],
-                rel(c.column[2], c.les[2]),
+                log,
             );
                 sq += (c.column[0] / c.les[0] - 1.0).powi(2);
                 se += (c.column[1] / c.les[1] - 1.0).powi(2);
-                sl += (c.column[2] / c.les[2] - 1.0).powi(2);
+                if c.log_heights_agree() {
+                    sl += (c.column[2] / c.les[2] - 1.0).powi(2);
+                    nl += 1;
+                }
             }
             let n = group.len() as f64;
+            // u*,log compares only where both took it at the same height (an
+            // LES on a finer grid against a column's fixed height does not).
+            let log_rms = match nl {
+                0 => "– (no case has both at the same height)".to_string(),
+                _ if nl == group.len() => format!("{:.1} %", 100.0 * (sl / nl as f64).sqrt()),
+                _ => format!(
+                    "{:.1} % (over the {nl} cases with both at the same height)",
+                    100.0 * (sl / nl as f64).sqrt()
+                ),
+            };
             let _ = writeln!(
                 md,
-                "\nRMS over {} cases: ΔQ {:.1} %, Δu*,eq {:.1} %, Δu*,log {:.1} %.\n",
+                "\nRMS over {} cases: ΔQ {:.1} %, Δu*,eq {:.1} %, Δu*,log {log_rms}.\n",
                 group.len(),
                 100.0 * (sq / n).sqrt(),
                 100.0 * (se / n).sqrt(),
-                100.0 * (sl / n).sqrt()
             );
         }
     }
     let resolution = resolution_study(sweeps);
     if !resolution.is_empty() {
-        let _ = writeln!(md, "## LES near-bed resolution\n\nLES cases of one bed and u* on different vertical grids, coarsest first: z₁ is the first u-node (the LES's wall-model height), u*,eq the wall model's u*,s, u*,log = κU(z₁)/ln(z₁/z₀), z95 the height below 95 % of the mass flux, u_p the mean grain speed near the bed. Δ: relative to the coarsest grid.\n");
+        let _ = writeln!(md, "## LES near-bed resolution\n\nCases of one bed and u* on different vertical grids, the LES's coarsest first, then the column's on the same kind of grid (tables that set `column.first_cell`, e.g. `validation/sweeps/column-resolution.toml`): z₁ is the first u-node (the LES's wall-model height; the column's first cell centre), u*,eq each model's own u*,s, u*,log = κU(z₁)/ln(z₁/z₀) at the height its table names, z95 the height below 95 % of the mass flux, u_p the mean grain speed near the bed. ΔQ: relative to the coarsest grid of the same model. LES/column: the LES's Q over the column's on the same grid (first nodes within 5 %), what the models differ by once the grid is the same.\n");
         for g in &resolution {
             let _ = writeln!(
                 md,
-                "### u* = {:.2} m/s, ⟨d⟩ = {:.0} µm, σ_d = {:.0} µm, φ = {:e} J\n\n| z₁ [mm] | Q [kg/m/s] | ΔQ | u*,eq [m/s] | u*,log [m/s] | z95 [cm] | u_p [m/s] | table |\n|---|---|---|---|---|---|---|---|",
+                "### u* = {:.2} m/s, ⟨d⟩ = {:.0} µm, σ_d = {:.0} µm, φ = {:e} J\n\n| model | z₁ [mm] | Q [kg/m/s] | ΔQ | LES/column | u*,eq [m/s] | u*,log [m/s] | z95 [cm] | u_p [m/s] | table |\n|---|---|---|---|---|---|---|---|---|---|",
                 g.u_star,
                 g.diameter * 1e6,
                 g.diameter_sd * 1e6,
                 g.cohesion
             );
-            let coarse = g.rows[0].q[0];
-            for r in &g.rows {
-                let _ = writeln!(
-                    md,
-                    "| {:.2} | {:.5} ± {:.5} | {} | {:.4} | {:.4} | {:.2} | {:.3} | {} |",
-                    r.first_node_m * 1e3,
-                    r.q[0],
-                    r.q[1],
-                    rel(r.q[0], coarse),
-                    r.u_star_eq,
-                    r.u_star_log,
-                    r.z95_m * 100.0,
-                    r.near_bed_speed,
-                    r.table
-                );
+            for model in ["les", "column"] {
+                let coarse = match g.of_model(model).next() {
+                    Some(r) => r.q[0],
+                    None => continue,
+                };
+                for r in g.of_model(model) {
+                    let paired = match (model, g.column_on_grid_of(r)) {
+                        ("les", Some(c)) => format!("{:.3}", r.q[0] / c.q[0]),
+                        _ => "–".into(),
+                    };
+                    let _ = writeln!(
+                        md,
+                        "| {} | {:.2} | {:.5} ± {:.5} | {} | {} | {:.4} | {:.4} | {:.2} | {:.3} | {} |",
+                        r.model,
+                        r.first_node_m * 1e3,
+                        r.q[0],
+                        r.q[1],
+                        rel(r.q[0], coarse),
+                        paired,
+                        r.u_star_eq,
+                        r.u_star_log,
+                        r.z95_m * 100.0,
+                        r.near_bed_speed,
+                        r.table
+                    );
+                }
             }
             let _ = writeln!(md);
         }

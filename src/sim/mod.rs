@@ -354,8 +354,11 @@ pub fn turbulence_needed(scene: &Scene, drag: &DragParams) -> bool {
 /// relative to the Stokes response time τ_p = ρ_p⟨d⟩²/(18 ρ_f ν_f) of the mean
 /// grain. The error is first order in dt/τ_p (grains sample the wind at the
 /// start of a step and impacts are interpolated within it); measured on a
-/// 50 µm bed with `saltation check-extremes` against dt = 5e-4 s: Q +15 % at
-/// dt/τ_p = 0.27 and +50 % at 1.3, against +3 % at 0.08 for the 200 µm bed.
+/// 50 µm bed (τ_p = 7.7 ms) over 4 s windows against dt/τ_p = 0.033: Q −1 % at
+/// dt/τ_p = 0.065, +5.5 % at 0.13, +14 % at 0.26 (the default step) and +62 %
+/// at 1.3 (`saltation run --set bed.mean_diameter=50e-6 --set
+/// bed.min_diameter=10e-6 --set numerics.dt=DT --set numerics.parcel_mass=1e-3
+/// --set run.duration=6 --set run.window=4 --set run.stop_when_steady=false`).
 pub const COARSE_STEP_RATIO: f64 = 0.2;
 
 /// A one-line warning when `numerics.dt` is coarse for the bed's mean grain
@@ -366,7 +369,7 @@ pub fn coarse_step_warning(scene: &Scene) -> Option<String> {
     let ratio = scene.numerics.dt / tau_p;
     (ratio > COARSE_STEP_RATIO).then(|| {
         format!(
-            "numerics.dt = {:e} s is {:.2} of the response time of the mean grain ({:.2e} s); Q is biased at first order in dt/τ_p (measured: +15 % at 0.27, +50 % at 1.3): for results, use numerics.dt <= {:.1e} s",
+            "numerics.dt = {:e} s is {:.2} of the response time of the mean grain ({:.2e} s); Q is biased at first order in dt/τ_p (measured: +14 % at 0.26, +62 % at 1.3): for results, use numerics.dt <= {:.1e} s",
             scene.numerics.dt,
             ratio,
             tau_p,

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Regenerate the shipped tables and their fitted coefficients:
-#   bash validation/regenerate-data.sh          # column table, fit and parameterisation (minutes on 2 cores)
+#   bash validation/regenerate-data.sh          # column table, fit, parameterisation, the column on the
+#                                               # LES grids (minutes on 2 cores)
 #   bash validation/regenerate-data.sh --les    # also the LES sweep and fit (hours on 2 cores;
 #                                               # resumable: rerun to continue)
 set -euo pipefail
@@ -13,6 +14,8 @@ $bin fit data/column-sweep/table.csv --out data/column-fit
 $bin parameterise data/column-sweep/table.csv --out data/column-parameterisation
 rm -rf data/column-on-les-grid
 $bin sweep validation/sweeps/column-on-les-grid.toml --out data/column-on-les-grid
+rm -rf data/column-resolution
+$bin sweep validation/sweeps/column-resolution.toml --out data/column-resolution
 if [ "${1:-}" = "--les" ]; then
   # Not removed first: finished cases are kept and the sweep resumes.
   $bin sweep validation/sweeps/les.toml --out data/les-sweep

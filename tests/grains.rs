@@ -353,12 +353,13 @@ fn air_and_parcels_exchange_streamwise_momentum_exactly_up_to_the_impact() {
     while !parcels.is_empty() {
         step_parcels(&mut flow, &mut parcels, &mut scratch, &mut events, &cfg);
         let force = flow.particle_force_total();
-        for a in 0..2 {
-            to_air[a] += force[a] * cfg.dt;
+        for (total, f) in to_air.iter_mut().zip(force) {
+            *total += f * cfg.dt;
         }
         for impact in &events.impacts {
-            for a in 0..2 {
-                landed[a] += impact.count * impact.grain_mass * impact.velocity[a];
+            let mass = impact.count * impact.grain_mass;
+            for (total, u) in landed.iter_mut().zip(impact.velocity) {
+                *total += mass * u;
             }
         }
         assert_eq!(events.exited_mass, 0.0, "a parcel left through the top");

@@ -297,28 +297,20 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
     assert_eq!(rows.len(), 6, "{section}");
-    let models: Vec<&str> = rows.iter().map(|r| r[1]).collect();
-    assert_eq!(
-        models,
-        ["les", "les", "les", "column", "column", "column"],
-        "{section}"
-    );
-    let heights: Vec<&str> = rows.iter().map(|r| r[2]).collect();
-    assert_eq!(
-        heights,
-        ["15.29", "7.60", "3.50", "15.29", "3.50", "0.50"],
-        "{section}"
-    );
+    // One column of the table, top to bottom.
+    let column = |i: usize| -> Vec<&str> { rows.iter().map(|r| r[i]).collect() };
+    let models = ["les", "les", "les", "column", "column", "column"];
+    assert_eq!(column(1), models, "{section}");
+    let heights = ["15.29", "7.60", "3.50", "15.29", "3.50", "0.50"];
+    assert_eq!(column(2), heights, "{section}");
     // ΔQ against the coarsest grid of the same model.
-    let delta: Vec<&str> = rows.iter().map(|r| r[4]).collect();
-    assert_eq!(
-        delta,
-        ["+0.0 %", "+10.0 %", "+30.0 %", "+0.0 %", "+4.2 %", "+25.0 %"],
-        "{section}"
-    );
+    let delta = [
+        "+0.0 %", "+10.0 %", "+30.0 %", "+0.0 %", "+4.2 %", "+25.0 %",
+    ];
+    assert_eq!(column(4), delta, "{section}");
     // LES over column on the same grid: 1/1.2 and 1.3/1.25; no column on 7.6 mm.
-    let paired: Vec<&str> = rows.iter().map(|r| r[5]).collect();
-    assert_eq!(paired, ["0.833", "–", "1.040", "–", "–", "–"], "{section}");
+    let paired = ["0.833", "–", "1.040", "–", "–", "–"];
+    assert_eq!(column(5), paired, "{section}");
     assert_eq!(rows[0][10], "coarse");
     assert_eq!(rows[2][10], "fine");
     assert_eq!(rows[3][10], "columns");

@@ -353,7 +353,8 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
         "{cases}"
     );
     assert!(
-        group("columns").contains("Δu*,log 0.0 % (over the 1 cases with both at the same height)"),
+        group("columns")
+            .contains("Δu*,log 0.0 % (over 1 of the 3 cases, those with both at the same height)"),
         "{cases}"
     );
     // The coarse table's column row took u*,log at 2 mm, no LES row did.

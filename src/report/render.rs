@@ -111,8 +111,9 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
                 0 => "– (no case has both at the same height)".to_string(),
                 _ if nl == group.len() => format!("{:.1} %", 100.0 * (sl / nl as f64).sqrt()),
                 _ => format!(
-                    "{:.1} % (over the {nl} cases with both at the same height)",
-                    100.0 * (sl / nl as f64).sqrt()
+                    "{:.1} % (over {nl} of the {} cases, those with both at the same height)",
+                    100.0 * (sl / nl as f64).sqrt(),
+                    group.len()
                 ),
             };
             let _ = writeln!(

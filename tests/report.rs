@@ -10,6 +10,16 @@ fn saltation(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// The body of the report's `## HEADING` section, up to the next `## `.
+fn md_section<'a>(md: &'a str, heading: &str) -> &'a str {
+    md.split(&format!("## {heading}"))
+        .nth(1)
+        .unwrap_or_else(|| panic!("no section {heading}"))
+        .split("\n## ")
+        .next()
+        .unwrap()
+}
+
 #[test]
 fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
     let dir = tempfile::tempdir().unwrap();
@@ -138,13 +148,7 @@ fn the_report_compares_every_les_case_with_the_column_case_of_its_bed_and_u_star
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    let section = md
-        .split("## LES against column, every case")
-        .nth(1)
-        .expect("the case-by-case section")
-        .split("\n## ")
-        .next()
-        .unwrap();
+    let section = md_section(&md, "LES against column, every case");
     // One group per column table, in the order given.
     let groups: Vec<&str> = section.split("### Column table").skip(1).collect();
     assert_eq!(groups.len(), 2, "{section}");
@@ -278,13 +282,7 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    let section = md
-        .split("## LES near-bed resolution")
-        .nth(1)
-        .expect("the resolution section")
-        .split("\n## ")
-        .next()
-        .unwrap();
+    let section = md_section(&md, "LES near-bed resolution");
     let groups: Vec<&str> = section.split("### ").skip(1).collect();
     assert_eq!(groups.len(), 1, "{section}");
     assert!(
@@ -318,13 +316,7 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
     // row on the LES's own grid (none for 7.6 mm), and u*,log compares only
     // where both took it at the same height: the column's 15.3 mm, not the
     // finer LES's 3.5 mm.
-    let cases = md
-        .split("## LES against column, every case")
-        .nth(1)
-        .expect("the case-by-case section")
-        .split("\n## ")
-        .next()
-        .unwrap();
+    let cases = md_section(&md, "LES against column, every case");
     let group = |table: &str| -> &str {
         cases
             .split("### Column table ")

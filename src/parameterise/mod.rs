@@ -437,18 +437,13 @@ pub fn beds_of(table: &Table, source: &str) -> Result<(Vec<Bed>, Provenance, boo
         if column.starts_with("bed.") || column.starts_with("fluid.") {
             continue;
         }
-        let mut values: Vec<String> = Vec::new();
-        for row in &table.rows {
-            let v = key_text(&row.key[i]);
-            if !values.contains(&v) {
-                values.push(v);
-            }
-        }
+        let values = distinct_lines(&all, |r| Some(key_text(&r.key[i])));
         if values.len() > 1 {
+            let shown: Vec<&str> = values.iter().map(|(v, _)| v.as_str()).collect();
             return Err(ParamError::NotABedKey {
                 path: source.to_string(),
                 column: column.clone(),
-                values: values.join(", "),
+                values: shown.join(", "),
             });
         }
     }

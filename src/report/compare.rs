@@ -15,6 +15,18 @@ fn case_key(row: &CaseRow) -> [f64; 4] {
     ]
 }
 
+/// The height of a row's first u-node \[m\]: the LES's wall-model height
+/// (`log_law_height_m`); for a column, its first cell centre
+/// (`column.first_cell`/2, docs/model.md §4.1), NaN where its table sets no
+/// grid (it then says nothing of resolution).
+fn first_node(row: &CaseRow) -> f64 {
+    if row.outputs.model == "les" {
+        row.outputs.log_law_height_m
+    } else {
+        0.5 * row.input_or("column.first_cell", f64::NAN)
+    }
+}
+
 /// Whether two case keys agree to round-off.
 fn same_case(a: &[f64; 4], b: &[f64; 4]) -> bool {
     a.iter()
@@ -49,8 +61,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
         model: String,
         values: [f64; 3],
         log_height: f64,
-        /// The first u-node \[m\]: the LES's wall-model height, the column's
-        /// first cell centre where its table names `column.first_cell`.
+        /// [`first_node`] of the row.
         first_node: f64,
         table: String,
     }
@@ -58,11 +69,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
     for sw in sweeps {
         for row in &sw.rows {
             let o = &row.outputs;
-            let first_node = if o.model == "les" {
-                o.log_law_height_m
-            } else {
-                0.5 * row.input_or("column.first_cell", f64::NAN)
-            };
+            let first_node = first_node(row);
             rows.push(Row {
                 key: case_key(row),
                 model: o.model.clone(),
@@ -233,11 +240,10 @@ pub fn resolution_study(sweeps: &[SweepData]) -> Vec<ResolutionGroup> {
     for sw in sweeps {
         for row in &sw.rows {
             let o = &row.outputs;
-            let first_node_m = match o.model.as_str() {
-                "les" => o.log_law_height_m,
-                "column" => 0.5 * row.input_or("column.first_cell", f64::NAN),
-                _ => continue,
-            };
+            if o.model != "les" && o.model != "column" {
+                continue;
+            }
+            let first_node_m = first_node(row);
             let key = case_key(row);
             let r = ResolutionRow {
                 model: o.model.clone(),

@@ -28,7 +28,9 @@
 # A sweep directory may pin the commit whose binary runs it:
 #   bash validation/les-sweep-background.sh --pin [COMMIT]   (default HEAD)
 # writes and commits $dir/build-commit. Every later start then builds that
-# commit in a git worktree (out/pinned-<commit>, target out/pinned-target)
+# commit in a git worktree (out/pinned-<commit>, target out/pinned-target-<commit>:
+# one target per pin, because cargo names a package's artefacts without its
+# path, so two pinned worktrees sharing a target get one binary between them)
 # and runs its binary, so that work on main that changes outputs or the
 # checkpoints' contents (the random generator, say) never reaches a sweep in
 # progress; the table is then one version's. Remove the file to unpin.
@@ -64,8 +66,8 @@ if [ -f "$dir/build-commit" ]; then
   pin=$(tr -d '[:space:]' < "$dir/build-commit")
   tree=out/pinned-$pin
   if [ ! -d "$tree" ]; then git worktree add --detach "$tree" "$pin"; fi
-  cargo build --release --manifest-path "$tree/Cargo.toml" --target-dir out/pinned-target
-  binary=out/pinned-target/release/saltation
+  cargo build --release --manifest-path "$tree/Cargo.toml" --target-dir "out/pinned-target-$pin"
+  binary=out/pinned-target-$pin/release/saltation
   echo "running the binary of pinned commit $pin ($dir/build-commit)"
 else
   cargo build --release

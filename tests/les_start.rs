@@ -1,6 +1,7 @@
 //! Tests of the fast LES start: the column-primed state, precursors (exact
 //! rescaling, file integrity, grid checks) and the errors a user can meet.
 
+use saltation::column::ColumnFlow;
 use saltation::flow::Flow;
 use saltation::les::precursor::{self, Precursor, PrecursorError};
 use saltation::les::{LesConfig, LesFlow};
@@ -40,6 +41,7 @@ fn the_primed_les_holds_the_column_state() {
         "the default column is steady with the first priming window"
     );
     let mut sim = Simulation::new(&s, LesFlow::from_scene(&s).unwrap()).unwrap();
+    let (z, before, v_before) = sim.flow.mean_velocity_profile();
     driver::prime_from_column(&s, &mut sim).unwrap();
     // Mass per bed area: the column's parcels, bit for bit (one domain).
     assert!(column.parcels.len() > 100);
@@ -50,27 +52,47 @@ fn the_primed_les_holds_the_column_state() {
     assert_eq!(sim.parcels.x, column.parcels.x);
     assert_eq!(sim.parcels.u, column.parcels.u);
     assert!(sim.parcels.turb_w.iter().all(|&w| w == 0.0));
-    // The mean wind at the LES levels is the column's there (to round-off)…
-    let (z, u, v) = sim.flow.mean_velocity_profile();
+    // The LES's mean wind changed at its levels by what saltation changes in
+    // the column's (steady minus particle-free), to round-off; v is kept.
+    let particle_free = ColumnFlow::from_scene(&s);
+    let change = |z: f64| column.flow.wind_at(z) - particle_free.wind_at(z);
+    let (_, u, v) = sim.flow.mean_velocity_profile();
     for k in 0..z.len() {
-        let want = column.flow.wind_at(z[k]);
+        let want = before[k] + change(z[k]);
         assert!(
-            (u[k] - want).abs() <= 1e-12 * want.abs(),
+            (u[k] - want).abs() <= 1e-12 * before[k].abs(),
             "level {k}: {} vs {want}",
             u[k]
         );
-        assert!(v[k].abs() < 1e-15);
+        assert_eq!(v[k], v_before[k]);
     }
-    // …and in between it is the linear interpolation of the column profile:
-    // off by at most the curvature of that profile over one LES cell.
+    // Saltation slows the wind at every level, most near the bed in absolute
+    // terms, and the LES keeps its own outer profile: aloft the primed wind
+    // is the LES's, not the column's, which differ there before priming.
+    assert!((0..z.len()).all(|k| change(z[k]) < 0.0));
+    let top = z.len() - 1;
+    assert!(
+        ((u[top] - column.flow.wind_at(z[top])) - (before[top] - particle_free.wind_at(z[top])))
+            .abs()
+            < 1e-9
+    );
+    // In between the LES levels its mean wind is the linear interpolation of
+    // the levels' (the sampling the grains see): the change there is the mean
+    // of the two levels' changes, off the column's change at that height by at
+    // most the curvature of that profile over one LES cell.
     let mut mid = vec![0.0; z.len() - 1];
     let zm: Vec<f64> = z.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
     sim.flow.mean_wind(&zm, &mut mid);
     for (k, (&zk, &m)) in zm.iter().zip(&mid).enumerate() {
-        let (a, b) = (column.flow.wind_at(z[k]), column.flow.wind_at(z[k + 1]));
-        let c = column.flow.wind_at(zk);
-        let bound = (0.5 * (a + b) - c).abs() + 1e-12 * c.abs();
-        assert!((m - c).abs() <= bound + 1e-12, "z = {zk}: {m} vs {c}");
+        let base = 0.5 * (before[k] + before[k + 1]);
+        let (a, b) = (change(z[k]), change(z[k + 1]));
+        let c = change(zk);
+        let bound = (0.5 * (a + b) - c).abs() + 1e-12 * base.abs();
+        assert!(
+            (m - base - c).abs() <= bound + 1e-12,
+            "z = {zk}: {} vs {c}",
+            m - base
+        );
     }
     // Imposing the mean kept the field divergence-free.
     assert!(sim.flow.divergence() < 1e-12, "{}", sim.flow.divergence());

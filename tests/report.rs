@@ -168,7 +168,21 @@ fn the_report_compares_every_les_case_with_the_column_case_of_its_bed_and_u_star
     assert_eq!(fine.len(), 6, "{section}");
     for r in &fine {
         assert_eq!(r.matches("+25.0 %").count(), 2, "ΔQ and Δu*,log: {r}");
+        // Same u*,eq in both: the grains' share of the stress is the same, and
+        // is 1 − (u*,eq/u*)² (the steady bed balance), with A = ½ (1 − s)/s.
+        let cells: Vec<&str> = r.split('|').map(str::trim).collect();
+        let (u_star, u_eq): (f64, f64) = (cells[1].parse().unwrap(), cells[8].parse().unwrap());
+        let air = (u_eq / u_star).powi(2);
+        let share: f64 = cells[14].parse().unwrap();
+        assert!((share - (1.0 - air)).abs() < 1e-3, "{r}");
+        assert_eq!(cells[15], "+0.0", "Δshare: {r}");
+        let a: f64 = cells[16].parse().unwrap();
+        assert!((a - 0.5 * (1.0 - air) / air).abs() < 0.06, "{r}");
     }
+    assert!(
+        groups[0].contains("Δshare 0.0 percentage points"),
+        "{section}"
+    );
     assert!(
         groups[0].contains("RMS over 6 cases: ΔQ 25.0 %"),
         "{section}"

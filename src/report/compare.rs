@@ -129,6 +129,25 @@ impl CaseComparison {
     pub fn log_heights_agree(&self) -> bool {
         same_height(self.log_heights[0], self.log_heights[1])
     }
+
+    /// The share of the imposed stress ρu\*² that each model's grains carry
+    /// to the bed, (LES, column): 1 − u\*,eq²/u\*², from the steady bed
+    /// momentum balance ρu\*,s² + τ_g = ρu\*² (Owen 1964; docs/model.md §7.5),
+    /// with the window mean of u\*,s (its window variance adds under 10⁻⁴).
+    pub fn grain_share(&self) -> [f64; 2] {
+        let share = |u_eq: f64| 1.0 - (u_eq / self.u_star).powi(2);
+        [share(self.les[1]), share(self.column[1])]
+    }
+
+    /// How much a relative change of the grains' stress changes u\*,eq where
+    /// the air carries the share s of the stress: δu\*,eq/u\*,eq =
+    /// −½ (1 − s)/s · δτ_g/τ_g, the factor ½ (1 − s)/s at the LES's share.
+    /// Where the grains carry nearly all of the stress, a small difference in
+    /// their share is a large one in u\*,eq.
+    pub fn u_star_eq_amplification(&self) -> f64 {
+        let air = (self.les[1] / self.u_star).powi(2);
+        0.5 * (1.0 - air) / air
+    }
 }
 
 /// The column tables of a comparison, in order.
@@ -295,4 +314,47 @@ pub fn resolution_study(sweeps: &[SweepData]) -> Vec<ResolutionGroup> {
     }
     groups.retain(|g| g.spans("les") || g.spans("column"));
     groups
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CaseComparison;
+
+    fn case(u_star: f64, les_eq: f64, column_eq: f64) -> CaseComparison {
+        CaseComparison {
+            u_star,
+            diameter: 200e-6,
+            diameter_sd: 0.0,
+            cohesion: 0.0,
+            les: [0.01, les_eq, f64::NAN],
+            column: [0.01, column_eq, f64::NAN],
+            log_heights: [f64::NAN; 2],
+            column_table: String::new(),
+        }
+    }
+
+    /// A is the sensitivity of u*,eq to the grains' stress: for a small change
+    /// of τ_g the relative change of u*,eq is −A times that of τ_g, to second
+    /// order in the change.
+    #[test]
+    fn the_amplification_is_the_sensitivity_of_u_star_eq_to_the_grain_stress() {
+        for (u_star, les_eq) in [(0.4, 0.1747), (0.8, 0.1688), (0.3, 0.176)] {
+            let a = case(u_star, les_eq, les_eq).u_star_eq_amplification();
+            let share = case(u_star, les_eq, les_eq).grain_share()[0];
+            for rel in [1e-3, -1e-3, 1e-4] {
+                // The column's grains carry (1 + rel) times the LES's stress.
+                let column_eq = u_star * (1.0 - share * (1.0 + rel)).sqrt();
+                let c = case(u_star, les_eq, column_eq);
+                let [s_les, s_col] = c.grain_share();
+                assert!((s_col / s_les - 1.0 - rel).abs() < 1e-12);
+                let du = column_eq / les_eq - 1.0;
+                let bound = 4.0 * a * a * rel * rel + 1e-12;
+                assert!(
+                    (du + a * rel).abs() < bound,
+                    "u* {u_star}: {du} vs {}",
+                    -a * rel
+                );
+            }
+        }
+    }
 }

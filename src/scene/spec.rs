@@ -494,7 +494,7 @@ pub const KEYS: &[KeySpec] = &[
         Str("column"),
         "-",
         Choice(&["column", "log-law"]),
-        "state of the air and grains when the bed becomes erodible: column (the steady saltation state of the column model of the same scene: its mean wind on the LES levels and its airborne parcels) or log-law (the particle-free wind, no grains aloft)"
+        "state of the air and grains when the bed becomes erodible: column (the steady saltation state of the column model of the same scene: the change saltation makes to its mean wind, added to the LES's own on its levels, and its airborne parcels) or log-law (the particle-free wind, no grains aloft)"
     ),
     key!(
         "les.precursor",

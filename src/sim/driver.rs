@@ -409,15 +409,22 @@ fn start_turbulence(scene: &Scene, flow: &mut LesFlow) -> Result<(), SimError> {
 }
 
 /// `les.initial = column`: when the bed becomes erodible, give the LES the
-/// steady saltation state of the column model of the same scene — its mean
-/// wind on the LES levels and its airborne parcels, unchanged (the two models
-/// share the domain, so the mass per bed area is the column's exactly). The
-/// LES then only has to adjust what the column lacks, instead of slowing the
-/// whole boundary layer from its particle-free profile (hundreds of seconds).
+/// steady saltation state of the column model of the same scene — the change
+/// that saltation makes to the column's mean wind, added to the LES's own
+/// mean wind on its levels, and the column's airborne parcels, unchanged (the
+/// two models share the domain, so the mass per bed area is the column's
+/// exactly). The LES then only has to adjust what the column lacks, instead
+/// of slowing the whole boundary layer from its particle-free profile
+/// (hundreds of seconds). The change, not the column's wind itself: aloft
+/// the LES's particle-free mean wind is not the mixing-length profile (on the
+/// laptop grid its depth mean is 0.7 m s⁻¹ faster, 12.8 against 12.1), and a
+/// start from the column's wind leaves the whole boundary layer to be
+/// accelerated by the small excess of the pressure gradient over the drag.
 pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result<(), SimError> {
     let column = seeding_column(scene)?;
+    let particle_free = ColumnFlow::from_scene(&seeding_scene(scene));
     sim.flow
-        .set_mean_wind(|z| column.flow.wind_at(z))
+        .add_to_mean_wind(|z| column.flow.wind_at(z) - particle_free.wind_at(z))
         .map_err(|e| SimError::Setup(format!("priming the LES from the column: {e}")))?;
     sim.parcels = still_parcels(column.parcels);
     Ok(())
@@ -441,11 +448,7 @@ fn still_parcels(mut parcels: crate::grains::Parcels) -> crate::grains::Parcels 
 /// that friction velocity.
 fn seeding_column(scene: &Scene) -> Result<Simulation<ColumnFlow>, SimError> {
     let seed = scene.forcing.seed_u_star;
-    let mut s = scene.clone();
-    if seed > 0.0 {
-        s.forcing.u_star = seed;
-    }
-    let (column, steady_window) = column_steady_state(&s)?;
+    let (column, steady_window) = column_steady_state(&seeding_scene(scene))?;
     if steady_window.is_none() {
         let tried = PRIMING_WINDOWS
             .iter()
@@ -470,6 +473,16 @@ fn seeding_column(scene: &Scene) -> Result<Simulation<ColumnFlow>, SimError> {
         )));
     }
     Ok(column)
+}
+
+/// The scene whose column starts a run's erosion: the scene itself, or with
+/// `forcing.seed_u_star` > 0 the scene at that friction velocity.
+fn seeding_scene(scene: &Scene) -> Scene {
+    let mut s = scene.clone();
+    if scene.forcing.seed_u_star > 0.0 {
+        s.forcing.u_star = scene.forcing.seed_u_star;
+    }
+    s
 }
 
 /// `forcing.seed_u_star`: erosion starts from the steady grains aloft of the

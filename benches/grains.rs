@@ -15,7 +15,7 @@ const PARCELS: usize = 20_000;
 fn parcels(drag: &DragParams) -> Parcels {
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
     let mut p = Parcels::default();
-    for _ in 0..PARCELS {
+    for i in 0..PARCELS {
         let d = 200e-6;
         let l = Launch {
             position: [
@@ -26,6 +26,7 @@ fn parcels(drag: &DragParams) -> Parcels {
             velocity: [2.0 * rng.random::<f64>(), 0.0, rng.random::<f64>() - 0.5],
             diameter: d,
             count: 100.0,
+            id: saltation::random::placed_id(i as u64),
         };
         p.push(&l, 918.4 * std::f64::consts::PI / 6.0 * d * d * d, drag);
     }

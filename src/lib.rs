@@ -12,6 +12,7 @@
 //! - [`les`]: the pseudo-spectral large-eddy simulation
 //! - [`comm`]: message passing between the ranks of a distributed LES
 //! - [`sim`]: the simulation loop and the run driver
+//! - [`random`]: where the random draws come from (one generator, or keyed per parcel, impact and patch)
 //! - [`stats`]: observers: profiles, time series, Q, u*,eq, steady state
 //! - [`report`]: the validation report (plots and documents) from written outputs
 //! - [`io`]: atomic files and run directories
@@ -34,6 +35,7 @@ pub mod les;
 pub mod models;
 pub mod numerics;
 pub mod parameterise;
+pub mod random;
 pub mod report;
 pub mod run_files;
 pub mod scene;

@@ -337,6 +337,7 @@ fn air_and_parcels_exchange_streamwise_momentum_exactly_up_to_the_impact() {
             ],
             diameter: d,
             count: 1.0 + k as f64,
+            id: k as u64,
         };
         launched[0] += launch.count * grain_mass * launch.velocity[0];
         launched[1] += launch.count * grain_mass * launch.velocity[1];

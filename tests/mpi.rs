@@ -323,6 +323,7 @@ mod on_mpi {
             p.turb_u.push(0.0);
             p.turb_v.push(0.0);
             p.turb_w.push(0.0);
+            p.id.push((r * 1000 + i) as u64);
         }
         let budget = |p: &saltation::grains::Parcels| {
             let m = |i: usize| p.count[i] * p.grain_mass[i];

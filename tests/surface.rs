@@ -6,6 +6,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use saltation::bed::Bed;
 use saltation::flow::{Domain, PrescribedFlow};
 use saltation::grains::{Impact, Launch};
+use saltation::random::Draws;
 use saltation::scene::Scene;
 use saltation::surface::{stochastic_round, Surface, SurfaceTally};
 
@@ -22,6 +23,7 @@ fn impact(bed: &Bed, speed: f64, angle_deg: f64) -> Impact {
         diameter: bed.mean_diameter,
         count: 1.0,
         grain_mass: bed.mean_mass,
+        id: 0,
     }
 }
 
@@ -72,7 +74,14 @@ fn splash_many(scene: &Scene, speed: f64, angle: f64, n: usize) -> SplashTotals 
     for _ in 0..n {
         out.clear();
         let rebounds_before = tally.rebounds;
-        surface.process_impacts(&f, &[imp], &bed, &mut rng, &mut out, &mut tally);
+        surface.process_impacts(
+            &f,
+            &[imp],
+            &bed,
+            &mut Draws::sequential(&mut rng, 0),
+            &mut out,
+            &mut tally,
+        );
         // A rebound, when there is one, is launched before the ejecta.
         let rebounded = tally.rebounds > rebounds_before;
         let (mut e, mut p) = (0.0, 0.0);
@@ -223,7 +232,7 @@ fn rebound_probability_follows_its_law_and_every_launch_rises() {
                 &f,
                 &[impact(&bed, speed, 15.0)],
                 &bed,
-                &mut rng,
+                &mut Draws::sequential(&mut rng, 0),
                 &mut out,
                 &mut tally,
             );
@@ -267,7 +276,15 @@ fn entrainment_rate_is_zero_below_threshold_and_linear_above() {
     let steps = 20_000;
     for _ in 0..steps {
         out.clear();
-        surface.entrain(&f, &bed, dt, &mut rng, &mut scratch, &mut out, &mut tally);
+        surface.entrain(
+            &f,
+            &bed,
+            dt,
+            &mut Draws::sequential(&mut rng, 0),
+            &mut scratch,
+            &mut out,
+            &mut tally,
+        );
     }
     let tau = 1.34 * 0.4 * 0.4;
     let expected_parcels = e.rate(tau) * 6.4 * 6.4 * dt * steps as f64 / surface.grains_per_parcel;
@@ -288,7 +305,15 @@ fn entrainment_rate_is_zero_below_threshold_and_linear_above() {
     );
     let mut t2 = SurfaceTally::default();
     for _ in 0..1000 {
-        surface.entrain(&still, &bed, dt, &mut rng, &mut scratch, &mut out, &mut t2);
+        surface.entrain(
+            &still,
+            &bed,
+            dt,
+            &mut Draws::sequential(&mut rng, 0),
+            &mut scratch,
+            &mut out,
+            &mut t2,
+        );
     }
     assert_eq!(t2.entrained_parcels, 0);
 }

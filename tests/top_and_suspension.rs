@@ -18,6 +18,7 @@ fn leaves_through_the_top<F: saltation::flow::Flow>(s: &Scene, flow: F) {
         velocity: [3.0, 0.0, 5.0],
         diameter: 200e-6,
         count: 10.0,
+        id: saltation::random::placed_id(0),
     });
     let mass = sim.parcels.total_mass();
     sim.step().unwrap();

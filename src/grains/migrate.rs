@@ -1,8 +1,8 @@
 //! Parcels between ranks: in the z-slab LES (docs/distributed.md) a parcel
 //! belongs to the rank whose slab holds its height, and one that leaves the
 //! slab during a step moves to the neighbour below or above, hop by hop,
-//! until every parcel is on its owner. A parcel travels as its 13 fields,
-//! copied, never recomputed, so migration conserves mass and momentum
+//! until every parcel is on its owner. A parcel travels as its 13 fields and
+//! its id (as the bits of one more f64), copied, never recomputed, so migration conserves mass and momentum
 //! exactly: the set of parcels over all ranks is the same before and after.
 
 use super::Parcels;
@@ -10,6 +10,8 @@ use crate::comm::Comm;
 
 /// Number of fields that describe a parcel ([`Parcels`]).
 const FIELDS: usize = 13;
+/// Values a parcel travels as: its fields and its id.
+const PACKED: usize = FIELDS + 1;
 
 impl Parcels {
     /// Every field, in the order a parcel travels.
@@ -49,17 +51,19 @@ impl Parcels {
         ]
     }
 
-    /// Parcel `i`'s fields appended to `out`.
+    /// Parcel `i`'s fields appended to `out`, then its id's bits.
     fn pack(&self, i: usize, out: &mut Vec<f64>) {
         out.extend(self.fields().iter().map(|f| f[i]));
+        out.push(f64::from_bits(self.id[i]));
     }
 
-    /// Append the parcels packed in `data` (whole parcels of [`FIELDS`] values).
+    /// Append the parcels packed in `data` (whole parcels of [`PACKED`] values).
     fn unpack(&mut self, data: &[f64]) {
-        for p in data.chunks_exact(FIELDS) {
+        for p in data.chunks_exact(PACKED) {
             for (f, &v) in self.fields_mut().into_iter().zip(p) {
                 f.push(v);
             }
+            self.id.push(p[FIELDS].to_bits());
         }
     }
 }
@@ -115,6 +119,7 @@ pub fn migrate(
                     for f in parcels.fields_mut() {
                         f[kept] = f[i];
                     }
+                    parcels.id[kept] = parcels.id[i];
                 }
                 kept += 1;
             }
@@ -122,6 +127,7 @@ pub fn migrate(
         for f in parcels.fields_mut() {
             f.truncate(kept);
         }
+        parcels.id.truncate(kept);
         stayed.get_or_insert(kept);
         // Upwards: counts, then the parcels; then downwards the same way.
         for (dest, source, outgoing) in [(above, below, &scratch.up), (below, above, &scratch.down)]
@@ -172,17 +178,20 @@ mod tests {
                     rnd() - 0.5
                 });
             }
+            // Any 64 bits, NaN patterns included, must travel unchanged.
+            p.id.push(rnd().to_bits() ^ (rnd().to_bits() << 11));
         }
         p
     }
 
-    fn rows(p: &Parcels) -> Vec<[u64; FIELDS]> {
+    fn rows(p: &Parcels) -> Vec<[u64; PACKED]> {
         (0..p.len())
             .map(|i| {
-                let mut r = [0u64; FIELDS];
+                let mut r = [0u64; PACKED];
                 for (v, f) in r.iter_mut().zip(p.fields()) {
                     *v = f[i].to_bits();
                 }
+                r[FIELDS] = p.id[i];
                 r
             })
             .collect()
@@ -196,7 +205,7 @@ mod tests {
             let r = c.rank();
             let mut p = random_parcels(100 + r as u64, 50 + 10 * r);
             let before = rows(&p);
-            let stay: Vec<[u64; FIELDS]> = before
+            let stay: Vec<[u64; PACKED]> = before
                 .iter()
                 .filter(|row| (edges[r]..edges[r + 1]).contains(&f64::from_bits(row[2])))
                 .copied()

@@ -105,6 +105,8 @@ pub struct Launch {
     pub diameter: f64,
     /// Number of grains in the parcel.
     pub count: f64,
+    /// The parcel's stable id ([`crate::random`]; set by whoever launches it).
+    pub id: u64,
 }
 
 /// A parcel that reached the bed: state at the interpolated crossing.
@@ -115,6 +117,8 @@ pub struct Impact {
     pub diameter: f64,
     pub count: f64,
     pub grain_mass: f64,
+    /// The id of the parcel that hit the bed.
+    pub id: u64,
 }
 
 impl Impact {
@@ -152,6 +156,9 @@ pub struct Parcels {
     pub turb_u: Vec<f64>,
     pub turb_v: Vec<f64>,
     pub turb_w: Vec<f64>,
+    /// Stable id of each parcel: its keyed random draws follow it wherever it
+    /// sits in memory or on which rank ([`crate::random`]).
+    pub id: Vec<u64>,
 }
 
 impl Parcels {
@@ -176,6 +183,7 @@ impl Parcels {
         self.turb_u.push(0.0);
         self.turb_v.push(0.0);
         self.turb_w.push(0.0);
+        self.id.push(l.id);
     }
 
     /// Remove parcel `i`, moving the last one into its place.
@@ -183,6 +191,7 @@ impl Parcels {
         for a in self.fields_mut() {
             a.swap_remove(i);
         }
+        self.id.swap_remove(i);
     }
 
     /// Mass of parcel `i` [kg].
@@ -473,6 +482,7 @@ pub fn step_parcels<F: Flow>(
                 diameter: parcels.diameter[i],
                 count: parcels.count[i],
                 grain_mass: parcels.grain_mass[i],
+                id: parcels.id[i],
             });
             events.removed.push(i);
         } else if z1 >= domain.lz {

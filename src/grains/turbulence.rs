@@ -12,6 +12,7 @@
 
 use super::Parcels;
 use crate::flow::{Flow, KARMAN};
+use crate::random::{Draws, Purpose};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -21,14 +22,9 @@ pub const SIGMA_W: f64 = 1.4;
 
 /// Update every parcel's fluctuation over a step `h` [s], with the flow's
 /// local friction velocity at each parcel's height setting the variances.
-/// Draws come from `rng` in parcel order, so the result does not depend on
-/// thread count.
-pub fn update_fluctuations<F: Flow, R: Rng + ?Sized>(
-    flow: &F,
-    parcels: &mut Parcels,
-    h: f64,
-    rng: &mut R,
-) {
+/// Each parcel draws from `draws`' stream of its id (keyed), or from the run's
+/// generator in parcel order (sequential); neither depends on thread count.
+pub fn update_fluctuations<F: Flow>(flow: &F, parcels: &mut Parcels, h: f64, draws: &mut Draws) {
     for i in 0..parcels.len() {
         let z = parcels.z[i].max(1e-6);
         let u_loc = flow.local_friction_velocity(z);
@@ -45,6 +41,7 @@ pub fn update_fluctuations<F: Flow, R: Rng + ?Sized>(
         let t = t_l / (1.0 + (rel_w / sw).powi(2)).sqrt();
         let decay = (-h / t).exp();
         let kick = (1.0 - decay * decay).max(0.0).sqrt();
+        let rng = draws.stream(Purpose::Turbulence, parcels.id[i]);
         let (xu, xv, xw): (f64, f64, f64) = (
             rng.sample(StandardNormal),
             rng.sample(StandardNormal),
@@ -90,6 +87,7 @@ mod tests {
                 velocity: [0.0; 3],
                 diameter: 200e-6,
                 count: 1.0,
+                id: crate::random::placed_id(i as u64),
             };
             p.push(&l, 1e-9, &drag);
         }
@@ -101,10 +99,11 @@ mod tests {
     /// T = T_L = κ z u* / σ_w² exactly): after a burn-in of 10 T from rest,
     /// the variance of each component across the parcels must be σ² (σ_u,
     /// σ_v, σ_w = 2.5, 1.9, 1.4 u*) and the correlation of w′ over one step
-    /// e^{−h/T}. An update that is exact only for h ≪ T (Euler–Maruyama)
+    /// e^{−h/T}, with the run's generator and with keyed streams. An update
+    /// that is exact only for h ≪ T (Euler–Maruyama)
     /// grows without bound at h/T ≫ 1; one with the wrong time scale gets the
     /// correlation wrong at h/T ≪ 1.
-    fn check(ratio: f64) {
+    fn check(ratio: f64, keyed: bool) {
         let n = 20_000;
         let (flow, mut p) = parcels(n);
         let sw = SIGMA_W * U_STAR;
@@ -118,7 +117,12 @@ mod tests {
             if step == burn_in {
                 before = p.turb_w.clone();
             }
-            update_fluctuations(&flow, &mut p, h, &mut rng);
+            let mut draws = if keyed {
+                Draws::keyed(&mut rng, 3, step as u64)
+            } else {
+                Draws::sequential(&mut rng, step as u64)
+            };
+            update_fluctuations(&flow, &mut p, h, &mut draws);
         }
         let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
         let var = |x: &[f64]| {
@@ -158,7 +162,8 @@ mod tests {
     #[test]
     fn exact_update_keeps_variance_for_large_steps() {
         for ratio in [50.0, 1.0, 0.01] {
-            check(ratio);
+            check(ratio, false);
+            check(ratio, true);
         }
     }
 }

@@ -268,6 +268,17 @@ pub struct NumericsSection {
     pub integrator: Integrator,
     pub parcel_mass: f64,
     pub seed: i64,
+    pub random: RandomDraws,
+}
+
+/// Where the random draws come from (`numerics.random`; src/random.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RandomDraws {
+    /// One generator, drawn in the order of parcels, impacts and patches.
+    Sequential,
+    /// One generator per parcel, impact and patch, keyed by (seed, step, id).
+    Keyed,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

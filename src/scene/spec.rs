@@ -544,6 +544,13 @@ pub const KEYS: &[KeySpec] = &[
         closed(0.0, 9.0e15),
         "seed of the random generator: same scene and seed, same output"
     ),
+    key!(
+        "numerics.random",
+        Str("sequential"),
+        "-",
+        Choice(&["sequential", "keyed"]),
+        "where the random draws come from: sequential (one generator, drawn in the order of the parcels, impacts and bed patches in memory) or keyed (each parcel, impact and patch draws from its own generator, keyed by seed, step and its stable id, so the draws do not depend on the parcels' order, nor on the thread or rank that holds them; docs/distributed.md). Both give the same output for the same scene and seed on any thread count; the two give different outputs"
+    ),
     // run
     key!(
         "run.spinup",

@@ -26,7 +26,7 @@ use thiserror::Error;
 pub enum CheckpointError {
     #[error("not a saltation checkpoint (no SALTCKP header): rerun without --resume")]
     NotACheckpoint,
-    #[error("written by an older saltation (checkpoint format {found}, this one reads {FORMAT_VERSION}, which adds a checksum): rerun without --resume")]
+    #[error("written by an older saltation (checkpoint format {found}, this one reads {FORMAT_VERSION}: format 2 added a checksum, format 3 the parcels' ids): rerun without --resume")]
     OldFormat { found: u64 },
     #[error("is damaged (truncated: {found} bytes where its header announces {expected}): rerun without --resume")]
     Truncated { found: usize, expected: usize },
@@ -74,7 +74,8 @@ const MAGIC: &[u8; 8] = b"SALTCKP2";
 /// The magic of format 1 (no version word, no checksum), recognised only to
 /// say so.
 const MAGIC_V1: &[u8; 8] = b"SALTCKP1";
-const FORMAT_VERSION: u64 = 2;
+/// 3: the parcels carry their stable ids (`numerics.random`).
+const FORMAT_VERSION: u64 = 3;
 const HEADER: usize = 32;
 const TRAILER: usize = 8;
 

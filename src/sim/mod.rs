@@ -16,6 +16,7 @@ use crate::bed::Bed;
 use crate::flow::{Flow, FlowError};
 use crate::grains::{self, DragParams, GrainStep, Launch, Parcels, StepEvents, StepScratch};
 use crate::numerics::CompensatedSum;
+use crate::random::Draws;
 use crate::scene::{Scene, SceneError, Switch};
 use crate::surface::{Surface, SurfaceTally};
 use rand::SeedableRng;
@@ -116,6 +117,9 @@ pub struct Simulation<F: Flow> {
     pub exited_mass: CompensatedSum,
     /// Whether grains feel stochastic turbulent fluctuations.
     pub turbulence: bool,
+    /// `numerics.random = keyed`: draws keyed by (seed, step, purpose, id).
+    keyed_draws: bool,
+    seed: u64,
     time: f64,
     spinup: f64,
     last_dt: f64,
@@ -152,6 +156,8 @@ impl<F: Flow> Simulation<F> {
             tally: SurfaceTally::default(),
             exited_mass: CompensatedSum::default(),
             turbulence,
+            keyed_draws: scene.numerics.random == crate::scene::RandomDraws::Keyed,
+            seed: scene.numerics.seed as u64,
             time: 0.0,
             spinup: scene.run.spinup,
             last_dt: scene.numerics.dt,
@@ -206,13 +212,14 @@ impl<F: Flow> Simulation<F> {
             dt,
             ..self.grain_step
         };
+        let erodible = self.erodible();
+        let mut draws = if self.keyed_draws {
+            Draws::keyed(&mut self.rng, self.seed, self.steps)
+        } else {
+            Draws::sequential(&mut self.rng, self.steps)
+        };
         if self.turbulence {
-            grains::turbulence::update_fluctuations(
-                &self.flow,
-                &mut self.parcels,
-                dt,
-                &mut self.rng,
-            );
+            grains::turbulence::update_fluctuations(&self.flow, &mut self.parcels, dt, &mut draws);
         }
         grains::step_parcels(
             &mut self.flow,
@@ -236,14 +243,13 @@ impl<F: Flow> Simulation<F> {
             });
         }
         self.exited_mass.add(self.events.exited_mass);
-        let erodible = self.erodible();
         self.launches.clear();
         if erodible {
             self.surface.process_impacts(
                 &self.flow,
                 &self.events.impacts,
                 &self.bed,
-                &mut self.rng,
+                &mut draws,
                 &mut self.launches,
                 &mut self.tally,
             );
@@ -251,7 +257,7 @@ impl<F: Flow> Simulation<F> {
                 &self.flow,
                 &self.bed,
                 dt,
-                &mut self.rng,
+                &mut draws,
                 &mut self.u_star_scratch,
                 &mut self.launches,
                 &mut self.tally,

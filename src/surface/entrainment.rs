@@ -85,6 +85,8 @@ impl Entrainment {
             velocity: launch_velocity(speed, alpha, theta),
             diameter,
             count,
+            // Set by the caller, which knows the parent or the patch.
+            id: 0,
         }
     }
 }

@@ -16,6 +16,7 @@ use crate::bed::Bed;
 use crate::flow::Flow;
 use crate::grains::{Impact, Launch};
 use crate::numerics::CompensatedSum;
+use crate::random::{Draws, Purpose};
 use crate::scene::{Scene, SceneError};
 use rand::Rng;
 
@@ -120,16 +121,21 @@ impl Surface {
     }
 
     /// Rebound or deposit each impacting parcel and eject its splash.
-    pub fn process_impacts<F: Flow, R: Rng + ?Sized>(
+    /// Each impact draws from `draws`' stream of its parcel (keyed) or from
+    /// the run's generator in impact order (sequential); its launches get the
+    /// ids of (step, parent, index), the rebound first.
+    pub fn process_impacts<F: Flow>(
         &self,
         flow: &F,
         impacts: &[Impact],
         bed: &Bed,
-        rng: &mut R,
+        draws: &mut Draws,
         out: &mut Vec<Launch>,
         tally: &mut SurfaceTally,
     ) {
         for imp in impacts {
+            let first = out.len();
+            let rng = draws.stream(Purpose::Impact, imp.id);
             tally.impacts += 1;
             tally.impact_momentum_x.add(imp.mass() * imp.velocity[0]);
             let speed = imp.speed();
@@ -168,18 +174,24 @@ impl Surface {
                 tally.splashed_mass.add(m);
                 tally.ejected_parcels += 1;
             }
+            for (k, l) in out[first..].iter_mut().enumerate() {
+                l.id = draws.child_id(imp.id, k as u64);
+            }
         }
     }
 
     /// Aerodynamic entrainment over one step `dt` on every bed patch of `flow`.
     /// `u_star_scratch` is reused storage for the patches' friction velocities.
     #[allow(clippy::too_many_arguments)]
-    pub fn entrain<F: Flow, R: Rng + ?Sized>(
+    /// Each patch draws from `draws`' stream of its index (keyed) or from the
+    /// run's generator in patch order (sequential); its parcels get the ids of
+    /// (step, patch, index).
+    pub fn entrain<F: Flow>(
         &self,
         flow: &F,
         bed: &Bed,
         dt: f64,
-        rng: &mut R,
+        draws: &mut Draws,
         u_star_scratch: &mut Vec<f64>,
         out: &mut Vec<Launch>,
         tally: &mut SurfaceTally,
@@ -198,6 +210,9 @@ impl Surface {
                     continue;
                 }
                 let expected_parcels = rate * px * py * dt / self.grains_per_parcel;
+                let patch = (i + patches.nx * j) as u64;
+                let first = out.len();
+                let rng = draws.stream(Purpose::Entrainment, patch);
                 let k = stochastic_round(expected_parcels, rng);
                 for _ in 0..k {
                     let x = (i as f64 + rng.random::<f64>()) * px;
@@ -216,6 +231,9 @@ impl Surface {
                     let m = self.record_launch(&l, bed, out, tally);
                     tally.entrained_mass.add(m);
                     tally.entrained_parcels += 1;
+                }
+                for (k, l) in out[first..].iter_mut().enumerate() {
+                    l.id = draws.entrained_id(patch, k as u64);
                 }
             }
         }

@@ -57,6 +57,8 @@ impl Rebound {
             velocity: launch_velocity(speed, alpha, theta),
             diameter: imp.diameter,
             count: imp.count,
+            // Set by the caller, which knows the parent or the patch.
+            id: 0,
         }
     }
 }

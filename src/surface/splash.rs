@@ -155,6 +155,8 @@ impl Splash {
             velocity: launch_velocity(speed, alpha, theta),
             diameter,
             count,
+            // Set by the caller, which knows the parent or the patch.
+            id: 0,
         }
     }
 }

@@ -417,7 +417,8 @@ fn start_turbulence(scene: &Scene, flow: &mut LesFlow) -> Result<(), SimError> {
 /// of slowing the whole boundary layer from its particle-free profile
 /// (hundreds of seconds). The change, not the column's wind itself: aloft
 /// the LES's particle-free mean wind is not the mixing-length profile (on the
-/// laptop grid its depth mean is 0.7 m s⁻¹ faster, 12.8 against 12.1), and a
+/// laptop grid its depth mean was 0.7 m s⁻¹ faster in the run measured, 12.8
+/// against 12.1; docs/model.md §5.9), and a
 /// start from the column's wind leaves the whole boundary layer to be
 /// accelerated by the small excess of the pressure gradient over the drag.
 pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result<(), SimError> {

@@ -69,12 +69,7 @@ fn reverse(p: &mut Parcels) {
 /// Run `warm` steps, then continue two copies of that state for `steps`
 /// steps, the second with its parcels in reverse order; the parcels of both
 /// at the end, sorted by id.
-fn twins<F: Flow>(
-    s: &Scene,
-    flow: impl Fn() -> F,
-    warm: usize,
-    steps: usize,
-) -> (Rows, Rows) {
+fn twins<F: Flow>(s: &Scene, flow: impl Fn() -> F, warm: usize, steps: usize) -> (Rows, Rows) {
     let mut a = Simulation::new(s, flow()).unwrap();
     for _ in 0..warm {
         a.step().unwrap();

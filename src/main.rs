@@ -304,11 +304,17 @@ fn cmd_run(
 fn print_summary(s: &sim::Summary, out: &std::path::Path) {
     say!("model              {}", s.model);
     say!("u*                 {:.3} m s-1", s.u_star);
-    say!("Q                  {:.5} ± {:.5} kg m-1 s-1", s.q, s.q_sd);
     say!(
-        "u*,eq              {:.4} ± {:.4} m s-1",
+        "Q                  {:.5} ± {:.5} kg m-1 s-1 (window sd; SE of the mean {:.5})",
+        s.q,
+        s.q_sd,
+        s.q_se
+    );
+    say!(
+        "u*,eq              {:.4} ± {:.4} m s-1 (window sd; SE of the mean {:.4})",
         s.u_star_eq,
-        s.u_star_eq_sd
+        s.u_star_eq_sd,
+        s.u_star_eq_se
     );
     say!("mass aloft         {:.4e} kg m-2", s.mass_aloft);
     match s.time_to_steady_s {

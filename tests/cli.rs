@@ -245,15 +245,23 @@ fn a_run_directory_holds_the_product_outputs_with_units() {
     for key in [
         "Q",
         "Q_sd",
+        "Q_se",
         "u_star",
         "u_star_eq",
         "u_star_eq_sd",
+        "u_star_eq_se",
         "mass_aloft",
         "steady",
         "model",
         "seed",
     ] {
         assert!(s.get(key).is_some(), "summary lacks {key}");
+    }
+    // The standard error of a window mean (batch means of its 10 blocks) is
+    // far below the spread of the samples it averages.
+    for (se, sd) in [("Q_se", "Q_sd"), ("u_star_eq_se", "u_star_eq_sd")] {
+        let (se, sd) = (s[se].as_f64().unwrap(), s[sd].as_f64().unwrap());
+        assert!(se > 0.0 && se < 0.7 * sd, "{se} against {sd}");
     }
     assert_eq!(s["model"], "column");
     // The whole run's mass budget closes to round-off.

@@ -33,6 +33,11 @@ pub const SUMMARY_FIELDS: &[(&str, &str, &str)] = &[
         "standard deviation of Q over the window",
     ),
     (
+        "Q_se",
+        "kg m-1 s-1",
+        "standard error of the window mean of Q, by batch means of the window's 10 blocks",
+    ),
+    (
         "q_total",
         "kg m-1 s-1",
         "mass flux of all grains aloft, window mean",
@@ -52,6 +57,11 @@ pub const SUMMARY_FIELDS: &[(&str, &str, &str)] = &[
         "u_star_eq_sd",
         "m s-1",
         "standard deviation of u*,s over the window",
+    ),
+    (
+        "u_star_eq_se",
+        "m s-1",
+        "standard error of the window mean of u*,s, by batch means of the window's 10 blocks",
     ),
     (
         "u_star_eq_log",
@@ -150,11 +160,20 @@ pub struct Summary {
     /// Its standard deviation over the window's samples [kg m⁻¹ s⁻¹].
     #[serde(rename = "Q_sd")]
     pub q_sd: f64,
+    /// The standard error of the window mean of Q, by batch means of the
+    /// window's blocks (`stats::batch_mean_standard_error`) [kg m⁻¹ s⁻¹]:
+    /// the uncertainty of Q itself, where Q_sd is the spread of the samples.
+    /// (Absent from summaries written before it existed: read as 0.)
+    #[serde(rename = "Q_se", default)]
+    pub q_se: f64,
     /// Imposed friction velocity [m s⁻¹].
     pub u_star: f64,
     /// Equilibrium surface friction velocity: window mean of u*,s [m s⁻¹].
     pub u_star_eq: f64,
     pub u_star_eq_sd: f64,
+    /// The standard error of the window mean of u*,s, as for `Q_se` [m s⁻¹].
+    #[serde(default)]
+    pub u_star_eq_se: f64,
     /// Window mean of the log-law friction velocity κ U(z_r)/ln(z_r/z₀) of the
     /// mean wind at `log_law_height_m`: the definition of the LES wall model
     /// (docs/model.md §7.4), on which column and LES compare like for like [m s⁻¹].
@@ -952,9 +971,11 @@ fn run_simulation_primed<F: Flow>(
     let summary = Summary {
         q: window.q.mean,
         q_sd: window.q.sd,
+        q_se: window.q_se,
         u_star: scene.forcing.u_star,
         u_star_eq: window.u_star_s.mean,
         u_star_eq_sd: window.u_star_s.sd,
+        u_star_eq_se: window.u_star_s_se,
         u_star_eq_log: window.u_star_log.mean,
         u_star_eq_log_sd: window.u_star_log.sd,
         log_law_height_m: stats.log_law_height,

@@ -145,6 +145,10 @@ pub struct Profiles {
 #[derive(Debug, Clone, PartialEq)]
 pub struct WindowStats {
     pub q: MeanSd,
+    /// Standard error of the window means of Q and u*,s by batch means
+    /// ([`batch_mean_standard_error`] of the window's block means).
+    pub q_se: f64,
+    pub u_star_s_se: f64,
     pub u_star_s: MeanSd,
     pub u_star_log: MeanSd,
     pub mass_aloft: MeanSd,
@@ -507,9 +511,20 @@ impl Statistics {
                 sd: ms.sd,
             }
         };
+        let block_means = |sum: fn(&Block) -> f64, origin: f64| -> Vec<f64> {
+            self.window_blocks()
+                .filter(|b| b.samples > 0.0)
+                .map(|b| origin + sum(b) / b.samples)
+                .collect()
+        };
+        let q = shifted(acc.q, acc.q2, q0);
+        let u_star_s = shifted(acc.us, acc.us2, u0);
         WindowStats {
-            q: shifted(acc.q, acc.q2, q0),
-            u_star_s: shifted(acc.us, acc.us2, u0),
+            q_se: batch_mean_standard_error(&block_means(|b| b.q, q0)).unwrap_or(q.sd),
+            u_star_s_se: batch_mean_standard_error(&block_means(|b| b.us, u0))
+                .unwrap_or(u_star_s.sd),
+            q,
+            u_star_s,
             u_star_log: shifted(acc.ul, acc.ul2, u0),
             mass_aloft: shifted(acc.mass, acc.mass2, m0),
             grain_stress: acc.grain_stress / n,
@@ -596,6 +611,24 @@ pub fn drift_is_within_over(y: &[f64], tolerance: f64, horizon: f64) -> bool {
     (slope * span).abs() + se_slope * span <= tolerance * y_mean.abs()
 }
 
+/// The standard error of a window mean from the means of its equal blocks
+/// (batch means; Flyvbjerg & Petersen 1989): the sample standard deviation of
+/// the block means over √(number of blocks). Unlike the spread of the
+/// samples, it is the uncertainty of the mean; it is unbiased while the series
+/// decorrelates within a block, and too small where it stays correlated over
+/// several blocks (a slow swing, like the LES's on the laptop grid). `None`
+/// with fewer than two blocks.
+pub fn batch_mean_standard_error(block_means: &[f64]) -> Option<f64> {
+    let n = block_means.len();
+    if n < 2 {
+        return None;
+    }
+    let nf = n as f64;
+    let mean = block_means.iter().sum::<f64>() / nf;
+    let var = block_means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (nf - 1.0);
+    Some((var / nf).sqrt())
+}
+
 /// Heights below which `fraction` of the integrated profile lies, by linear
 /// interpolation of the cumulative sum (e.g. the saltation heights z₅₀, z₉₅ of q).
 pub fn height_below(z_top_edges: &[f64], values_times_dz: &[f64], fraction: f64) -> f64 {
@@ -619,7 +652,10 @@ pub fn height_below(z_top_edges: &[f64], values_times_dz: &[f64], fraction: f64)
 
 #[cfg(test)]
 mod tests {
-    use super::{adjustment_time, drift_is_within, drift_is_within_over, SUSPENSION_FILLING};
+    use super::{
+        adjustment_time, batch_mean_standard_error, drift_is_within, drift_is_within_over,
+        SUSPENSION_FILLING,
+    };
     use rand::{Rng, SeedableRng};
     use rand_distr::StandardNormal;
     use rand_xoshiro::Xoshiro256PlusPlus;
@@ -713,5 +749,32 @@ mod tests {
     fn too_short_or_non_finite_series_are_not_steady() {
         assert!(!drift_is_within(&[1.0, 1.0], 0.05));
         assert!(!drift_is_within(&[1.0, f64::NAN, 1.0, 1.0], 0.05));
+    }
+
+    /// Batch means: exact on a small case, and for uncorrelated samples its
+    /// square is an unbiased estimate of σ²/n: over 400 series of 10 blocks
+    /// of 50 unit-variance samples, the mean of SE² is 1/500 within 8 % (its
+    /// relative standard error is √(2/9)/√400 = 2.4 %).
+    #[test]
+    fn batch_means_estimate_the_standard_error_of_a_mean() {
+        let se = batch_mean_standard_error(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+        assert!((se - (5.0f64 / 3.0 / 4.0).sqrt()).abs() < 1e-15);
+        assert_eq!(batch_mean_standard_error(&[1.0]), None);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+        let (blocks, per_block, series) = (10, 50, 400);
+        let mut mean_se2 = 0.0;
+        for _ in 0..series {
+            let means: Vec<f64> = (0..blocks)
+                .map(|_| {
+                    (0..per_block)
+                        .map(|_| rng.sample::<f64, _>(StandardNormal))
+                        .sum::<f64>()
+                        / per_block as f64
+                })
+                .collect();
+            mean_se2 += batch_mean_standard_error(&means).unwrap().powi(2) / series as f64;
+        }
+        let want = 1.0 / (blocks * per_block) as f64;
+        assert!((mean_se2 / want - 1.0).abs() < 0.08, "{mean_se2} vs {want}");
     }
 }

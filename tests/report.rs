@@ -211,6 +211,8 @@ fn the_report_compares_every_les_case_with_the_column_case_of_its_bed_and_u_star
         assert_eq!(cells[6], format!("{expected:.5}"), "{r}");
     }
     assert!(out.join("plots/les_vs_column_cases.svg").exists());
+    let share = std::fs::read_to_string(out.join("plots/les_vs_column_share.svg")).unwrap();
+    assert!(share.contains("<svg") && !share.contains("NaN"));
 }
 
 #[test]

@@ -409,6 +409,7 @@ pub(super) fn figures(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, St
         let several = tables.len() > 1;
         let pct = |a: f64, b: f64| 100.0 * (a / b - 1.0);
         let mut lines = Vec::new();
+        let mut share_lines = Vec::new();
         for table in &tables {
             let group: Vec<&CaseComparison> =
                 cases.iter().filter(|c| c.column_table == *table).collect();
@@ -454,6 +455,23 @@ pub(super) fn figures(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, St
                 markers: true,
                 colour: None,
             });
+            // The LES's share is the same against every column table: once.
+            if share_lines.is_empty() {
+                share_lines.push(Line {
+                    label: "LES".into(),
+                    points: pts(&|c| 100.0 * c.grain_share()[0]),
+                    dashed: false,
+                    markers: true,
+                    colour: None,
+                });
+            }
+            share_lines.push(Line {
+                label: format!("column, {table}"),
+                points: pts(&|c| 100.0 * c.grain_share()[1]),
+                dashed: true,
+                markers: true,
+                colour: None,
+            });
         }
         push(
             "les_vs_column_cases.svg",
@@ -463,6 +481,19 @@ pub(super) fn figures(runs: &[RunData], sweeps: &[SweepData]) -> Vec<(String, St
                 "case",
                 "column / LES − 1 [%]",
                 &lines,
+                false,
+                false,
+                &[],
+            ),
+        );
+        push(
+            "les_vs_column_share.svg",
+            "The share of the imposed stress ρu*² that the grains carry to the bed, 1 − (u*,eq/u*)² by the steady bed balance, case by case (the order of the table \"LES against column, every case\"): where it is near 100 %, a small difference in it is a large one in u*,eq.",
+            chart(
+                "Grains' share of the stress",
+                "case",
+                "1 − (u*,eq/u*)² [%]",
+                &share_lines,
                 false,
                 false,
                 &[],

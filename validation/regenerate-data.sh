@@ -14,6 +14,9 @@ $bin fit data/column-sweep/table.csv --out data/column-fit
 $bin parameterise data/column-sweep/table.csv --out data/column-parameterisation
 rm -rf data/column-on-les-grid
 $bin sweep validation/sweeps/column-on-les-grid.toml --out data/column-on-les-grid
+rm -rf data/column-on-les-grid-turbulence-off
+$bin sweep validation/sweeps/column-on-les-grid-turbulence-off.toml \
+  --out data/column-on-les-grid-turbulence-off
 rm -rf data/column-resolution
 $bin sweep validation/sweeps/column-resolution.toml --out data/column-resolution
 if [ "${1:-}" = "--les" ]; then

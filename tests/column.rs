@@ -337,3 +337,36 @@ fn sand_saltates_with_its_surface_stress_below_the_fluid_threshold() {
     assert!(s.suspended_fraction < 1e-3, "{}", s.suspended_fraction);
     approx::assert_relative_eq!(s.q_total, s.q, max_relative = 1e-3);
 }
+
+#[test]
+fn the_grains_turbulence_intensity_spans_off_to_the_surface_layers() {
+    // flow.turbulence_intensity scales the grains' OU fluctuations: 0 is the
+    // same run as no turbulence, bit for bit (nothing drawn, nothing added),
+    // and ½ is a run of its own (the OU variance itself is tested in
+    // grains::turbulence). Two seconds of the default scene, turbulence on.
+    let base = [
+        "flow.turbulence=on",
+        "run.duration=2",
+        "run.window=1",
+        "run.stop_when_steady=false",
+    ];
+    let with = |extra: &str| {
+        let mut o = base.to_vec();
+        o.push(extra);
+        run(&o)
+    };
+    let off = with("flow.turbulence=off");
+    let zero = with("flow.turbulence_intensity=0");
+    assert!(!off.turbulence && zero.turbulence);
+    for (what, a, b) in [
+        ("Q", off.q, zero.q),
+        ("u*,eq", off.u_star_eq, zero.u_star_eq),
+        ("mass aloft", off.mass_aloft, zero.mass_aloft),
+    ] {
+        assert_eq!(a.to_bits(), b.to_bits(), "{what}: off {a}, intensity 0 {b}");
+    }
+    let half = with("flow.turbulence_intensity=0.5");
+    let full = with("flow.turbulence_intensity=1");
+    assert_ne!(half.q, full.q);
+    assert_ne!(half.q, zero.q);
+}

@@ -21,15 +21,24 @@ pub const SIGMA_V: f64 = 1.9;
 pub const SIGMA_W: f64 = 1.4;
 
 /// Update every parcel's fluctuation over a step `h` [s], with the flow's
-/// local friction velocity at each parcel's height setting the variances.
-/// Each parcel draws from `draws`' stream of its id (keyed), or from the run's
-/// generator in parcel order (sequential); neither depends on thread count.
-pub fn update_fluctuations<F: Flow>(flow: &F, parcels: &mut Parcels, h: f64, draws: &mut Draws) {
+/// local friction velocity at each parcel's height setting the variances,
+/// times `intensity` (`flow.turbulence_intensity`: 1 for the surface layer's
+/// σ; 0 draws nothing and leaves every fluctuation zero, as no turbulence).
+/// The Lagrangian time scale keeps the surface layer's σ_w. Each parcel draws
+/// from `draws`' stream of its id (keyed), or from the run's generator in
+/// parcel order (sequential); neither depends on thread count.
+pub fn update_fluctuations<F: Flow>(
+    flow: &F,
+    parcels: &mut Parcels,
+    h: f64,
+    intensity: f64,
+    draws: &mut Draws,
+) {
     for i in 0..parcels.len() {
         let z = parcels.z[i].max(1e-6);
         let u_loc = flow.local_friction_velocity(z);
         let (su, sv, sw) = (SIGMA_U * u_loc, SIGMA_V * u_loc, SIGMA_W * u_loc);
-        if sw <= 0.0 {
+        if sw <= 0.0 || intensity <= 0.0 {
             parcels.turb_u[i] = 0.0;
             parcels.turb_v[i] = 0.0;
             parcels.turb_w[i] = 0.0;
@@ -47,9 +56,10 @@ pub fn update_fluctuations<F: Flow>(flow: &F, parcels: &mut Parcels, h: f64, dra
             rng.sample(StandardNormal),
             rng.sample(StandardNormal),
         );
-        parcels.turb_u[i] = parcels.turb_u[i] * decay + su * kick * xu;
-        parcels.turb_v[i] = parcels.turb_v[i] * decay + sv * kick * xv;
-        parcels.turb_w[i] = parcels.turb_w[i] * decay + sw * kick * xw;
+        let amplitude = intensity * kick;
+        parcels.turb_u[i] = parcels.turb_u[i] * decay + su * amplitude * xu;
+        parcels.turb_v[i] = parcels.turb_v[i] * decay + sv * amplitude * xv;
+        parcels.turb_w[i] = parcels.turb_w[i] * decay + sw * amplitude * xw;
     }
 }
 
@@ -99,11 +109,13 @@ mod tests {
     /// T = T_L = κ z u* / σ_w² exactly): after a burn-in of 10 T from rest,
     /// the variance of each component across the parcels must be σ² (σ_u,
     /// σ_v, σ_w = 2.5, 1.9, 1.4 u*) and the correlation of w′ over one step
-    /// e^{−h/T}, with the run's generator and with keyed streams. An update
+    /// e^{−h/T}, with the run's generator and with keyed streams; with
+    /// `flow.turbulence_intensity` α the variance is (α σ)² and the time scale
+    /// the same. An update
     /// that is exact only for h ≪ T (Euler–Maruyama)
     /// grows without bound at h/T ≫ 1; one with the wrong time scale gets the
     /// correlation wrong at h/T ≪ 1.
-    fn check(ratio: f64, keyed: bool) {
+    fn check(ratio: f64, keyed: bool, intensity: f64) {
         let n = 20_000;
         let (flow, mut p) = parcels(n);
         let sw = SIGMA_W * U_STAR;
@@ -122,7 +134,7 @@ mod tests {
             } else {
                 Draws::sequential(&mut rng, step as u64)
             };
-            update_fluctuations(&flow, &mut p, h, &mut draws);
+            update_fluctuations(&flow, &mut p, h, intensity, &mut draws);
         }
         let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
         let var = |x: &[f64]| {
@@ -135,7 +147,7 @@ mod tests {
             ("v", &p.turb_v, SIGMA_V),
             ("w", &p.turb_w, SIGMA_W),
         ] {
-            let rel = var(x) / (sigma * U_STAR).powi(2);
+            let rel = var(x) / (intensity * sigma * U_STAR).powi(2);
             assert!(
                 (rel - 1.0).abs() < 0.05,
                 "h/T = {ratio}: var({name}') / sigma^2 = {rel}"
@@ -162,8 +174,9 @@ mod tests {
     #[test]
     fn exact_update_keeps_variance_for_large_steps() {
         for ratio in [50.0, 1.0, 0.01] {
-            check(ratio, false);
-            check(ratio, true);
+            check(ratio, false, 1.0);
+            check(ratio, true, 1.0);
         }
+        check(1.0, false, 0.5);
     }
 }

@@ -158,6 +158,7 @@ pub enum Integrator {
 pub struct FlowSection {
     pub model: FlowModel,
     pub turbulence: Switch,
+    pub turbulence_intensity: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

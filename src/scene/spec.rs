@@ -123,6 +123,13 @@ pub const KEYS: &[KeySpec] = &[
         Choice(&["off", "on", "auto"]),
         "stochastic (Ornstein-Uhlenbeck) velocity fluctuations seen by grains in the column model; auto: on when grains are light enough to feel them"
     ),
+    key!(
+        "flow.turbulence_intensity",
+        Float(1.0),
+        "-",
+        closed(0.0, 2.0),
+        "factor on the standard deviations of those fluctuations (sigma_u, sigma_v, sigma_w = 2.5, 1.9, 1.4 u*,loc of the neutral surface layer times it): 1 is the surface layer's, 0 the same as flow.turbulence = off; a column parameter to calibrate against the LES, which resolves the turbulence"
+    ),
     // forcing
     key!(
         "forcing.u_star",

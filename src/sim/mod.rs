@@ -117,6 +117,8 @@ pub struct Simulation<F: Flow> {
     pub exited_mass: CompensatedSum,
     /// Whether grains feel stochastic turbulent fluctuations.
     pub turbulence: bool,
+    /// Factor on their standard deviations (`flow.turbulence_intensity`).
+    turbulence_intensity: f64,
     /// `numerics.random = keyed`: draws keyed by (seed, step, purpose, id).
     keyed_draws: bool,
     seed: u64,
@@ -156,6 +158,7 @@ impl<F: Flow> Simulation<F> {
             tally: SurfaceTally::default(),
             exited_mass: CompensatedSum::default(),
             turbulence,
+            turbulence_intensity: scene.flow.turbulence_intensity,
             keyed_draws: scene.numerics.random == crate::scene::RandomDraws::Keyed,
             seed: scene.numerics.seed as u64,
             time: 0.0,
@@ -219,7 +222,13 @@ impl<F: Flow> Simulation<F> {
             Draws::sequential(&mut self.rng, self.steps)
         };
         if self.turbulence {
-            grains::turbulence::update_fluctuations(&self.flow, &mut self.parcels, dt, &mut draws);
+            grains::turbulence::update_fluctuations(
+                &self.flow,
+                &mut self.parcels,
+                dt,
+                self.turbulence_intensity,
+                &mut draws,
+            );
         }
         grains::step_parcels(
             &mut self.flow,

@@ -22,8 +22,9 @@
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-/// What a keyed stream is drawn for: each purpose has its own streams, so
-/// the same (step, id) never gives two purposes the same numbers.
+/// What a key is for: a stream of draws (turbulence, impact, entrainment) or
+/// a new parcel's id. Each purpose has its own keys, so the same (step, id)
+/// never gives two purposes the same numbers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u64)]
 pub enum Purpose {

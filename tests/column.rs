@@ -15,6 +15,13 @@ fn run(overrides: &[&str]) -> Summary {
     run_scene(&scene(overrides), &mut |_| {}).unwrap().summary
 }
 
+/// [`run`] with the overrides `base` and one more.
+fn run_with(base: &[&str], extra: &str) -> Summary {
+    let mut o = base.to_vec();
+    o.push(extra);
+    run(&o)
+}
+
 fn assert_log_law(flow: &ColumnFlow, u_star: f64, z0: f64) {
     for (z, u) in flow.levels().iter().zip(flow.wind()) {
         if *z < 1.0 {
@@ -215,13 +222,8 @@ fn a_stiff_grain_load_does_not_flip_the_quasi_steady_wind() {
         "run.duration=4",
         "output.sample_interval=0.01",
     ];
-    let with_dt = |dt: &str| {
-        let mut o = base.to_vec();
-        o.push(dt);
-        run(&o)
-    };
-    let coarse = with_dt("numerics.dt=2e-3");
-    let fine = with_dt("numerics.dt=1e-3");
+    let coarse = run_with(&base, "numerics.dt=2e-3");
+    let fine = run_with(&base, "numerics.dt=1e-3");
     for s in [&coarse, &fine] {
         assert_bounded(s, 1.2);
         // No period-2 flip: u*,s varies by a few per cent over the window.
@@ -350,13 +352,8 @@ fn the_grains_turbulence_intensity_spans_off_to_the_surface_layers() {
         "run.window=1",
         "run.stop_when_steady=false",
     ];
-    let with = |extra: &str| {
-        let mut o = base.to_vec();
-        o.push(extra);
-        run(&o)
-    };
-    let off = with("flow.turbulence=off");
-    let zero = with("flow.turbulence_intensity=0");
+    let off = run_with(&base, "flow.turbulence=off");
+    let zero = run_with(&base, "flow.turbulence_intensity=0");
     assert!(!off.turbulence && zero.turbulence);
     for (what, a, b) in [
         ("Q", off.q, zero.q),
@@ -365,8 +362,8 @@ fn the_grains_turbulence_intensity_spans_off_to_the_surface_layers() {
     ] {
         assert_eq!(a.to_bits(), b.to_bits(), "{what}: off {a}, intensity 0 {b}");
     }
-    let half = with("flow.turbulence_intensity=0.5");
-    let full = with("flow.turbulence_intensity=1");
+    let half = run_with(&base, "flow.turbulence_intensity=0.5");
+    let full = run_with(&base, "flow.turbulence_intensity=1");
     assert_ne!(half.q, full.q);
     assert_ne!(half.q, zero.q);
 }

@@ -88,32 +88,15 @@ impl LesFlow {
         Ok(())
     }
 
-    /// Set the horizontal mean of u at every uvp level to `mean_u(z_c[k])` and
-    /// the mean of v to zero, keeping every fluctuation. The mean modes do not
+    /// Add `change(z_c[k])` to the horizontal mean of u at every uvp level,
+    /// keeping the mean of v and every fluctuation. The mean modes do not
     /// enter the divergence, so a divergence-free field stays so. The
     /// Adams–Bashforth history, computed from the old state, is dropped.
-    pub fn set_mean_wind(&mut self, mean_u: impl Fn(f64) -> f64) -> Result<(), StartError> {
-        self.impose_mean_wind(|z, _| mean_u(z), true)
-    }
-
-    /// Add `change(z_c[k])` to the horizontal mean of u at every uvp level,
-    /// keeping the mean of v and every fluctuation (divergence-free as for
-    /// [`LesFlow::set_mean_wind`]; the AB2 history is dropped).
     pub fn add_to_mean_wind(&mut self, change: impl Fn(f64) -> f64) -> Result<(), StartError> {
-        self.impose_mean_wind(|z, u| u + change(z), false)
-    }
-
-    /// The mean u of each level becomes `mean_u(z, old mean)`; v's mean is
-    /// zeroed when `zero_v`.
-    fn impose_mean_wind(
-        &mut self,
-        mean_u: impl Fn(f64, f64) -> f64,
-        zero_v: bool,
-    ) -> Result<(), StartError> {
         let g = &self.grid;
         let ns = g.splane();
         for k in 0..g.nz {
-            let u = mean_u(g.z_c[k], self.u[k * ns].re);
+            let u = self.u[k * ns].re + change(g.z_c[k]);
             if !u.is_finite() {
                 return Err(StartError::MeanWind {
                     value: u,
@@ -121,9 +104,6 @@ impl LesFlow {
                 });
             }
             self.u[k * ns] = Complex64::new(u, 0.0);
-            if zero_v {
-                self.v[k * ns] = Complex64::new(0.0, 0.0);
-            }
         }
         self.reset_history();
         if let Some(e) = self.refresh() {

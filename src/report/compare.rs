@@ -145,8 +145,8 @@ impl CaseComparison {
     /// Where the grains carry nearly all of the stress, a small difference in
     /// their share is a large one in u\*,eq.
     pub fn u_star_eq_amplification(&self) -> f64 {
-        let air = (self.les[1] / self.u_star).powi(2);
-        0.5 * (1.0 - air) / air
+        let grains = self.grain_share()[0];
+        0.5 * grains / (1.0 - grains)
     }
 }
 

@@ -162,7 +162,8 @@ pub struct Summary {
     pub q_sd: f64,
     /// The standard error of the window mean of Q, by batch means of the
     /// window's blocks (`stats::batch_mean_standard_error`) [kg m⁻¹ s⁻¹]:
-    /// the uncertainty of Q itself, where Q_sd is the spread of the samples.
+    /// the uncertainty of Q itself, where Q_sd is the spread of the samples;
+    /// Q_sd itself where the window has fewer than two blocks with samples.
     /// (Absent from summaries written before it existed: read as 0.)
     #[serde(rename = "Q_se", default)]
     pub q_se: f64,

@@ -51,9 +51,17 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Continue from OUT/checkpoint.bin (written when run.checkpoint_interval > 0).
+        /// Continue from OUT/checkpoint.bin (written when run.checkpoint_interval > 0;
+        /// with --mpi each rank from its own, on the same rank count).
         #[arg(long)]
         resume: bool,
+        /// Split the LES over the ranks of an MPI job in z-slabs
+        /// (`mpirun -np P saltation run --mpi ...`; needs a binary built with
+        /// `--features mpi` and numerics.random = "keyed", docs/distributed.md).
+        /// Rank 0 writes the run directory; each rank its own checkpoint,
+        /// OUT/checkpoint.rank-R-of-P.bin.
+        #[arg(long)]
+        mpi: bool,
     },
     /// Run a sweep (a table of cases) in parallel; rerun the same command to resume.
     Sweep {
@@ -199,21 +207,52 @@ fn cmd_run(
     set: Vec<String>,
     quiet: bool,
     resume: bool,
+    mpi: bool,
 ) -> Result<()> {
+    // Before anything is read or written.
+    #[cfg(not(feature = "mpi"))]
+    if mpi {
+        anyhow::bail!(
+            "--mpi: this saltation was built without the mpi feature; rebuild with `cargo build --release --features mpi` (needs Debian's libopenmpi-dev, openmpi-bin and libclang-dev) and start it under mpirun"
+        );
+    }
+    #[cfg(feature = "mpi")]
+    let world = if mpi {
+        Some(saltation::comm::mpi::World::init()?)
+    } else {
+        None
+    };
+    #[cfg(feature = "mpi")]
+    let (rank, ranks) = world.as_ref().map_or((0, 1), |w| {
+        use saltation::comm::Comm;
+        (w.rank(), w.size())
+    });
+    #[cfg(not(feature = "mpi"))]
+    let (rank, ranks) = (0usize, 1usize);
+    // The lowest rank speaks and writes the run directory; the others keep
+    // only their checkpoints.
+    let lead = rank == 0;
+    let quiet = quiet || !lead;
     let scene = saltation::run_files::load_scene(scene_path.as_deref(), &set)?;
-    let checkpoint_path = out.join("checkpoint.bin");
+    let checkpoint_path = if mpi {
+        out.join(format!("checkpoint.rank-{rank}-of-{ranks}.bin"))
+    } else {
+        out.join("checkpoint.bin")
+    };
     if resume {
         if let Some(s) = saltation::run_files::finished_run(&out, &scene)? {
-            say!(
-                "complete           {} already holds this finished run; nothing to resume, nothing changed",
-                out.display()
-            );
-            print_summary(&s, &out);
+            if lead {
+                say!(
+                    "complete           {} already holds this finished run; nothing to resume, nothing changed",
+                    out.display()
+                );
+                print_summary(&s, &out);
+            }
             return Ok(());
         }
     }
     check_memory(&scene)?;
-    if let Some(w) = sim::coarse_step_warning(&scene) {
+    if let Some(w) = sim::coarse_step_warning(&scene).filter(|_| lead) {
         eprintln!("warning: {w}");
     }
     saltation::io::check_writable(&out)?;
@@ -230,7 +269,7 @@ fn cmd_run(
     prepare_precursor(&scene, quiet)?;
     // Said once the run is under way, so that a run refused on building its
     // flow (a precursor of another grid, say) shows only its error line.
-    let parcel_warning = std::cell::RefCell::new(if resume_bytes.is_none() {
+    let parcel_warning = std::cell::RefCell::new(if resume_bytes.is_none() && lead {
         sim::les_parcel_warning(&scene)?
     } else {
         None
@@ -240,7 +279,7 @@ fn cmd_run(
             bar.suspend(|| eprintln!("warning: {w}"));
         }
     };
-    if resume_bytes.is_none() {
+    if resume_bytes.is_none() && lead {
         saltation::run_files::clear_snapshots(&out)?;
     }
     let bar = progress_bar(quiet, scene.run.duration);
@@ -298,9 +337,27 @@ fn cmd_run(
             },
         ));
     }
-    let output = match sim::run_scene_with_callbacks(&scene, callbacks, resume_bytes) {
+    #[cfg(feature = "mpi")]
+    let result = match &world {
+        Some(w) => sim::driver::run_scene_on_ranks(&scene, w, callbacks, resume_bytes),
+        None => sim::run_scene_with_callbacks(&scene, callbacks, resume_bytes),
+    };
+    #[cfg(not(feature = "mpi"))]
+    let result = sim::run_scene_with_callbacks(&scene, callbacks, resume_bytes);
+    let output = match result {
+        // Every rank of a split run meets the same error (each is decided on
+        // values the ranks share); the lowest reports it, once, and its exit
+        // status fails the job. The others end quietly: one that exited with
+        // an error first would have mpirun kill the lowest before it says why.
+        Err(_) if !lead => return Ok(()),
         Err(e @ sim::SimError::Interrupted { checkpointed, .. }) => {
             bar.finish_and_clear();
+            if checkpointed && mpi {
+                anyhow::bail!(
+                    "{e}: {}, one per rank; continue with the same command plus --resume on {ranks} ranks",
+                    out.join("checkpoint.rank-*.bin").display()
+                );
+            }
             if checkpointed {
                 anyhow::bail!(
                     "{e}: {}; continue with the same command plus --resume",
@@ -313,6 +370,9 @@ fn cmd_run(
     };
     bar.finish_and_clear();
     warn_parcels(&bar);
+    if !lead {
+        return Ok(());
+    }
     saltation::run_files::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;
     print_summary(&output.summary, &out);
@@ -1095,7 +1155,8 @@ fn main() -> ExitCode {
             set,
             quiet,
             resume,
-        } => cmd_run(scene, out, set, quiet, resume),
+            mpi,
+        } => cmd_run(scene, out, set, quiet, resume, mpi),
         Command::Tradeoff {
             scene,
             out,

@@ -51,6 +51,75 @@ pub trait Comm {
     }
 }
 
+/// Sum `values` over the ranks of `comm`, element by element, in rank
+/// order (rank 0's, plus rank 1's, ...), on every rank: the same bits on
+/// every rank and transport. A rank that holds nothing of a quantity sends
+/// 0, and x + 0 is x exactly, so a sum that one rank alone contributes to
+/// is that rank's value unchanged.
+pub fn sum_in_rank_order(comm: &dyn Comm, values: &mut [f64]) {
+    let n = values.len();
+    if comm.size() == 1 || n == 0 {
+        return;
+    }
+    let all = comm.all_gather(values);
+    for (k, v) in values.iter_mut().enumerate() {
+        *v = (0..comm.size()).fold(0.0, |acc, q| acc + all[q * n + k]);
+    }
+}
+
+/// The largest of every rank's `x`, on every rank (a NaN anywhere gives NaN,
+/// so a rank's failed check is not hidden by another's).
+pub fn max_over_ranks(comm: &dyn Comm, x: f64) -> f64 {
+    if comm.size() == 1 {
+        return x;
+    }
+    comm.all_gather(&[x])
+        .into_iter()
+        .fold(f64::NEG_INFINITY, |m, y| {
+            if m.is_nan() || y.is_nan() {
+                f64::NAN
+            } else {
+                m.max(y)
+            }
+        })
+}
+
+/// A rank's endpoint kept in a value that other threads may see (a flow
+/// split over ranks, which the grain engine shares with rayon's workers):
+/// the endpoint is handed out only on the thread that wrapped it, so one
+/// that is not thread-safe (an MPI communicator, used from one thread, as
+/// MPI_THREAD_SINGLE asks) is never used from two.
+pub struct RankEndpoint<'c> {
+    comm: &'c dyn Comm,
+    thread: std::thread::ThreadId,
+}
+
+// SAFETY: the only access to `comm` is `get`, which checks that it runs on
+// the thread that made the value; other threads can hold a shared reference
+// but cannot reach the endpoint through it.
+unsafe impl Sync for RankEndpoint<'_> {}
+
+impl<'c> RankEndpoint<'c> {
+    /// Wrap `comm` for use on this thread.
+    pub fn new(comm: &'c dyn Comm) -> RankEndpoint<'c> {
+        RankEndpoint {
+            comm,
+            thread: std::thread::current().id(),
+        }
+    }
+
+    /// The endpoint. Panics off the thread that made it (a bug in the
+    /// caller: collective operations belong to the rank's own thread).
+    pub fn get(&self) -> &'c dyn Comm {
+        assert_eq!(
+            std::thread::current().id(),
+            self.thread,
+            "a rank's endpoint used off the rank's own thread"
+        );
+        self.comm
+    }
+}
+
 /// A complex slice as its (re, im) reals, for sending.
 pub fn as_reals(c: &[Complex64]) -> &[f64] {
     // SAFETY: Complex64 is #[repr(C)] { re: f64, im: f64 }, so a slice of n

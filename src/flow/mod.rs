@@ -6,6 +6,7 @@
 
 pub mod codec;
 
+use crate::comm::Comm;
 use codec::{StateReader, StateWriter};
 use thiserror::Error;
 
@@ -113,7 +114,8 @@ pub trait Flow: Sync {
     /// Extent of the domain.
     fn domain(&self) -> Domain;
 
-    /// Air velocity [m s⁻¹] at the points (`x`, `y`, `z`), written to `u`, `v`, `w`.
+    /// Air velocity [m s⁻¹] at the points (`x`, `y`, `z`), written to `u`, `v`,
+    /// `w` (on a split flow, points at heights this rank owns).
     #[allow(clippy::too_many_arguments)]
     fn sample_velocity(
         &self,
@@ -140,7 +142,9 @@ pub trait Flow: Sync {
         self.mean_surface_friction_velocity()
     }
 
-    /// Horizontally averaged streamwise wind at heights `z` [m s⁻¹].
+    /// Horizontally averaged streamwise wind at heights `z` [m s⁻¹]; on a
+    /// split flow only at the heights this rank owns ([`Flow::owned_heights`];
+    /// [`Flow::mean_wind_profile`] gives every height).
     fn mean_wind(&self, z: &[f64], out: &mut [f64]);
 
     /// Add the grains' reaction forces on the air [N] at the given points
@@ -201,6 +205,60 @@ pub trait Flow: Sync {
     /// has no stress of its own (the prescribed wind).
     fn flow_profile(&self) -> Option<FlowProfile> {
         None
+    }
+
+    /// The ranks this flow is split over, when it is one rank's part of a
+    /// distributed flow (the z-slab LES, docs/distributed.md); `None` for a
+    /// whole flow. The grain engine then moves each parcel to the rank that
+    /// owns its height before its force is spread, and every sum over
+    /// parcels or bed is reduced over the ranks in rank order.
+    fn ranks(&self) -> Option<&dyn Comm> {
+        None
+    }
+
+    /// The heights [bottom, top) whose parcels this rank owns: all of them
+    /// for a whole flow. Sampling ([`Flow::sample_velocity`],
+    /// [`Flow::mean_wind`]) and force spreading are valid there.
+    fn owned_heights(&self) -> [f64; 2] {
+        [f64::NEG_INFINITY, f64::INFINITY]
+    }
+
+    /// Whether this rank holds the bed: its surface friction velocity, hence
+    /// aerodynamic entrainment and the impacts (the parcels below z = 0).
+    fn owns_bed(&self) -> bool {
+        self.owned_heights()[0] == f64::NEG_INFINITY
+    }
+
+    /// `values` summed over the ranks in rank order, on every rank
+    /// (unchanged for a whole flow). Collective on a split flow.
+    fn sum_over_ranks(&self, values: &mut [f64]) {
+        if let Some(c) = self.ranks() {
+            crate::comm::sum_in_rank_order(c, values);
+        }
+    }
+
+    /// The largest of every rank's `x` (`x` for a whole flow). Collective on
+    /// a split flow.
+    fn max_over_ranks(&self, x: f64) -> f64 {
+        self.ranks()
+            .map_or(x, |c| crate::comm::max_over_ranks(c, x))
+    }
+
+    /// [`Flow::mean_wind`] at any heights, on every rank: on a split flow
+    /// each height's value comes from the rank that owns it (the others add
+    /// 0, exactly), so every rank gets the whole profile. Collective on a
+    /// split flow: every rank asks for the same heights.
+    fn mean_wind_profile(&self, z: &[f64], out: &mut [f64]) {
+        self.mean_wind(z, out);
+        if self.ranks().is_some() {
+            let [bottom, top] = self.owned_heights();
+            for (o, zi) in out.iter_mut().zip(z) {
+                if !(bottom..top).contains(zi) {
+                    *o = 0.0;
+                }
+            }
+            self.sum_over_ranks(out);
+        }
     }
 
     /// Everything about the flow that affects its future, as bytes (checkpoints).

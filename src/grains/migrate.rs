@@ -51,19 +51,46 @@ impl Parcels {
         ]
     }
 
-    /// Parcel `i`'s fields appended to `out`, then its id's bits.
-    fn pack(&self, i: usize, out: &mut Vec<f64>) {
-        out.extend(self.fields().iter().map(|f| f[i]));
-        out.push(f64::from_bits(self.id[i]));
+    /// Keep only the parcels at heights in [bottom, top), in their order: a
+    /// rank's share of a population that every rank built alike.
+    pub fn retain_heights(&mut self, bottom: f64, top: f64) {
+        let mut kept = 0;
+        for i in 0..self.len() {
+            if (bottom..top).contains(&self.z[i]) {
+                if kept != i {
+                    for f in self.fields_mut() {
+                        f[kept] = f[i];
+                    }
+                    self.id[kept] = self.id[i];
+                }
+                kept += 1;
+            }
+        }
+        for f in self.fields_mut() {
+            f.truncate(kept);
+        }
+        self.id.truncate(kept);
     }
 
-    /// Append the parcels packed in `data` (whole parcels of [`PACKED`] values).
-    fn unpack(&mut self, data: &[f64]) {
-        for p in data.chunks_exact(PACKED) {
+    /// Parcel `i`'s fields appended to `out`, then its id's bits, then its
+    /// values of the `carried` columns.
+    fn pack(&self, i: usize, carried: &[&mut Vec<f64>], out: &mut Vec<f64>) {
+        out.extend(self.fields().iter().map(|f| f[i]));
+        out.push(f64::from_bits(self.id[i]));
+        out.extend(carried.iter().map(|c| c[i]));
+    }
+
+    /// Append the parcels packed in `data` (whole parcels of [`PACKED`]
+    /// values plus one per carried column), their carried values to `carried`.
+    fn unpack(&mut self, data: &[f64], carried: &mut [&mut Vec<f64>]) {
+        for p in data.chunks_exact(PACKED + carried.len()) {
             for (f, &v) in self.fields_mut().into_iter().zip(p) {
                 f.push(v);
             }
             self.id.push(p[FIELDS].to_bits());
+            for (c, &v) in carried.iter_mut().zip(&p[PACKED..]) {
+                c.push(v);
+            }
         }
     }
 }
@@ -90,9 +117,24 @@ pub struct MigrationScratch {
 pub fn migrate(
     parcels: &mut Parcels,
     comm: &dyn Comm,
+    bounds: [f64; 2],
+    scratch: &mut MigrationScratch,
+) -> usize {
+    migrate_carrying(parcels, &mut [], comm, bounds, scratch)
+}
+
+/// [`migrate`], with per-parcel columns that are not parcel fields
+/// travelling along (`carried[c][i]` belongs to parcel i: the reaction
+/// forces of the step, computed before the move and spread after it).
+/// Each column is as long as `parcels` before and after.
+pub fn migrate_carrying(
+    parcels: &mut Parcels,
+    carried: &mut [&mut Vec<f64>],
+    comm: &dyn Comm,
     [bottom, top]: [f64; 2],
     scratch: &mut MigrationScratch,
 ) -> usize {
+    debug_assert!(carried.iter().all(|c| c.len() == parcels.len()));
     let rank = comm.rank();
     let below = rank.checked_sub(1);
     let above = (rank + 1 < comm.size()).then_some(rank + 1);
@@ -111,15 +153,18 @@ pub fn migrate(
         for i in 0..parcels.len() {
             let z = parcels.z[i];
             if z < bottom {
-                parcels.pack(i, &mut scratch.down);
+                parcels.pack(i, carried, &mut scratch.down);
             } else if z >= top {
-                parcels.pack(i, &mut scratch.up);
+                parcels.pack(i, carried, &mut scratch.up);
             } else {
                 if kept != i {
                     for f in parcels.fields_mut() {
                         f[kept] = f[i];
                     }
                     parcels.id[kept] = parcels.id[i];
+                    for c in carried.iter_mut() {
+                        c[kept] = c[i];
+                    }
                 }
                 kept += 1;
             }
@@ -128,6 +173,9 @@ pub fn migrate(
             f.truncate(kept);
         }
         parcels.id.truncate(kept);
+        for c in carried.iter_mut() {
+            c.truncate(kept);
+        }
         stayed.get_or_insert(kept);
         // Upwards: counts, then the parcels; then downwards the same way.
         for (dest, source, outgoing) in [(above, below, &scratch.up), (below, above, &scratch.down)]
@@ -137,7 +185,7 @@ pub fn migrate(
             let n = if source.is_some() { n[0] as usize } else { 0 };
             scratch.incoming.resize(n, 0.0);
             comm.shift(dest, outgoing, source, &mut scratch.incoming);
-            parcels.unpack(&scratch.incoming);
+            parcels.unpack(&scratch.incoming, carried);
         }
         // Another round while any rank holds a parcel that is not its own
         // (one that crossed more than one slab in a step).

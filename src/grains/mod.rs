@@ -219,6 +219,8 @@ pub struct StepScratch {
     pub force_z: Vec<f64>,
     /// Drag conductance n m / τ_p of each parcel [kg s⁻¹].
     pub conductance: Vec<f64>,
+    /// Buffers of the parcels' moves between ranks (a split flow).
+    pub migration: migrate::MigrationScratch,
 }
 
 impl StepScratch {
@@ -360,7 +362,10 @@ pub fn step_parcels<F: Flow>(
 ) {
     events.clear();
     let n = parcels.len();
-    if n == 0 {
+    // A rank without parcels still takes part in the migration and the force
+    // spreading of a split flow (both collective).
+    let split = flow.ranks().is_some();
+    if n == 0 && !split {
         return;
     }
     scratch.resize(n);
@@ -454,6 +459,28 @@ pub fn step_parcels<F: Flow>(
             }
         },
     );
+    // On a split flow each parcel moves, with its force, to the rank that
+    // owns its new height before the force is spread there: its weights then
+    // reach only nodes its owner or a neighbour holds, and the impacts (the
+    // parcels below the bed) all reach the rank of the bed.
+    if let Some(comm) = flow.ranks() {
+        let bounds = flow.owned_heights();
+        let StepScratch {
+            force_x,
+            force_y,
+            force_z,
+            conductance,
+            migration,
+        } = scratch;
+        migrate::migrate_carrying(
+            parcels,
+            &mut [force_x, force_y, force_z, conductance],
+            comm,
+            bounds,
+            migration,
+        );
+    }
+    let n = parcels.len();
     // Forces act where the step ended (at the crossing for impacts).
     flow.add_particle_forces(
         &parcels.x,

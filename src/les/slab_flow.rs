@@ -354,8 +354,9 @@ impl SlabLes {
     }
 
     /// The physical fields of the present state, and the rates and u*,s
-    /// over all ranks: each rank's CFL rate, whether it found non-finite
-    /// values, and (from the rank at the bed) the wall model's mean u*,s.
+    /// over all ranks: each rank's CFL and diffusion rates, whether it found
+    /// non-finite values, and (from the rank at the bed) the wall model's
+    /// mean u*,s.
     /// Every rank returns the same verdict.
     fn refresh(&mut self, comm: &dyn Comm) -> Result<(), String> {
         let flow = &mut self.flow;
@@ -364,14 +365,18 @@ impl SlabLes {
             flow.rate,
             if bad.is_some() { 1.0 } else { 0.0 },
             flow.mean_ustar,
+            flow.visc_rate,
         ];
         let all = comm.all_gather(&mine);
-        flow.rate = all.chunks(3).map(|r| r[0]).fold(0.0, f64::max);
+        flow.rate = all.chunks(4).map(|r| r[0]).fold(0.0, f64::max);
         flow.mean_ustar = all[2];
+        // The step reduced it already; a start that re-evaluates the
+        // stresses on each slab (the column-primed wind) has not.
+        flow.visc_rate = all.chunks(4).map(|r| r[3]).fold(0.0, f64::max);
         if let Some(what) = bad {
             return Err(what);
         }
-        if let Some(q) = all.chunks(3).position(|r| r[1] != 0.0) {
+        if let Some(q) = all.chunks(4).position(|r| r[1] != 0.0) {
             return Err(format!(
                 "rank {q} found non-finite velocity values in its slab"
             ));
@@ -444,5 +449,174 @@ impl SlabLes {
         }
         self.refresh(comm)
             .map_err(|what| StateError::NotFinite { what })
+    }
+}
+
+impl SlabLes {
+    /// [`LesFlow::add_to_mean_wind`] on this rank's levels (its halo planes
+    /// too, which hold the same heights as their owners), with every rank of
+    /// `comm` together: the change is a function of height, so each level
+    /// gets what the whole flow's would; the rates are then reduced again.
+    /// Every rank returns the same verdict.
+    pub fn add_to_mean_wind(
+        &mut self,
+        comm: &dyn Comm,
+        change: impl Fn(f64) -> f64,
+    ) -> Result<(), super::StartError> {
+        let mine = self.flow.add_to_mean_wind(change);
+        let ok = comm.all_gather(&[if mine.is_ok() { 1.0 } else { 0.0 }]);
+        mine?;
+        if let Some(q) = ok.iter().position(|&x| x == 0.0) {
+            return Err(super::StartError::NotFinite {
+                what: "the primed velocity field",
+                detail: format!("on rank {q}'s slab"),
+            });
+        }
+        self.refresh(comm)
+            .map_err(|detail| super::StartError::NotFinite {
+                what: "the primed velocity field",
+                detail,
+            })
+    }
+}
+
+/// One rank's slab of the LES as a [`Flow`], for the grain engine and the
+/// driver to run on (docs/distributed.md, "The run loop over ranks"): its
+/// parcels are the ones at heights the slab owns ([`Flow::owned_heights`]),
+/// which sample its fields and spread their forces through it; the flow's
+/// step, the force spreading and the reductions ([`Flow::ranks`]) are
+/// collective, so every rank of the communicator calls them together. The
+/// bed (the wall model's u*,s, entrainment, impacts) is the lowest rank's.
+pub struct RankLes<'c> {
+    slab: SlabLes,
+    comm: crate::comm::RankEndpoint<'c>,
+}
+
+impl<'c> RankLes<'c> {
+    /// `slab`, stepped with the other ranks of `comm` (this rank's endpoint,
+    /// used from this thread only).
+    pub fn new(slab: SlabLes, comm: &'c dyn Comm) -> RankLes<'c> {
+        RankLes {
+            slab,
+            comm: crate::comm::RankEndpoint::new(comm),
+        }
+    }
+
+    /// The slab this rank steps.
+    pub fn slab(&self) -> &SlabLes {
+        &self.slab
+    }
+
+    /// [`SlabLes::add_to_mean_wind`] with this flow's ranks.
+    pub fn add_to_mean_wind(
+        &mut self,
+        change: impl Fn(f64) -> f64,
+    ) -> Result<(), super::StartError> {
+        let comm = self.comm.get();
+        self.slab.add_to_mean_wind(comm, change)
+    }
+}
+
+impl Flow for RankLes<'_> {
+    fn domain(&self) -> crate::flow::Domain {
+        let g = &self.slab.whole;
+        crate::flow::Domain {
+            lx: g.lx,
+            ly: g.ly,
+            lz: g.lz,
+        }
+    }
+
+    fn sample_velocity(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        u: &mut [f64],
+        v: &mut [f64],
+        w: &mut [f64],
+    ) {
+        self.slab.sample_velocity([x, y, z], [u, v, w]);
+    }
+
+    fn bed_patches(&self) -> crate::flow::BedPatches {
+        crate::flow::BedPatches {
+            nx: self.slab.whole.nx,
+            ny: self.slab.whole.ny,
+        }
+    }
+
+    /// The wall model's u*,s of each patch: the lowest rank's (the others'
+    /// first plane is not the bed; they never entrain).
+    fn surface_friction_velocity(&self, out: &mut [f64]) {
+        self.slab.flow.surface_friction_velocity(out);
+    }
+
+    fn mean_surface_friction_velocity(&self) -> f64 {
+        self.slab.mean_surface_friction_velocity()
+    }
+
+    fn local_friction_velocity(&self, z: f64) -> f64 {
+        self.slab.flow.local_friction_velocity(z)
+    }
+
+    fn mean_wind(&self, z: &[f64], out: &mut [f64]) {
+        self.slab.flow.mean_wind(z, out);
+    }
+
+    fn add_particle_forces(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        fx: &[f64],
+        fy: &[f64],
+        fz: &[f64],
+    ) {
+        let comm = self.comm.get();
+        self.slab.add_particle_forces(comm, [x, y, z], [fx, fy, fz]);
+    }
+
+    /// The force of this rank's parcels spread since the last step [N].
+    fn particle_force_total(&self) -> [f64; 3] {
+        self.slab.particle_force_total()
+    }
+
+    fn max_stable_dt(&self) -> f64 {
+        self.slab.max_stable_dt()
+    }
+
+    fn step(&mut self, dt: f64) -> Result<(), FlowError> {
+        let comm = self.comm.get();
+        self.slab.step(comm, dt)
+    }
+
+    fn model_name(&self) -> &'static str {
+        "les"
+    }
+
+    fn two_way(&self) -> bool {
+        true
+    }
+
+    fn needs_grain_turbulence_model(&self) -> bool {
+        false
+    }
+
+    fn save_state(&self) -> Vec<u8> {
+        self.slab.save_state()
+    }
+
+    fn restore_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        let comm = self.comm.get();
+        self.slab.restore_state(comm, bytes)
+    }
+
+    fn ranks(&self) -> Option<&dyn Comm> {
+        Some(self.comm.get())
+    }
+
+    fn owned_heights(&self) -> [f64; 2] {
+        self.slab.owned_heights()
     }
 }

@@ -200,7 +200,7 @@ pub(crate) fn check_restored_flow<F: Flow>(
     heights: &[f64],
 ) -> Result<(), CheckpointError> {
     let mut wind = vec![0.0; heights.len()];
-    flow.mean_wind(heights, &mut wind);
+    flow.mean_wind_profile(heights, &mut wind);
     if wind.iter().all(|u| u.is_finite()) && flow.mean_surface_friction_velocity().is_finite() {
         Ok(())
     } else {

@@ -413,6 +413,90 @@ pub fn run_scene_with_callbacks(
     }
 }
 
+/// Run the LES of `scene` split over the ranks of `comm` in z-slabs
+/// (docs/distributed.md), this rank's part: every rank of `comm` calls it
+/// together, with the same scene, and each gets the same [`RunOutput`] (the
+/// statistics are reduced over the ranks in rank order). Every rank builds
+/// the whole starting state alike (precursor, column-primed start) and keeps
+/// its slab and the parcels at its heights; checkpoints (`resume` and the
+/// callbacks') are per rank. With more than one rank the draws must be
+/// keyed (`numerics.random = "keyed"`): the run's one generator in item
+/// order is an order the split cannot keep. Same scene and seed, the same
+/// result on any rank count, up to the order of the force sums at the slab
+/// edges (tests/ranks.rs states the bound). Not yet: snapshots, and
+/// `flow_profile` (None).
+pub fn run_scene_on_ranks(
+    scene: &Scene,
+    comm: &dyn crate::comm::Comm,
+    callbacks: Vec<Scheduled>,
+    resume: Option<Vec<u8>>,
+) -> Result<RunOutput, SimError> {
+    use crate::les::slab::Slabs;
+    use crate::les::slab_flow::{RankLes, SlabLes};
+    use crate::scene::RandomDraws;
+    if resolve_model(scene) != FlowModel::Les {
+        return Err(SimError::Setup(format!(
+            "flow.model = {:?}: only the LES is split over ranks; run the column or the prescribed flow on one process (or a sweep's cases on many)",
+            scene.flow.model
+        )));
+    }
+    if comm.size() > 1 && scene.numerics.random != RandomDraws::Keyed {
+        return Err(SimError::Setup(format!(
+            "numerics.random = {:?} draws from one generator in one global order, which a run split over {} ranks cannot keep: set numerics.random = \"keyed\"",
+            scene.numerics.random,
+            comm.size()
+        )));
+    }
+    if scene.output.snapshot_interval > 0.0 {
+        return Err(SimError::Setup(format!(
+            "output.snapshot_interval = {}: a run split over ranks writes no snapshots yet (its field is not gathered): set output.snapshot_interval = 0",
+            scene.output.snapshot_interval
+        )));
+    }
+    if scene.forcing.seed_u_star > 0.0 && scene.les.initial == LesInitial::LogLaw {
+        return Err(SimError::Setup(
+            "forcing.seed_u_star seeds the LES through its column-primed start: set les.initial = \"column\" (or forcing.seed_u_star = 0)".into(),
+        ));
+    }
+    let mut whole = LesFlow::from_scene(scene)?;
+    start_turbulence(scene, &mut whole)?;
+    let slabs = Slabs::even(whole.grid(), comm.size()).map_err(|e| {
+        SimError::Setup(format!(
+            "les.nz = {}, les.nx = {}: {e}",
+            scene.les.nz, scene.les.nx
+        ))
+    })?;
+    let flow = RankLes::new(SlabLes::from_whole(&whole, &slabs, comm.rank()), comm);
+    drop(whole);
+    let sim = Simulation::new(scene, flow)?;
+    let mut prime = |sim: &mut Simulation<RankLes>| prime_slab_from_column(scene, sim);
+    let prime: Option<Prime<RankLes>> = match scene.les.initial {
+        LesInitial::Column => Some(&mut prime),
+        LesInitial::LogLaw => None,
+    };
+    run_simulation_primed(scene, sim, callbacks, resume, prime).map(|(o, _)| o)
+}
+
+/// [`prime_from_column`] on one rank's slab: the column's change to the
+/// mean wind on the slab's levels, and of the column's parcels those at the
+/// heights the rank owns (every rank runs the same column, so the ranks'
+/// parcels together are the column's, once each).
+fn prime_slab_from_column(
+    scene: &Scene,
+    sim: &mut Simulation<crate::les::slab_flow::RankLes>,
+) -> Result<(), SimError> {
+    let column = seeding_column(scene)?;
+    let particle_free = ColumnFlow::from_scene(&seeding_scene(scene));
+    sim.flow
+        .add_to_mean_wind(|z| column.flow.wind_at(z) - particle_free.wind_at(z))
+        .map_err(|e| SimError::Setup(format!("priming the LES from the column: {e}")))?;
+    let [bottom, top] = sim.flow.owned_heights();
+    let mut parcels = still_parcels(column.parcels);
+    parcels.retain_heights(bottom, top);
+    sim.parcels = parcels;
+    Ok(())
+}
+
 /// A change made to the simulation at the moment the bed becomes erodible.
 type Prime<'a, F> = &'a mut dyn FnMut(&mut Simulation<F>) -> Result<(), SimError>;
 
@@ -843,7 +927,14 @@ fn stop_if_interrupted<F: Flow>(
     triggers: &[(&'static str, Trigger)],
     callbacks: &mut [Box<dyn Callback + '_>],
 ) -> Result<(), SimError> {
-    if !super::interrupt_requested() {
+    // Every rank of a split flow stops at the same step, whichever of them
+    // the signal reached first.
+    let asked = if super::interrupt_requested() {
+        1.0
+    } else {
+        0.0
+    };
+    if sim.flow.max_over_ranks(asked) == 0.0 {
         return Ok(());
     }
     let keeper = triggers.iter().position(|(name, _)| *name == CHECKPOINTS);
@@ -941,12 +1032,15 @@ fn run_simulation_primed<F: Flow>(
             )?;
             stop_if_interrupted(scene, &sim, &stats, &locals, &triggers, &mut callbacks)?;
         }
-        sim.flow.mean_wind(&heights, &mut locals.wind_before);
+        sim.flow
+            .mean_wind_profile(&heights, &mut locals.wind_before);
         stats.record_wind_before(&sim.flow);
         if let Some(prime) = prime.as_mut() {
             prime(&mut sim)?;
         }
-        locals.initial_mass = sim.parcels.total_mass();
+        let mut initial_mass = [sim.parcels.total_mass()];
+        sim.flow.sum_over_ranks(&mut initial_mass);
+        locals.initial_mass = initial_mass[0];
         locals.eroding = true;
     }
     // A checkpoint taken at the run's last step resumes to the end at once:
@@ -1005,8 +1099,13 @@ fn run_simulation_primed<F: Flow>(
         .map(|(q, dz)| q * dz)
         .collect();
     let mut wind_end = vec![0.0; heights.len()];
-    sim.flow.mean_wind(&heights, &mut wind_end);
-    let launched = sim.tally.entrained_mass.value() + sim.tally.splashed_mass.value();
+    sim.flow.mean_wind_profile(&heights, &mut wind_end);
+    let mut launched = [
+        sim.tally.entrained_mass.value(),
+        sim.tally.splashed_mass.value(),
+    ];
+    sim.flow.sum_over_ranks(&mut launched);
+    let launched = launched[0] + launched[1];
     let residual = sim.mass_budget_residual(initial_mass);
     let summary = Summary {
         q: window.q.mean,

@@ -26,8 +26,8 @@ use thiserror::Error;
 pub use callbacks::{Callback, Control, RunView, Scheduled, Trigger};
 pub use driver::summary_field;
 pub use driver::{
-    run_scene, run_scene_with_callbacks, run_scene_with_checkpoints, run_scene_with_hooks,
-    Checkpointing, Hooks, RunOutput, Snapshotting, Summary, SUMMARY_FIELDS,
+    run_scene, run_scene_on_ranks, run_scene_with_callbacks, run_scene_with_checkpoints,
+    run_scene_with_hooks, Checkpointing, Hooks, RunOutput, Snapshotting, Summary, SUMMARY_FIELDS,
 };
 pub use snapshot::{Schedule, Snapshot};
 
@@ -237,6 +237,8 @@ impl<F: Flow> Simulation<F> {
             &mut self.events,
             &cfg,
         );
+        // Every rank of a split flow takes the same verdict.
+        self.events.max_speed = self.flow.max_over_ranks(self.events.max_speed);
         // A NaN speed fails this comparison too.
         if self.events.max_speed.partial_cmp(&MAX_GRAIN_SPEED) != Some(std::cmp::Ordering::Less) {
             let hint = match self.grain_step.scheme {
@@ -262,15 +264,20 @@ impl<F: Flow> Simulation<F> {
                 &mut self.launches,
                 &mut self.tally,
             );
-            self.surface.entrain(
-                &self.flow,
-                &self.bed,
-                dt,
-                &mut draws,
-                &mut self.u_star_scratch,
-                &mut self.launches,
-                &mut self.tally,
-            );
+            // Aerodynamic entrainment is the bed's: on a split flow only the
+            // rank that holds it entrains (its patches' draws are keyed by
+            // patch, so which rank it is changes nothing).
+            if self.flow.owns_bed() {
+                self.surface.entrain(
+                    &self.flow,
+                    &self.bed,
+                    dt,
+                    &mut draws,
+                    &mut self.u_star_scratch,
+                    &mut self.launches,
+                    &mut self.tally,
+                );
+            }
         } else {
             // Before erosion grains that land simply deposit.
             for imp in &self.events.impacts {
@@ -285,9 +292,11 @@ impl<F: Flow> Simulation<F> {
         self.time += dt;
         self.last_dt = dt;
         self.steps += 1;
-        if self.parcels.len() > self.max_parcels {
+        let mut count = [self.parcels.len() as f64];
+        self.flow.sum_over_ranks(&mut count);
+        if count[0] > self.max_parcels as f64 {
             return Err(SimError::TooManyParcels {
-                count: self.parcels.len(),
+                count: count[0] as usize,
                 limit: self.max_parcels,
                 time: self.time,
             });
@@ -308,13 +317,21 @@ impl<F: Flow> Simulation<F> {
     }
 
     /// Δ(mass aloft) − (entrained + splashed − deposited − exited) [kg], given the
-    /// mass aloft at the start: zero to round-off in a correct engine.
+    /// mass aloft at the start: zero to round-off in a correct engine. On a
+    /// split flow, of the whole run (collective; `initial_mass` of all ranks).
     pub fn mass_budget_residual(&self, initial_mass: f64) -> f64 {
         let t = &self.tally;
-        let sources = t.entrained_mass.value() + t.splashed_mass.value()
-            - t.deposited_mass.value()
-            - self.exited_mass.value();
-        (self.parcels.total_mass() - initial_mass) - sources
+        let mut parts = [
+            t.entrained_mass.value(),
+            t.splashed_mass.value(),
+            t.deposited_mass.value(),
+            self.exited_mass.value(),
+            self.parcels.total_mass(),
+        ];
+        self.flow.sum_over_ranks(&mut parts);
+        let [entrained, splashed, deposited, exited, aloft] = parts;
+        let sources = entrained + splashed - deposited - exited;
+        (aloft - initial_mass) - sources
     }
 }
 

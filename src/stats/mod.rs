@@ -271,6 +271,9 @@ pub struct Statistics {
     /// Positions and winds of the grains below H_Q at a sample (scratch).
     #[serde(skip)]
     seen_scratch: SeenScratch,
+    /// This rank's sums of a sample on a split flow, before the reduction.
+    #[serde(skip)]
+    rank_block: Block,
     wind_before: Vec<f64>,
     /// Time since erosion when the window was first found steady.
     pub steady_since: Option<f64>,
@@ -342,6 +345,7 @@ impl Statistics {
             last_totals: [0.0; 5],
             wind_scratch: vec![0.0; layers],
             seen_scratch: SeenScratch::default(),
+            rank_block: Block::default(),
             wind_before: vec![0.0; layers],
             layer_centres,
             steady_since: None,
@@ -357,7 +361,7 @@ impl Statistics {
 
     /// Record the wind profile just before the bed becomes erodible.
     pub fn record_wind_before<F: Flow>(&mut self, flow: &F) {
-        flow.mean_wind(&self.layer_centres, &mut self.wind_before);
+        flow.mean_wind_profile(&self.layer_centres, &mut self.wind_before);
     }
 
     /// Whether a full window of blocks has been completed.
@@ -384,11 +388,22 @@ impl Statistics {
     fn take_sample<F: Flow>(&mut self, sim: &StepView<F>, t: f64) {
         let area = sim.flow.domain().bed_area();
         let p = sim.parcels;
-        let (seen, at_grains) = self.seen_scratch.winds(sim.flow, p, self.flux_top);
+        let split = sim.flow.ranks().is_some();
+        let (mut seen, mut at_grains) = self.seen_scratch.winds(sim.flow, p, self.flux_top);
         let mut q = CompensatedSum::default();
         let mut q_total = CompensatedSum::default();
         let mut mass_above = CompensatedSum::default();
-        let block = &mut self.blocks[self.current];
+        // On a split flow this rank's parcels are summed apart and the sums
+        // then reduced over the ranks in rank order, so that every rank
+        // holds the same statistics (and takes the same steady verdict).
+        if split {
+            self.rank_block = Block::new(self.layers);
+        }
+        let block = if split {
+            &mut self.rank_block
+        } else {
+            &mut self.blocks[self.current]
+        };
         for i in 0..p.len() {
             let m = p.mass(i);
             let z = p.z[i];
@@ -408,23 +423,60 @@ impl Statistics {
                 block.near_bed_momentum += m * p.u[i];
             }
         }
+        let mut totals = Self::totals(sim);
+        let (mut q, mut q_total, mut mass_above) = (q.value(), q_total.value(), mass_above.value());
+        let (mut mass_aloft, mut parcels) = (p.total_mass(), p.len());
+        if split {
+            let b = &self.rank_block;
+            let mut sums: Vec<f64> = [
+                q,
+                q_total,
+                mass_above,
+                mass_aloft,
+                parcels as f64,
+                seen,
+                at_grains,
+                b.near_bed_mass,
+                b.near_bed_momentum,
+            ]
+            .into_iter()
+            .chain(totals)
+            .chain(b.layer_mass.iter().copied())
+            .chain(b.layer_momentum.iter().copied())
+            .collect();
+            sim.flow.sum_over_ranks(&mut sums);
+            let (head, layers) = sums.split_at(9 + totals.len());
+            [q, q_total, mass_above, mass_aloft] = [head[0], head[1], head[2], head[3]];
+            parcels = head[4] as usize;
+            (seen, at_grains) = (head[5], head[6]);
+            totals.copy_from_slice(&head[9..]);
+            let block = &mut self.blocks[self.current];
+            block.near_bed_mass += head[7];
+            block.near_bed_momentum += head[8];
+            let (mass, momentum) = layers.split_at(self.layers);
+            for k in 0..self.layers {
+                block.layer_mass[k] += mass[k];
+                block.layer_momentum[k] += momentum[k];
+            }
+        }
+        let block = &mut self.blocks[self.current];
         sim.flow
-            .mean_wind(&self.layer_centres, &mut self.wind_scratch);
+            .mean_wind_profile(&self.layer_centres, &mut self.wind_scratch);
         for (acc, w) in block.layer_wind.iter_mut().zip(&self.wind_scratch) {
             *acc += w;
         }
         let mut u_ref = [0.0];
-        sim.flow.mean_wind(&[self.log_law_height], &mut u_ref);
+        sim.flow
+            .mean_wind_profile(&[self.log_law_height], &mut u_ref);
         let u_star_log = crate::flow::KARMAN * u_ref[0] / (self.log_law_height / self.z0).ln();
-        let totals = Self::totals(sim);
         let span = (t - self.last_sample_time).max(f64::MIN_POSITIVE);
         let rate = |k: usize| (totals[k] - self.last_totals[k]) / (area * span);
         let sample = Sample {
             time: t,
-            mass_aloft: p.total_mass() / area,
-            q_integrated: q.value() / area,
-            q_total: q_total.value() / area,
-            mass_above_flux_top: mass_above.value() / area,
+            mass_aloft: mass_aloft / area,
+            q_integrated: q / area,
+            q_total: q_total / area,
+            mass_above_flux_top: mass_above / area,
             u_star_s: sim.flow.mean_surface_friction_velocity(),
             u_star_log,
             entrainment_flux: rate(0),
@@ -432,7 +484,7 @@ impl Statistics {
             deposition_flux: rate(2),
             exit_flux: rate(3),
             grain_stress: rate(4),
-            parcels: p.len(),
+            parcels,
             seen_wind_ratio: (at_grains > 0.0).then(|| seen / at_grains),
         };
         let [m0, q0, u0] =

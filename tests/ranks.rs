@@ -1,0 +1,195 @@
+//! The saltation LES split over ranks in z-slabs (`sim::run_scene_on_ranks`,
+//! docs/distributed.md) against the whole LES, on thread ranks (tests/mpi.rs
+//! repeats it on MPI ranks): the grains and their migration between slabs,
+//! the surface on the lowest rank, the statistics reduced over the ranks,
+//! per-rank checkpoints, and what a split run refuses.
+
+use saltation::comm::Threads;
+use saltation::les::slab::Slabs;
+use saltation::les::LesFlow;
+use saltation::scene::Scene;
+use saltation::sim::callbacks::{Checkpointer, CHECKPOINTS};
+use saltation::sim::{self, RunOutput, Scheduled, SimError, Trigger};
+
+mod common;
+use common::scene;
+
+/// A small column-primed saltation LES with keyed draws, 16 × 8 × 16 cells
+/// under a 0.4 m lid, so that with 8 ranks the slab edges lie within the
+/// saltation layer and grains cross them; `extra` on top.
+fn small_les(extra: &[&str]) -> Scene {
+    let mut o = vec![
+        "flow.model=les",
+        "domain.lz=0.4",
+        "les.nx=16",
+        "les.ny=8",
+        "les.nz=16",
+        "les.precursor=none",
+        "numerics.random=keyed",
+        "numerics.parcel_mass=2e-4",
+        "run.duration=0.4",
+        "run.window=0.2",
+        "output.sample_interval=0.01",
+        "run.stop_when_steady=false",
+    ];
+    o.extend_from_slice(extra);
+    scene(&o)
+}
+
+fn on_ranks(s: &Scene, ranks: usize) -> Vec<RunOutput> {
+    Threads::run(ranks, |c| {
+        sim::run_scene_on_ranks(s, c, Vec::new(), None).expect("the split run")
+    })
+}
+
+/// The outputs that do not depend on the wall clock, as bits.
+fn fingerprint(o: &RunOutput) -> Vec<u64> {
+    let s = &o.summary;
+    let mut v: Vec<u64> = [
+        s.q,
+        s.q_sd,
+        s.u_star_eq,
+        s.u_star_eq_sd,
+        s.u_star_eq_log,
+        s.mass_aloft,
+        s.parcels,
+        s.grain_stress_bed,
+        s.mass_budget_residual,
+    ]
+    .map(f64::to_bits)
+    .to_vec();
+    for x in &o.series {
+        v.extend([x.q_integrated, x.u_star_s, x.mass_aloft, x.parcels as f64].map(f64::to_bits));
+    }
+    v
+}
+
+fn relative(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(f64::MIN_POSITIVE)
+}
+
+#[test]
+fn a_split_les_gives_the_whole_les_results() {
+    let s = small_les(&[]);
+    let whole = sim::run_scene(&s, &mut |_| {}).unwrap();
+    assert!(whole.summary.q > 0.0 && whole.summary.parcels > 100.0);
+    // Grains live above the lowest of 8 slabs, and cross its edge.
+    let g = LesFlow::from_scene(&s).unwrap().grid().clone();
+    let edge = g.z_w[Slabs::even(&g, 8).unwrap().levels_of(0).end];
+    let p = &whole.profiles;
+    let above: f64 = (0..p.z.len())
+        .filter(|&k| p.z[k] > edge)
+        .map(|k| p.concentration[k] * p.dz[k])
+        .sum();
+    assert!(
+        above > 0.02 * whole.summary.mass_aloft,
+        "too few grains above the first slab edge ({edge} m) to test migration: {above:e} of {:e} kg m-2",
+        whole.summary.mass_aloft
+    );
+    for ranks in [1, 2, 8] {
+        let outs = on_ranks(&s, ranks);
+        let first = fingerprint(&outs[0]);
+        assert!(
+            outs.iter().all(|o| fingerprint(o) == first),
+            "{ranks} ranks: every rank holds the same statistics"
+        );
+        let (a, b) = (&outs[0].summary, &whole.summary);
+        if ranks == 1 {
+            // One rank keeps the whole run's parcel order: bit for bit.
+            assert_eq!(first, fingerprint(&whole), "1 rank against the whole LES");
+        }
+        // More ranks sum the forces of the parcels at a slab edge in
+        // another order, at round-off (docs/distributed.md).
+        for (name, x, y) in [
+            ("Q", a.q, b.q),
+            ("u*,eq", a.u_star_eq, b.u_star_eq),
+            ("mass aloft", a.mass_aloft, b.mass_aloft),
+        ] {
+            assert!(
+                relative(x, y) <= 1e-12,
+                "{ranks} ranks: {name} {x:e} against {y:e}"
+            );
+        }
+        assert_eq!(a.parcels, b.parcels, "{ranks} ranks: mean parcel count");
+        assert!(
+            a.mass_budget_residual.abs() <= 1e-12,
+            "{ranks} ranks: mass budget {:e}",
+            a.mass_budget_residual
+        );
+    }
+}
+
+/// Each rank's first checkpoint (at 0.2 s) and its output of the whole run.
+fn run_keeping_checkpoints(s: &Scene, ranks: usize) -> Vec<(Vec<u8>, RunOutput)> {
+    Threads::run(ranks, |c| {
+        let mut first: Option<Vec<u8>> = None;
+        let mut keep = |bytes: &[u8]| -> Result<(), sim::SinkError> {
+            first.get_or_insert_with(|| bytes.to_vec());
+            Ok(())
+        };
+        let callbacks = vec![Scheduled::new(
+            CHECKPOINTS,
+            Trigger::run_time(0.2),
+            Checkpointer { sink: &mut keep },
+        )];
+        let out = sim::run_scene_on_ranks(s, c, callbacks, None).expect("the split run");
+        (first.expect("a checkpoint at 0.2 s"), out)
+    })
+}
+
+#[test]
+fn a_split_checkpoint_resumes_bit_for_bit_on_its_ranks_and_no_other() {
+    let s = small_les(&[]);
+    let kept = run_keeping_checkpoints(&s, 2);
+    let resumed = Threads::run(2, |c| {
+        let bytes = kept[saltation::comm::Comm::rank(c)].0.clone();
+        sim::run_scene_on_ranks(&s, c, Vec::new(), Some(bytes)).expect("resumed")
+    });
+    for (r, ((_, whole), again)) in kept.iter().zip(&resumed).enumerate() {
+        assert_eq!(fingerprint(again), fingerprint(whole), "rank {r}");
+    }
+    // Each rank given the other's checkpoint: refused on both, in one line.
+    let swapped = Threads::run(2, |c| {
+        let other = 1 - saltation::comm::Comm::rank(c);
+        sim::run_scene_on_ranks(&s, c, Vec::new(), Some(kept[other].0.clone()))
+            .err()
+            .map(|e| e.to_string())
+    });
+    for (r, e) in swapped.iter().enumerate() {
+        let e = e.as_deref().expect("another rank's checkpoint is refused");
+        assert!(e.contains("rank") && !e.contains('\n'), "rank {r}: {e}");
+    }
+}
+
+#[test]
+fn a_split_run_refuses_what_it_cannot_keep_in_one_line() {
+    let cases: [(Scene, usize, &str); 4] = [
+        (
+            small_les(&["numerics.random=sequential"]),
+            2,
+            "numerics.random",
+        ),
+        // 16 levels hold at most 8 ranks of 2 levels each.
+        (small_les(&[]), 9, "les.nz = 16"),
+        (small_les(&["flow.model=column"]), 2, "flow.model"),
+        (
+            small_les(&["output.snapshot_interval=0.1"]),
+            2,
+            "output.snapshot_interval",
+        ),
+    ];
+    for (s, ranks, key) in cases {
+        let errors = Threads::run(ranks, |c| {
+            match sim::run_scene_on_ranks(&s, c, Vec::new(), None) {
+                Err(e @ SimError::Setup(_)) => e.to_string(),
+                other => panic!(
+                    "expected a setup error naming {key}, got {:?}",
+                    other.map(|o| o.summary.q)
+                ),
+            }
+        });
+        for e in errors {
+            assert!(e.contains(key) && !e.contains('\n'), "{key}: {e}");
+        }
+    }
+}

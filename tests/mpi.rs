@@ -271,6 +271,106 @@ mod on_mpi {
         std::fs::remove_dir_all(&dir).ok();
     }
 
+    /// The Slurm recipe for one MPI LES run, as a job of 2 tasks would run
+    /// it: the saltation LES with grains split over 2 MPI ranks gives the
+    /// single process's Q, u*,eq and mean parcel count to 1e-12 (the bound of
+    /// tests/ranks.rs), a closed mass budget, and a checkpoint per rank.
+    #[test]
+    fn the_mpi_les_recipe_gives_the_single_process_run() {
+        if under_mpirun() {
+            return; // this test starts its own job
+        }
+        let dir = std::env::temp_dir().join(format!("saltation-mpi-les-{}", std::process::id()));
+        std::fs::remove_dir_all(&dir).ok();
+        std::fs::create_dir_all(&dir).unwrap();
+        let scene = dir.join("scene.toml");
+        std::fs::write(
+            &scene,
+            "[flow]\nmodel = \"les\"\n[domain]\nlz = 0.4\n[les]\nnx = 16\nny = 8\nnz = 16\nprecursor = \"none\"\n\
+             [numerics]\nrandom = \"keyed\"\nparcel_mass = 2e-4\n\
+             [run]\nduration = 0.4\nwindow = 0.2\nstop_when_steady = false\ncheckpoint_interval = 0.2\n\
+             [output]\nsample_interval = 0.01\n",
+        )
+        .unwrap();
+        let exe = env!("CARGO_BIN_EXE_saltation");
+        let single = dir.join("single");
+        let o = Command::new(exe)
+            .args(["run", scene.to_str().unwrap(), "--quiet", "--out"])
+            .arg(&single)
+            .env("CI", "1")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let split = dir.join("split");
+        let recipe = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/validation/cluster/les-mpi.sbatch"
+        );
+        let _turn = mpirun_turn();
+        let o = Command::new("timeout")
+            .args(["300", "bash", recipe])
+            .env("SCENE", &scene)
+            .env("OUT", &split)
+            .env("SALTATION", exe)
+            .env("SLURM_NTASKS", "2")
+            .env("MPI_LAUNCHER", "mpirun --oversubscribe -np 2")
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .env("CI", "1")
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let summary = |d: &std::path::Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+        };
+        let (a, b) = (summary(&split), summary(&single));
+        assert!(b["Q"].as_f64().unwrap() > 0.0);
+        for key in ["Q", "u_star_eq", "mass_aloft"] {
+            let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-12 * y.abs(),
+                "{key}: {x:e} on 2 ranks, {y:e} on one"
+            );
+        }
+        assert_eq!(a["parcels"], b["parcels"]);
+        assert!(a["mass_budget_residual"].as_f64().unwrap().abs() <= 1e-12);
+        for r in 0..2 {
+            assert!(
+                split
+                    .join(format!("checkpoint.rank-{r}-of-2.bin"))
+                    .is_file(),
+                "rank {r}'s checkpoint"
+            );
+        }
+        // Sequential draws cannot be split: one line from rank 0, the job fails.
+        let o = Command::new("timeout")
+            .args(["300", "mpirun", "--oversubscribe", "-np", "2", exe, "run"])
+            .arg(&scene)
+            .args([
+                "--mpi",
+                "--quiet",
+                "--set",
+                "numerics.random=sequential",
+                "--out",
+            ])
+            .arg(dir.join("refused"))
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .env("CI", "1")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success());
+        assert_eq!(err.matches("error:").count(), 1, "{err}");
+        assert!(err.contains("numerics.random = \"sequential\""), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
     #[test]
     fn all_gather_and_all_to_all_on_mpi_match_the_thread_ranks() {
         if !under_mpirun() {

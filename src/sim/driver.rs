@@ -436,14 +436,13 @@ pub fn run_scene_on_ranks(
     use crate::scene::RandomDraws;
     if resolve_model(scene) != FlowModel::Les {
         return Err(SimError::Setup(format!(
-            "flow.model = {:?}: only the LES is split over ranks; run the column or the prescribed flow on one process (or a sweep's cases on many)",
-            scene.flow.model
+            "flow.model = \"{}\": only the LES is split over ranks; run the column or the prescribed flow on one process (or a sweep's cases on many)",
+            format!("{:?}", scene.flow.model).to_lowercase()
         )));
     }
     if comm.size() > 1 && scene.numerics.random != RandomDraws::Keyed {
         return Err(SimError::Setup(format!(
-            "numerics.random = {:?} draws from one generator in one global order, which a run split over {} ranks cannot keep: set numerics.random = \"keyed\"",
-            scene.numerics.random,
+            "numerics.random = \"sequential\" draws from one generator in one global order, which a run split over {} ranks cannot keep: set numerics.random = \"keyed\"",
             comm.size()
         )));
     }

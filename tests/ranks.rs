@@ -111,6 +111,32 @@ fn a_split_les_gives_the_whole_les_results() {
             );
         }
         assert_eq!(a.parcels, b.parcels, "{ranks} ranks: mean parcel count");
+        // The air's stress and closure profile, gathered from the slabs.
+        let (pa, pb) = (
+            outs[0]
+                .flow_profile
+                .as_ref()
+                .expect("a split run's flow profile"),
+            whole.flow_profile.as_ref().unwrap(),
+        );
+        assert_eq!(pa.z, pb.z, "{ranks} ranks: the faces");
+        for (name, x, y) in [
+            ("resolved", &pa.resolved_stress, &pb.resolved_stress),
+            ("modelled", &pa.modelled_stress, &pb.modelled_stress),
+            ("shear", &pa.wind_shear, &pb.wind_shear),
+            ("length", &pa.mixing_length, &pb.mixing_length),
+        ] {
+            if ranks == 1 {
+                assert_eq!(x, y, "1 rank: {name} stress profile");
+            }
+            let scale = y.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            for (u, v) in x.iter().zip(y) {
+                assert!(
+                    (u - v).abs() <= 1e-9 * scale,
+                    "{ranks} ranks: {name} {u:e} against {v:e}"
+                );
+            }
+        }
         assert!(
             a.mass_budget_residual.abs() <= 1e-12,
             "{ranks} ranks: mass budget {:e}",

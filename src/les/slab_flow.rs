@@ -278,6 +278,44 @@ impl SlabLes {
         super::start::stress_deviation_of_faces(&self.whole, self.flow.cfg.u_star, &all)
     }
 
+    /// [`LesFlow::stress_and_closure_profile`] of the whole LES, on every
+    /// rank: the face at the bottom of each owned level (the bed's face
+    /// dropped), gathered in level order. The slab's stresses, mean wind and
+    /// closure coefficients at its own levels and the halo level below are
+    /// the serial flow's, so the profile is the serial one.
+    pub fn flow_profile(&self, comm: &dyn Comm) -> crate::flow::FlowProfile {
+        // Local face k = below + j is the bottom face of owned level j; the
+        // local profile lists faces 1.. (its bed face, local 0, is not there).
+        let local = self.flow.stress_and_closure_profile();
+        let mut mine = Vec::with_capacity(5 * self.layout.owned);
+        for j in 0..self.layout.owned {
+            let k = self.layout.below + j;
+            if k == 0 {
+                mine.extend([f64::NAN; 5]);
+                continue;
+            }
+            let i = k - 1;
+            mine.extend([
+                local.z[i],
+                local.resolved_stress[i],
+                local.modelled_stress[i],
+                local.wind_shear[i],
+                local.mixing_length[i],
+            ]);
+        }
+        let all = self.gather_levels(comm, &mine, 5);
+        let mut p = crate::flow::FlowProfile::default();
+        // Whole face 0 is the bed's: skip level 0's entry.
+        for row in all.chunks(5).skip(1) {
+            p.z.push(row[0]);
+            p.resolved_stress.push(row[1]);
+            p.modelled_stress.push(row[2]);
+            p.wind_shear.push(row[3]);
+            p.mixing_length.push(row[4]);
+        }
+        p
+    }
+
     /// The whole spectral u, v, w, on the lowest rank (`None` on the
     /// others), gathered from every rank's own levels.
     pub fn gather_velocity(&self, comm: &dyn Comm) -> Option<[Vec<Complex64>; 3]> {
@@ -601,6 +639,12 @@ impl Flow for RankLes<'_> {
 
     fn needs_grain_turbulence_model(&self) -> bool {
         false
+    }
+
+    /// The whole LES's profile on every rank. Collective: the driver asks
+    /// for it once, at the end, on every rank.
+    fn flow_profile(&self) -> Option<crate::flow::FlowProfile> {
+        Some(self.slab.flow_profile(self.comm.get()))
     }
 
     fn save_state(&self) -> Vec<u8> {

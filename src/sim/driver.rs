@@ -423,8 +423,7 @@ pub fn run_scene_with_callbacks(
 /// keyed (`numerics.random = "keyed"`): the run's one generator in item
 /// order is an order the split cannot keep. Same scene and seed, the same
 /// result on any rank count, up to the order of the force sums at the slab
-/// edges (tests/ranks.rs states the bound). Not yet: snapshots, and
-/// `flow_profile` (None).
+/// edges (tests/ranks.rs states the bound). Not yet: snapshots.
 pub fn run_scene_on_ranks(
     scene: &Scene,
     comm: &dyn crate::comm::Comm,

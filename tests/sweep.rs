@@ -203,6 +203,26 @@ fn a_case_killed_mid_run_resumes_from_its_checkpoint_to_the_uninterrupted_row() 
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(table_without_wall_time(&killed), reference);
     assert!(!checkpoint(&killed).exists());
+    // Its time series too (kept in the checkpoint), thinned to one sample
+    // per half second of the 30 s case, in the columns of timeseries.csv.
+    let series = |d: &Path| std::fs::read_to_string(d.join("series").join("c0000.csv")).unwrap();
+    assert_eq!(series(&killed), series(&full));
+    let text = series(&full);
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert!(
+        header.contains(&"Q_kg_m_s") && header.contains(&"u_star_s_m_s"),
+        "{header:?}"
+    );
+    let t = header.iter().position(|h| *h == "t_s").unwrap();
+    let times: Vec<f64> = lines
+        .map(|l| l.split(',').nth(t).unwrap().parse().unwrap())
+        .collect();
+    // The first sample (one step in), then one at each half second to 30 s.
+    assert_eq!(times.len(), 61, "one sample per 0.5 s of 30 s: {times:?}");
+    for w in times[1..].windows(2) {
+        assert!((w[1] - w[0] - 0.5).abs() < 0.05, "spacing {w:?}");
+    }
 }
 
 #[test]

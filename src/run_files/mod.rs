@@ -200,6 +200,33 @@ impl FlowProfileRow {
     }
 }
 
+/// Write `series` to `path` in the columns of `timeseries.csv`, thinned to
+/// the first sample of every `spacing` seconds of erosion time (all of them
+/// for `spacing` 0): a sweep case's time series, small enough to keep beside
+/// its row, from which its drift, its oscillations and its steadiness can be
+/// judged afterwards.
+pub fn write_thinned_series(
+    path: &Path,
+    series: &[crate::stats::Sample],
+    spacing: f64,
+) -> Result<(), IoError> {
+    let mut rows = Vec::new();
+    let mut next = f64::NEG_INFINITY;
+    // Sample times are sums of steps, a little off the multiples they aim
+    // at: a sample within the slack of one belongs to it.
+    let slack = 1e-6 * spacing;
+    for s in series {
+        if spacing <= 0.0 || s.time + slack >= next {
+            rows.push(SeriesRow::of(s));
+            next = ((s.time + slack) / spacing).floor() * spacing + spacing;
+        }
+    }
+    if let Some(parent) = path.parent() {
+        fs::create_dir_all(parent).map_err(io_err(parent))?;
+    }
+    write_rows(path, &rows)
+}
+
 /// Write a run directory: `summary.json`, `profiles.csv`, `timeseries.csv`,
 /// `wind_profile.csv`, `flow_profile.csv` (flows with a stress of their own)
 /// and the scene that produced them, `scene.toml`.

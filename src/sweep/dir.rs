@@ -426,7 +426,15 @@ pub fn run(
             return Ok(());
         }
         match run_case(dir, case) {
-            Ok(summary) => write_case(dir, &header, &case.id, &super::row(case, &summary))?,
+            Ok(output) => {
+                // The series first: the row is what marks the case landed.
+                crate::run_files::write_thinned_series(
+                    &case_series_path(dir, &case.id),
+                    &output.series,
+                    CASE_SERIES_SPACING,
+                )?;
+                write_case(dir, &header, &case.id, &super::row(case, &output.summary))?
+            }
             Err(super::SweepError::Run { source, .. })
                 if matches!(*source, crate::sim::SimError::Interrupted { .. }) =>
             {
@@ -479,11 +487,23 @@ fn error_chain(e: &dyn std::error::Error) -> String {
     text
 }
 
+/// Seconds between the samples a case's series keeps ([`case_series_path`]):
+/// 480 rows for a 240 s LES case, enough to see its drift and its slow
+/// oscillations (periods of minutes on the laptop grid, README).
+pub const CASE_SERIES_SPACING: f64 = 0.5;
+
+/// Where a finished case's time series goes: `series/<id>.csv` (the columns
+/// of a run's `timeseries.csv`, thinned to one sample per
+/// [`CASE_SERIES_SPACING`]), outside `cases/`, whose files are the rows.
+pub fn case_series_path(dir: &Path, id: &str) -> PathBuf {
+    dir.join("series").join(format!("{id}.csv"))
+}
+
 /// Run one case of the sweep in `dir`. When its scene asks for checkpoints
 /// (`run.checkpoint_interval` > 0) they go to `cases/<id>.checkpoint.bin`, and
 /// a case interrupted earlier resumes from there and ends exactly as an
 /// uninterrupted one; a damaged checkpoint fails the case with its diagnosis.
-fn run_case(dir: &Path, case: &super::Case) -> Result<crate::sim::Summary, super::SweepError> {
+fn run_case(dir: &Path, case: &super::Case) -> Result<crate::sim::RunOutput, super::SweepError> {
     use crate::sim::{checkpoint, Checkpointing, SimError};
     let path = case_checkpoint_path(dir, &case.id);
     if case.scene.run.checkpoint_interval <= 0.0 {

@@ -489,13 +489,13 @@ pub fn parse_shard(text: &str) -> Result<(usize, usize), SweepError> {
 pub fn run_case(
     case: &Case,
     checkpoints: Option<crate::sim::Checkpointing>,
-) -> Result<Summary, SweepError> {
-    crate::sim::run_scene_with_checkpoints(&case.scene, &mut |_| {}, checkpoints)
-        .map_err(|e| SweepError::Run {
+) -> Result<crate::sim::RunOutput, SweepError> {
+    crate::sim::run_scene_with_checkpoints(&case.scene, &mut |_| {}, checkpoints).map_err(|e| {
+        SweepError::Run {
             case: case.id.clone(),
             source: Box::new(e),
-        })
-        .map(|o| o.summary)
+        }
+    })
 }
 
 /// Run `each` on every case in parallel (rayon; each case is deterministic

@@ -177,6 +177,13 @@ pub struct WindowStats {
     pub profiles: Profiles,
 }
 
+/// One parcel in this many (by id) enters [`Sample::seen_wind_ratio`]: a
+/// mass-weighted ratio over thousands of parcels and thousands of samples
+/// per window needs no more, and sampling the air at every parcel below H_Q
+/// at every sample was 6 % of a laptop-grid LES run with 1e-5 kg parcels
+/// (perf, 2 s from the column-primed start).
+pub const SEEN_WIND_SUBSAMPLE: u64 = 8;
+
 /// Reused buffers of [`SeenScratch::winds`].
 #[derive(Debug, Clone, Default)]
 struct SeenScratch {
@@ -191,14 +198,18 @@ struct SeenScratch {
 }
 
 impl SeenScratch {
-    /// Σ m u_air(x_p) and Σ m ⟨u⟩(z_p) over the parcels below `top`: the air
-    /// the grains sample, against the plane mean at their heights.
+    /// Σ m u_air(x_p) and Σ m ⟨u⟩(z_p) over the parcels below `top` (one in
+    /// [`SEEN_WIND_SUBSAMPLE`] of them): the air the grains sample, against
+    /// the plane mean at their heights.
     fn winds<F: Flow>(&mut self, flow: &F, p: &crate::grains::Parcels, top: f64) -> (f64, f64) {
         for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.m] {
             v.clear();
         }
         for i in 0..p.len() {
-            if p.z[i] < top {
+            // A fixed share of the parcels, chosen by id (the same whatever
+            // their order or rank): sampling every parcel at every sample
+            // cost a tenth of a light-parcel LES step.
+            if p.z[i] < top && p.id[i].is_multiple_of(SEEN_WIND_SUBSAMPLE) {
                 self.x.push(p.x[i]);
                 self.y.push(p.y[i]);
                 self.z.push(p.z[i]);

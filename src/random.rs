@@ -40,6 +40,11 @@ pub enum Purpose {
     EntrainedId = 5,
     /// The id of a parcel placed by hand (`Simulation::launch`).
     PlacedId = 6,
+    /// Where a copy of a priming column's parcel sits in the LES (id: the
+    /// parcel's; the copy's index in the step word).
+    PrimingCopy = 7,
+    /// The id of such a copy.
+    PrimingCopyId = 8,
 }
 
 /// SplitMix64's output function: a bijection of u64 with full avalanche
@@ -122,6 +127,11 @@ impl<'a> Draws<'a> {
     pub fn entrained_id(&self, patch: u64, index: u64) -> u64 {
         hash_key(Purpose::EntrainedId as u64, self.step, patch, index)
     }
+}
+
+/// The id of copy `copy` of the priming column's parcel `parent`.
+pub fn priming_copy_id(parent: u64, copy: u64) -> u64 {
+    hash_key(Purpose::PrimingCopyId as u64, 0, parent, copy)
 }
 
 /// The id of the `index`-th parcel placed by hand before or during a run.

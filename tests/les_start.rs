@@ -99,6 +99,67 @@ fn the_primed_les_holds_the_column_state() {
 }
 
 #[test]
+fn a_light_parcel_les_primes_from_a_heavy_column_split_into_its_parcels() {
+    // 1e-5 kg parcels prime from the column of 4e-4 kg ones, each as 40.
+    let light = small_les(&["numerics.parcel_mass=1e-5"]);
+    let heavy = small_les(&["numerics.parcel_mass=4e-4"]);
+    assert_eq!(driver::PRIMING_PARCEL_MASS, 4e-4);
+    let (column, _) = driver::column_steady_state(&heavy).unwrap();
+    let mut sim = Simulation::new(&light, LesFlow::from_scene(&light).unwrap()).unwrap();
+    driver::prime_from_column(&light, &mut sim).unwrap();
+    let (c, p) = (&column.parcels, &sim.parcels);
+    assert!(c.len() > 100);
+    assert_eq!(p.len(), 40 * c.len());
+    // Mass per bed area to round-off; each copy a 40th of its parent's
+    // grains, at its height, with its velocity and size.
+    let (m_c, m_p) = (c.total_mass(), p.total_mass());
+    assert!((m_p - m_c).abs() <= 1e-12 * m_c, "{m_p} against {m_c}");
+    for i in 0..c.len() {
+        for j in 40 * i..40 * (i + 1) {
+            assert_eq!(
+                [p.z[j], p.u[j], p.v[j], p.w[j], p.diameter[j]],
+                [c.z[i], c.u[i], c.v[i], c.w[i], c.diameter[i]]
+            );
+            assert_eq!(p.count[j], c.count[i] / 40.0);
+            assert!(p.mass(j) <= 1.0001e-5, "a copy of the scene's parcel mass");
+        }
+    }
+    // Scattered over the bed: inside it, uniform (the mean within 4 standard
+    // errors of the middle), each with an id of its own.
+    let (lx, ly) = (light.domain.lx, light.domain.ly);
+    assert!(p.x.iter().all(|x| (0.0..lx).contains(x)));
+    assert!(p.y.iter().all(|y| (0.0..ly).contains(y)));
+    let mut parents = c.id.clone();
+    parents.sort_unstable();
+    parents.dedup();
+    assert_eq!(
+        parents.len(),
+        c.len(),
+        "the column's parcels have ids of their own"
+    );
+    let n = p.len() as f64;
+    let se = lx / (12.0 * n).sqrt();
+    let mean_x = p.x.iter().sum::<f64>() / n;
+    let mean_y = p.y.iter().sum::<f64>() / n;
+    assert!(
+        (mean_x - 0.5 * lx).abs() < 4.0 * se,
+        "{mean_x} ± {se} over {n}"
+    );
+    assert!(
+        (mean_y - 0.5 * ly).abs() < 4.0 * ly / (12.0 * n).sqrt(),
+        "{mean_y}"
+    );
+    let mut ids = p.id.clone();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), p.len());
+    // Parcels as heavy as the priming column's are not split.
+    let mut same = Simulation::new(&heavy, LesFlow::from_scene(&heavy).unwrap()).unwrap();
+    driver::prime_from_column(&heavy, &mut same).unwrap();
+    assert_eq!(same.parcels.x, c.x);
+}
+
+#[test]
 fn precursor_rescaling_is_exact() {
     let (cfg, p) = tiny_precursor(&[]);
     assert!(p.spinup.len() >= 2 && p.steps > 10);

@@ -51,6 +51,34 @@ impl Parcels {
         ]
     }
 
+    /// Each parcel as `k` parcels of a k-th of its grains each, at its
+    /// height, with its velocity and size, placed horizontally by
+    /// `place(id, copy)`, which gives the copy's x, y and id: a population of
+    /// lighter parcels with the same mass per area (to round-off) and the
+    /// same distribution in height and velocity.
+    pub fn split_each(
+        &self,
+        k: usize,
+        mut place: impl FnMut(u64, u64) -> (f64, f64, u64),
+    ) -> Parcels {
+        let mut out = Parcels::default();
+        let k_f = k as f64;
+        for i in 0..self.len() {
+            for copy in 0..k as u64 {
+                for (f, from) in out.fields_mut().into_iter().zip(self.fields()) {
+                    f.push(from[i]);
+                }
+                let (x, y, id) = place(self.id[i], copy);
+                let last = out.x.len() - 1;
+                out.x[last] = x;
+                out.y[last] = y;
+                out.count[last] = self.count[i] / k_f;
+                out.id.push(id);
+            }
+        }
+        out
+    }
+
     /// Keep only the parcels at heights in [bottom, top), in their order: a
     /// rank's share of a population that every rank built alike.
     pub fn retain_heights(&mut self, bottom: f64, top: f64) {

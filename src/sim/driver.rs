@@ -483,16 +483,66 @@ fn prime_slab_from_column(
     scene: &Scene,
     sim: &mut Simulation<crate::les::slab_flow::RankLes>,
 ) -> Result<(), SimError> {
-    let column = seeding_column(scene)?;
+    let (column, copies) = priming_column(scene)?;
     let particle_free = ColumnFlow::from_scene(&seeding_scene(scene));
     sim.flow
         .add_to_mean_wind(|z| column.flow.wind_at(z) - particle_free.wind_at(z))
         .map_err(|e| SimError::Setup(format!("priming the LES from the column: {e}")))?;
     let [bottom, top] = sim.flow.owned_heights();
-    let mut parcels = still_parcels(column.parcels);
+    let mut parcels = primed_parcels(scene, column.parcels, copies);
     parcels.retain_heights(bottom, top);
     sim.parcels = parcels;
     Ok(())
+}
+
+/// The lightest parcels a priming column carries [kg]: the column's steady
+/// state hardly depends on its parcel mass (4e-4 against 1e-4 kg changed
+/// its Q by 0.3 % and its u*,eq by 0.1 % on S1 at u* = 0.4, README
+/// "Parcels per grid column"), while its cost grows as the parcel count: a
+/// column of the LES's 1e-5 kg parcels took about 26 s to prime S1 at 0.4
+/// and most of an hour for a bed of σ_d = 100 µm at 0.6 (case c0001 of
+/// data/les-light).
+pub const PRIMING_PARCEL_MASS: f64 = 4e-4;
+
+/// The column that primes an LES, and how many LES parcels each of its
+/// parcels becomes: the scene's column with parcels k times the scene's,
+/// k the smallest whole number that makes them at least
+/// [`PRIMING_PARCEL_MASS`] (k = 1 for parcels that heavy already).
+fn priming_column(scene: &Scene) -> Result<(Simulation<ColumnFlow>, usize), SimError> {
+    let mass = scene.numerics.parcel_mass;
+    // A hair below the ratio, so that 4e-4 / 1e-5 gives 40, not 41.
+    let copies = ((PRIMING_PARCEL_MASS / mass) * (1.0 - 1e-9))
+        .ceil()
+        .max(1.0) as usize;
+    let mut s = scene.clone();
+    s.numerics.parcel_mass = mass * copies as f64;
+    Ok((seeding_column(&s)?, copies))
+}
+
+/// The priming column's parcels as the LES's: their turbulence reset, and
+/// each split into `copies` parcels of the scene's mass, scattered over the
+/// bed (the column has no horizontal structure) by draws keyed by the
+/// parcel and the copy, so that every rank of a split run places them alike.
+fn primed_parcels(
+    scene: &Scene,
+    parcels: crate::grains::Parcels,
+    copies: usize,
+) -> crate::grains::Parcels {
+    use crate::random::{keyed_generator, priming_copy_id, Purpose};
+    use rand::Rng;
+    let parcels = still_parcels(parcels);
+    if copies == 1 {
+        return parcels;
+    }
+    let seed = scene.numerics.seed as u64;
+    let (lx, ly) = (scene.domain.lx, scene.domain.ly);
+    parcels.split_each(copies, |id, copy| {
+        // The copy in the key's step word: (seed, copy, purpose, parent).
+        let mut g = keyed_generator(seed, copy, Purpose::PrimingCopy, id);
+        let x = (g.random::<f64>() * lx).min(lx * (1.0 - f64::EPSILON));
+        let y = (g.random::<f64>() * ly).min(ly * (1.0 - f64::EPSILON));
+        (x, y, priming_copy_id(id, copy))
+    })
 }
 
 /// A change made to the simulation at the moment the bed becomes erodible.
@@ -526,9 +576,11 @@ fn start_turbulence(scene: &Scene, flow: &mut LesFlow) -> Result<(), SimError> {
 /// `les.initial = column`: when the bed becomes erodible, give the LES the
 /// steady saltation state of the column model of the same scene — the change
 /// that saltation makes to the column's mean wind, added to the LES's own
-/// mean wind on its levels, and the column's airborne parcels, unchanged (the
-/// two models share the domain, so the mass per bed area is the column's
-/// exactly). The LES then only has to adjust what the column lacks, instead
+/// mean wind on its levels, and the column's airborne parcels (the two
+/// models share the domain, so the mass per bed area is the column's; a
+/// scene of parcels lighter than [`PRIMING_PARCEL_MASS`] primes from a
+/// column of heavier ones, each split into parcels of the scene's mass,
+/// [`primed_parcels`]). The LES then only has to adjust what the column lacks, instead
 /// of slowing the whole boundary layer from its particle-free profile
 /// (hundreds of seconds). The change, not the column's wind itself: aloft
 /// the LES's particle-free mean wind is not the mixing-length profile (on the
@@ -537,12 +589,12 @@ fn start_turbulence(scene: &Scene, flow: &mut LesFlow) -> Result<(), SimError> {
 /// start from the column's wind leaves the whole boundary layer to be
 /// accelerated by the small excess of the pressure gradient over the drag.
 pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result<(), SimError> {
-    let column = seeding_column(scene)?;
+    let (column, copies) = priming_column(scene)?;
     let particle_free = ColumnFlow::from_scene(&seeding_scene(scene));
     sim.flow
         .add_to_mean_wind(|z| column.flow.wind_at(z) - particle_free.wind_at(z))
         .map_err(|e| SimError::Setup(format!("priming the LES from the column: {e}")))?;
-    sim.parcels = still_parcels(column.parcels);
+    sim.parcels = primed_parcels(scene, column.parcels, copies);
     Ok(())
 }
 

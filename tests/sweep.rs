@@ -757,3 +757,54 @@ fn a_sweep_asked_to_stop_checkpoints_its_cases_in_progress_and_resumes_to_the_sa
         table_without_wall_time(&full)
     );
 }
+
+#[test]
+fn cases_start_in_the_order_listed_and_a_failure_starts_no_more() {
+    let sweep =
+        parse("[axes]\n\"forcing.u_star\" = [0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65]\n")
+            .unwrap();
+    let cases: Vec<&saltation::sweep::Case> = sweep.cases.iter().collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let started = std::sync::Mutex::new(Vec::new());
+    let record = |c: &saltation::sweep::Case| {
+        started.lock().unwrap().push(c.index);
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    pool.install(|| {
+        saltation::sweep::run_parallel(&cases, &|c| -> Result<(), ()> {
+            record(c);
+            Ok(())
+        })
+    })
+    .unwrap();
+    let order = std::mem::take(&mut *started.lock().unwrap());
+    // Two workers: the first two started are the first two listed, and each
+    // case starts at most one place out of the listed order.
+    let mut first_two = order[..2].to_vec();
+    first_two.sort();
+    assert_eq!(first_two, vec![0, 1], "{order:?}");
+    for (k, &i) in order.iter().enumerate() {
+        assert!(i <= k + 1, "{order:?}");
+    }
+    let mut all = order.clone();
+    all.sort();
+    assert_eq!(all, (0..8).collect::<Vec<_>>());
+    // Case 1 fails: the cases in flight end, none after them starts, and
+    // the earliest failure is returned.
+    let result = pool.install(|| {
+        saltation::sweep::run_parallel(&cases, &|c| -> Result<(), usize> {
+            record(c);
+            if c.index == 1 || c.index == 2 {
+                Err(c.index)
+            } else {
+                Ok(())
+            }
+        })
+    });
+    let order = started.into_inner().unwrap();
+    assert!(order.len() <= 4, "{order:?}");
+    assert!(matches!(result, Err(1)), "{result:?}");
+}

@@ -498,13 +498,42 @@ pub fn run_case(
     })
 }
 
-/// Run `each` on every case in parallel (rayon; each case is deterministic
-/// from its own seed, so the result does not depend on scheduling); an error
-/// from `each` stops the sweep.
+/// Run `each` on every case in parallel, starting them in the order given:
+/// one worker per rayon thread takes the next case not yet started, so a
+/// sweep that lists its most wanted cases first finishes them first (a
+/// split of the list, as `par_iter` makes, had the second thread start half
+/// way down it). Each case is deterministic from its own seed, so the result
+/// does not depend on scheduling. An error from `each` starts no further
+/// case; the error of the earliest failing case is returned once the cases
+/// in flight end.
 pub fn run_parallel<E: Send>(
     cases: &[&Case],
     each: &(dyn Fn(&Case) -> Result<(), E> + Sync),
 ) -> Result<(), E> {
-    use rayon::prelude::*;
-    cases.par_iter().with_max_len(1).try_for_each(|c| each(c))
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let first_error = std::sync::Mutex::new(None::<(usize, E)>);
+    let workers = rayon::current_num_threads().min(cases.len());
+    rayon::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|_| {
+                while !failed.load(Ordering::SeqCst) {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(case) = cases.get(i) else { break };
+                    if let Err(e) = each(case) {
+                        failed.store(true, Ordering::SeqCst);
+                        let mut first = first_error.lock().unwrap_or_else(|p| p.into_inner());
+                        if first.as_ref().is_none_or(|(j, _)| i < *j) {
+                            *first = Some((i, e));
+                        }
+                    }
+                }
+            });
+        }
+    });
+    match first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        Some((_, e)) => Err(e),
+        None => Ok(()),
+    }
 }

@@ -201,6 +201,54 @@ fn progress_bar(quiet: bool, duration: f64) -> ProgressBar {
     bar
 }
 
+/// The MPI job of `--mpi`: rsmpi's world, with the `mpi` feature.
+#[cfg(feature = "mpi")]
+use saltation::comm::mpi::World as MpiWorld;
+
+/// Without the `mpi` feature there is no MPI job: a type with no values, so
+/// that the code that runs on one reads the same in both builds.
+#[cfg(not(feature = "mpi"))]
+enum MpiWorld {}
+
+#[cfg(not(feature = "mpi"))]
+impl saltation::comm::Comm for MpiWorld {
+    fn rank(&self) -> usize {
+        match *self {}
+    }
+    fn size(&self) -> usize {
+        match *self {}
+    }
+    fn all_to_all_v(&self, _: &[f64], _: &[usize], _: &mut [f64], _: &[usize]) {
+        match *self {}
+    }
+    fn shift(&self, _: Option<usize>, _: &[f64], _: Option<usize>, _: &mut [f64]) {
+        match *self {}
+    }
+    fn all_gather_into(&self, _: &[f64], _: &mut [f64]) {
+        match *self {}
+    }
+}
+
+/// The MPI job `--mpi` asks for, joined here (`None` without the flag); a
+/// build without the `mpi` feature refuses the flag in one line.
+fn mpi_world(mpi: bool) -> Result<Option<MpiWorld>> {
+    if !mpi {
+        return Ok(None);
+    }
+    #[cfg(feature = "mpi")]
+    return Ok(Some(MpiWorld::init()?));
+    #[cfg(not(feature = "mpi"))]
+    anyhow::bail!(
+        "--mpi: this saltation was built without the mpi feature; rebuild with `cargo build --release --features mpi` (needs Debian's libopenmpi-dev, openmpi-bin and libclang-dev) and start it under mpirun"
+    )
+}
+
+/// This process's rank and the job's rank count (0 of 1 without a job).
+fn rank_and_size(world: &Option<MpiWorld>) -> (usize, usize) {
+    use saltation::comm::Comm;
+    world.as_ref().map_or((0, 1), |w| (w.rank(), w.size()))
+}
+
 fn cmd_run(
     scene_path: Option<PathBuf>,
     out: PathBuf,
@@ -210,25 +258,8 @@ fn cmd_run(
     mpi: bool,
 ) -> Result<()> {
     // Before anything is read or written.
-    #[cfg(not(feature = "mpi"))]
-    if mpi {
-        anyhow::bail!(
-            "--mpi: this saltation was built without the mpi feature; rebuild with `cargo build --release --features mpi` (needs Debian's libopenmpi-dev, openmpi-bin and libclang-dev) and start it under mpirun"
-        );
-    }
-    #[cfg(feature = "mpi")]
-    let world = if mpi {
-        Some(saltation::comm::mpi::World::init()?)
-    } else {
-        None
-    };
-    #[cfg(feature = "mpi")]
-    let (rank, ranks) = world.as_ref().map_or((0, 1), |w| {
-        use saltation::comm::Comm;
-        (w.rank(), w.size())
-    });
-    #[cfg(not(feature = "mpi"))]
-    let (rank, ranks) = (0usize, 1usize);
+    let world = mpi_world(mpi)?;
+    let (rank, ranks) = rank_and_size(&world);
     // The lowest rank speaks and writes the run directory; the others keep
     // only their checkpoints.
     let lead = rank == 0;
@@ -337,13 +368,10 @@ fn cmd_run(
             },
         ));
     }
-    #[cfg(feature = "mpi")]
     let result = match &world {
         Some(w) => sim::driver::run_scene_on_ranks(&scene, w, callbacks, resume_bytes),
         None => sim::run_scene_with_callbacks(&scene, callbacks, resume_bytes),
     };
-    #[cfg(not(feature = "mpi"))]
-    let result = sim::run_scene_with_callbacks(&scene, callbacks, resume_bytes);
     let output = match result {
         // Every rank of a split run meets the same error (each is decided on
         // values the ranks share); the lowest reports it, once, and its exit
@@ -492,12 +520,7 @@ fn cmd_precursor(
 ) -> Result<()> {
     use saltation::les::precursor::{Precursor, PrecursorKey};
     // Before anything is read or written.
-    #[cfg(not(feature = "mpi"))]
-    if mpi {
-        anyhow::bail!(
-            "--mpi: this saltation was built without the mpi feature; rebuild with `cargo build --release --features mpi` (needs Debian's libopenmpi-dev, openmpi-bin and libclang-dev) and start it under mpirun"
-        );
-    }
+    let world = mpi_world(mpi)?;
     let mut set = set;
     if scene_path.is_none() {
         set.insert(0, "flow.model=les".to_string());
@@ -512,18 +535,7 @@ fn cmd_precursor(
             .join(key.file_name()),
     };
     saltation::run_files::precursor::check_writable(&path)?;
-    #[cfg(feature = "mpi")]
-    let world = if mpi {
-        Some(saltation::comm::mpi::World::init()?)
-    } else {
-        None
-    };
-    #[cfg(feature = "mpi")]
-    let lead = world
-        .as_ref()
-        .is_none_or(|w| saltation::comm::Comm::rank(w) == 0);
-    #[cfg(not(feature = "mpi"))]
-    let lead = true;
+    let lead = rank_and_size(&world).0 == 0;
     if lead {
         eprintln!(
             "building the LES precursor for {} into {}",
@@ -544,7 +556,6 @@ fn cmd_precursor(
             );
         }
     };
-    #[cfg(feature = "mpi")]
     let built = match &world {
         Some(w) => {
             match Precursor::build_on_slabs(&cfg, scene.les.precursor_time, w, &mut progress) {
@@ -565,12 +576,6 @@ fn cmd_precursor(
             &mut progress,
         )?),
     };
-    #[cfg(not(feature = "mpi"))]
-    let built = Some(Precursor::build(
-        &cfg,
-        scene.les.precursor_time,
-        &mut progress,
-    )?);
     bar.finish_and_clear();
     // On an MPI job, only the lowest rank holds the field and writes.
     let Some(p) = built else {

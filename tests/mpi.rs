@@ -195,6 +195,35 @@ mod on_mpi {
         );
     }
 
+    /// Run the Slurm recipe `name` of validation/cluster as a job of `ranks`
+    /// tasks would run it (mpirun as the launcher), for `scene` into `out`.
+    fn run_recipe(
+        name: &str,
+        scene: &std::path::Path,
+        out: impl AsRef<std::ffi::OsStr>,
+        ranks: usize,
+    ) -> std::process::Output {
+        let recipe = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("validation/cluster")
+            .join(name);
+        Command::new("timeout")
+            .args(["300", "bash"])
+            .arg(recipe)
+            .env("SCENE", scene)
+            .env("OUT", out)
+            .env("SALTATION", env!("CARGO_BIN_EXE_saltation"))
+            .env("SLURM_NTASKS", ranks.to_string())
+            .env(
+                "MPI_LAUNCHER",
+                format!("mpirun --oversubscribe -np {ranks}"),
+            )
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .env("CI", "1")
+            .output()
+            .unwrap()
+    }
+
     /// The Slurm recipe for an MPI precursor, run as a job of 2 tasks would
     /// run it (mpirun as the launcher), writes the file a single process
     /// writes, byte for byte.
@@ -222,23 +251,8 @@ mod on_mpi {
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let ranks = dir.join("ranks.bin");
-        let recipe = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/validation/cluster/precursor-mpi.sbatch"
-        );
         let _turn = mpirun_turn();
-        let o = Command::new("timeout")
-            .args(["300", "bash", recipe])
-            .env("SCENE", &scene)
-            .env("OUT", &ranks)
-            .env("SALTATION", exe)
-            .env("SLURM_NTASKS", "2")
-            .env("MPI_LAUNCHER", "mpirun --oversubscribe -np 2")
-            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-            .env("CI", "1")
-            .output()
-            .unwrap();
+        let o = run_recipe("precursor-mpi.sbatch", &scene, &ranks, 2);
         assert!(
             o.status.success(),
             "{}\n{}",
@@ -250,18 +264,7 @@ mod on_mpi {
             "the 2-rank precursor differs from the serial one"
         );
         // A job of more ranks than the grid has level pairs: one line.
-        let o = Command::new("timeout")
-            .args(["300", "bash", recipe])
-            .env("SCENE", &scene)
-            .env("OUT", dir.join("too-many.bin"))
-            .env("SALTATION", exe)
-            .env("SLURM_NTASKS", "9")
-            .env("MPI_LAUNCHER", "mpirun --oversubscribe -np 9")
-            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-            .env("CI", "1")
-            .output()
-            .unwrap();
+        let o = run_recipe("precursor-mpi.sbatch", &scene, dir.join("too-many.bin"), 9);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success());
         assert!(
@@ -302,23 +305,8 @@ mod on_mpi {
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let split = dir.join("split");
-        let recipe = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/validation/cluster/les-mpi.sbatch"
-        );
         let _turn = mpirun_turn();
-        let o = Command::new("timeout")
-            .args(["300", "bash", recipe])
-            .env("SCENE", &scene)
-            .env("OUT", &split)
-            .env("SALTATION", exe)
-            .env("SLURM_NTASKS", "2")
-            .env("MPI_LAUNCHER", "mpirun --oversubscribe -np 2")
-            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-            .env("CI", "1")
-            .output()
-            .unwrap();
+        let o = run_recipe("les-mpi.sbatch", &scene, &split, 2);
         assert!(
             o.status.success(),
             "{}\n{}",

@@ -395,14 +395,7 @@ pub fn run_scene_with_callbacks(
             run_simulation_primed(scene, sim, callbacks, resume, seed).map(|(o, _)| o)
         }
         FlowModel::Les => {
-            if scene.forcing.seed_u_star > 0.0 && scene.les.initial == LesInitial::LogLaw {
-                return Err(SimError::Setup(
-                    "forcing.seed_u_star seeds the LES through its column-primed start: set les.initial = \"column\" (or forcing.seed_u_star = 0)".into(),
-                ));
-            }
-            let mut flow = LesFlow::from_scene(scene)?;
-            start_turbulence(scene, &mut flow)?;
-            let sim = Simulation::new(scene, flow)?;
+            let sim = Simulation::new(scene, whole_les(scene)?)?;
             let mut prime = |sim: &mut Simulation<LesFlow>| prime_from_column(scene, sim);
             let prime: Option<Prime<LesFlow>> = match scene.les.initial {
                 LesInitial::Column => Some(&mut prime),
@@ -451,13 +444,7 @@ pub fn run_scene_on_ranks(
             scene.output.snapshot_interval
         )));
     }
-    if scene.forcing.seed_u_star > 0.0 && scene.les.initial == LesInitial::LogLaw {
-        return Err(SimError::Setup(
-            "forcing.seed_u_star seeds the LES through its column-primed start: set les.initial = \"column\" (or forcing.seed_u_star = 0)".into(),
-        ));
-    }
-    let mut whole = LesFlow::from_scene(scene)?;
-    start_turbulence(scene, &mut whole)?;
+    let whole = whole_les(scene)?;
     let slabs = Slabs::even(whole.grid(), comm.size()).map_err(|e| {
         SimError::Setup(format!(
             "les.nz = {}, les.nx = {}: {e}",
@@ -483,16 +470,45 @@ fn prime_slab_from_column(
     scene: &Scene,
     sim: &mut Simulation<crate::les::slab_flow::RankLes>,
 ) -> Result<(), SimError> {
-    let (column, copies) = priming_column(scene)?;
-    let particle_free = ColumnFlow::from_scene(&seeding_scene(scene));
+    let priming = ColumnPriming::of(scene)?;
     sim.flow
-        .add_to_mean_wind(|z| column.flow.wind_at(z) - particle_free.wind_at(z))
+        .add_to_mean_wind(|z| priming.wind_change(z))
         .map_err(|e| SimError::Setup(format!("priming the LES from the column: {e}")))?;
     let [bottom, top] = sim.flow.owned_heights();
-    let mut parcels = primed_parcels(scene, column.parcels, copies);
+    let mut parcels = priming.into_parcels(scene);
     parcels.retain_heights(bottom, top);
     sim.parcels = parcels;
     Ok(())
+}
+
+/// What the column-primed start hands an LES ([`prime_from_column`]): the
+/// steady column of the scene with parcels `copies` times the scene's
+/// ([`priming_column`]), and the same column without grains.
+struct ColumnPriming {
+    column: Simulation<ColumnFlow>,
+    particle_free: ColumnFlow,
+    copies: usize,
+}
+
+impl ColumnPriming {
+    fn of(scene: &Scene) -> Result<ColumnPriming, SimError> {
+        let (column, copies) = priming_column(scene)?;
+        Ok(ColumnPriming {
+            column,
+            particle_free: ColumnFlow::from_scene(&seeding_scene(scene)),
+            copies,
+        })
+    }
+
+    /// What saltation changes in the column's mean wind at height `z`.
+    fn wind_change(&self, z: f64) -> f64 {
+        self.column.flow.wind_at(z) - self.particle_free.wind_at(z)
+    }
+
+    /// The column's parcels as the LES's ([`primed_parcels`]).
+    fn into_parcels(self, scene: &Scene) -> crate::grains::Parcels {
+        primed_parcels(scene, self.column.parcels, self.copies)
+    }
 }
 
 /// The lightest parcels a priming column carries [kg]: the column's steady
@@ -545,6 +561,20 @@ fn primed_parcels(
     })
 }
 
+/// The whole LES of `scene` at its start, with the turbulence
+/// `les.precursor` gives it; a seeding u* without the column-primed start
+/// that carries it is refused.
+fn whole_les(scene: &Scene) -> Result<LesFlow, SimError> {
+    if scene.forcing.seed_u_star > 0.0 && scene.les.initial == LesInitial::LogLaw {
+        return Err(SimError::Setup(
+            "forcing.seed_u_star seeds the LES through its column-primed start: set les.initial = \"column\" (or forcing.seed_u_star = 0)".into(),
+        ));
+    }
+    let mut flow = LesFlow::from_scene(scene)?;
+    start_turbulence(scene, &mut flow)?;
+    Ok(flow)
+}
+
 /// A change made to the simulation at the moment the bed becomes erodible.
 type Prime<'a, F> = &'a mut dyn FnMut(&mut Simulation<F>) -> Result<(), SimError>;
 
@@ -589,12 +619,11 @@ fn start_turbulence(scene: &Scene, flow: &mut LesFlow) -> Result<(), SimError> {
 /// start from the column's wind leaves the whole boundary layer to be
 /// accelerated by the small excess of the pressure gradient over the drag.
 pub fn prime_from_column(scene: &Scene, sim: &mut Simulation<LesFlow>) -> Result<(), SimError> {
-    let (column, copies) = priming_column(scene)?;
-    let particle_free = ColumnFlow::from_scene(&seeding_scene(scene));
+    let priming = ColumnPriming::of(scene)?;
     sim.flow
-        .add_to_mean_wind(|z| column.flow.wind_at(z) - particle_free.wind_at(z))
+        .add_to_mean_wind(|z| priming.wind_change(z))
         .map_err(|e| SimError::Setup(format!("priming the LES from the column: {e}")))?;
-    sim.parcels = primed_parcels(scene, column.parcels, copies);
+    sim.parcels = priming.into_parcels(scene);
     Ok(())
 }
 

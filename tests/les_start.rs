@@ -448,3 +448,67 @@ fn too_few_parcels_per_grid_column_are_warned_about_with_the_mass_that_suffices(
     );
     assert_eq!(les_parcel_warning(&scene(&[])).unwrap(), None);
 }
+
+/// `numerics.parcels_per_column = n` gives the LES about n parcels per grid
+/// column at its column-primed start, whatever the bed carries aloft; the
+/// mass it chose is what the run reports; other flows refuse it.
+#[test]
+fn parcels_per_column_sets_the_parcel_mass_from_the_grid_columns() {
+    use saltation::scene::SceneError;
+    use saltation::sim::resolve_parcel_mass;
+    let short = [
+        "run.window=0.5",
+        "run.duration=0.5",
+        "run.stop_when_steady=false",
+    ];
+    let with = |n: &str| small_les(&[&short[..], &[n]].concat());
+    let twenty = resolve_parcel_mass(&with("numerics.parcels_per_column=20"))
+        .unwrap()
+        .into_owned();
+    let forty = resolve_parcel_mass(&with("numerics.parcels_per_column=40"))
+        .unwrap()
+        .into_owned();
+    // The same column estimate over twice the count: half the mass, exactly.
+    let (m20, m40) = (twenty.numerics.parcel_mass, forty.numerics.parcel_mass);
+    assert_eq!(m20, 2.0 * m40, "{m20} {m40}");
+    assert_ne!(
+        m20,
+        with("numerics.parcels_per_column=20").numerics.parcel_mass
+    );
+    // Primed from the column's steady state (which the 2 s estimate
+    // overshoots by 10-25 % on S1): somewhat under 20 parcels per column.
+    let mut sim = Simulation::new(&twenty, LesFlow::from_scene(&twenty).unwrap()).unwrap();
+    driver::prime_from_column(&twenty, &mut sim).unwrap();
+    let per_column = sim.parcels.len() as f64 / 64.0;
+    assert!(
+        (12.0..=22.0).contains(&per_column),
+        "{per_column} per column"
+    );
+    // A run resolves the same mass and reports it.
+    let out =
+        saltation::sim::run_scene(&with("numerics.parcels_per_column=20"), &mut |_| {}).unwrap();
+    assert_eq!(out.summary.parcel_mass, m20);
+    // Off (0): the scene's own parcel mass, reported as such.
+    let off = small_les(&short);
+    assert_eq!(
+        resolve_parcel_mass(&off).unwrap().numerics.parcel_mass,
+        4e-4
+    );
+    // The column and the prescribed flow have no grid columns: refused when
+    // the scene is read, naming the key; `auto` that resolves to the column,
+    // when the run starts.
+    let err = Scene::default()
+        .with_overrides(&["numerics.parcels_per_column=30".to_string()])
+        .unwrap_err();
+    assert!(
+        matches!(&err, SceneError::Invalid { key, .. } if key == "numerics.parcels_per_column"),
+        "{err}"
+    );
+    assert!(err.to_string().contains("flow.model = \"column\""), "{err}");
+    let auto = scene(&["flow.model=auto", "numerics.parcels_per_column=30"]);
+    let err = resolve_parcel_mass(&auto).unwrap_err().to_string();
+    assert!(
+        err.contains("numerics.parcels_per_column = 30") && err.contains("\"column\""),
+        "{err}"
+    );
+}

@@ -808,3 +808,57 @@ fn cases_start_in_the_order_listed_and_a_failure_starts_no_more() {
     assert!(order.len() <= 4, "{order:?}");
     assert!(matches!(result, Err(1)), "{result:?}");
 }
+
+/// A case finished by an older version, whose file lacks a column added
+/// since (here `parcel_mass_kg`), joins the table of a resumed sweep and of
+/// a merge with that cell empty (read back as NaN), its other cells as
+/// they were; a case run now fills it.
+#[test]
+fn a_case_written_before_a_column_existed_joins_the_newer_table() {
+    use saltation::run_files::table::read_case_rows;
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(&file, short_sweep("0.35, 0.45", 5)).unwrap();
+    let out = dir.path().join("out");
+    assert!(sweep(&file, &out, &[]).status.success());
+    let full = read_case_rows(&out.join("table.csv")).unwrap();
+    assert_eq!(full[0].outputs.parcel_mass, 2e-3);
+    // c0000 as an older version wrote it: without the column.
+    let case = out.join("cases/c0000.csv");
+    let mut r = csv::Reader::from_path(&case).unwrap();
+    let header = r.headers().unwrap().clone();
+    let row = r.records().next().unwrap().unwrap();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| &header[i] != "parcel_mass_kg")
+        .collect();
+    assert_eq!(keep.len() + 1, header.len());
+    let mut w = csv::Writer::from_path(&case).unwrap();
+    w.write_record(keep.iter().map(|&i| &header[i])).unwrap();
+    w.write_record(keep.iter().map(|&i| &row[i])).unwrap();
+    w.flush().unwrap();
+    drop(w);
+    std::fs::remove_file(out.join("cases/c0001.csv")).unwrap();
+    let o = sweep(&file, &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let merged = dir.path().join("merged");
+    let o = saltation()
+        .arg("merge")
+        .arg(&out)
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for table in [out.join("table.csv"), merged.join("table.csv")] {
+        let rows = read_case_rows(&table).unwrap();
+        assert!(rows[0].outputs.parcel_mass.is_nan());
+        assert_eq!(rows[1].outputs.parcel_mass, 2e-3);
+        let mut old = rows[0].outputs.clone();
+        old.parcel_mass = full[0].outputs.parcel_mass;
+        assert_eq!(old, full[0].outputs, "{}", table.display());
+        assert_eq!(
+            rows[1].outputs.q, full[1].outputs.q,
+            "the rerun case is deterministic"
+        );
+    }
+}

@@ -483,8 +483,8 @@ impl SweepRunner {
                 dir: dir.display().to_string(),
             });
         }
-        let rows = crate::sweep::dir::done_cases(&dir)?;
         let header = sweep.header();
+        let rows = crate::sweep::dir::done_cases(&dir, &header)?;
         let column = |name: &str| {
             header
                 .iter()

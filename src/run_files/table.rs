@@ -48,6 +48,7 @@ pub const OUTPUT_COLUMNS: &[OutputColumn] = &[
     col("turbulence", "turbulence"),
     col("Q_total_kg_m_s", "q_total"),
     col("suspended_fraction", "suspended_fraction"),
+    col("parcel_mass_kg", "parcel_mass"),
 ];
 
 /// The outputs of one case as the sweep table holds them ([`OUTPUT_COLUMNS`];
@@ -59,34 +60,30 @@ pub const OUTPUT_COLUMNS: &[OutputColumn] = &[
 pub struct CaseOutputs {
     #[serde(rename = "Q_kg_m_s", with = "crate::io::sci")]
     pub q: f64,
-    #[serde(rename = "Q_sd_kg_m_s", with = "crate::io::sci", default = "nan")]
+    #[serde(rename = "Q_sd_kg_m_s", with = "sci_or_nan", default = "nan")]
     pub q_sd: f64,
     #[serde(rename = "u_star_eq_m_s", with = "crate::io::sci")]
     pub u_star_eq: f64,
-    #[serde(rename = "u_star_eq_sd_m_s", with = "crate::io::sci", default = "nan")]
+    #[serde(rename = "u_star_eq_sd_m_s", with = "sci_or_nan", default = "nan")]
     pub u_star_eq_sd: f64,
-    #[serde(rename = "mass_aloft_kg_m2", with = "crate::io::sci", default = "nan")]
+    #[serde(rename = "mass_aloft_kg_m2", with = "sci_or_nan", default = "nan")]
     pub mass_aloft: f64,
-    #[serde(with = "crate::io::sci", default = "nan")]
+    #[serde(with = "sci_or_nan", default = "nan")]
     pub z50_m: f64,
-    #[serde(with = "crate::io::sci", default = "nan")]
+    #[serde(with = "sci_or_nan", default = "nan")]
     pub z95_m: f64,
-    #[serde(
-        rename = "near_bed_speed_m_s",
-        with = "crate::io::sci",
-        default = "nan"
-    )]
+    #[serde(rename = "near_bed_speed_m_s", with = "sci_or_nan", default = "nan")]
     pub near_bed_speed: f64,
     #[serde(default)]
     pub steady: Option<bool>,
     /// Empty where the run never became steady.
     #[serde(with = "sci_option", default)]
     pub time_to_steady_s: Option<f64>,
-    #[serde(with = "crate::io::sci", default = "nan")]
+    #[serde(with = "sci_or_nan", default = "nan")]
     pub simulated_s: f64,
     #[serde(
         serialize_with = "millis",
-        deserialize_with = "crate::io::sci::deserialize"
+        deserialize_with = "sci_or_nan::deserialize"
     )]
     #[serde(default = "nan")]
     pub wall_time_s: f64,
@@ -96,26 +93,45 @@ pub struct CaseOutputs {
     pub version: String,
     #[serde(default)]
     pub seed: Option<i64>,
-    #[serde(rename = "u_star_eq_log_m_s", with = "crate::io::sci", default = "nan")]
+    #[serde(rename = "u_star_eq_log_m_s", with = "sci_or_nan", default = "nan")]
     pub u_star_eq_log: f64,
-    #[serde(
-        rename = "u_star_eq_log_sd_m_s",
-        with = "crate::io::sci",
-        default = "nan"
-    )]
+    #[serde(rename = "u_star_eq_log_sd_m_s", with = "sci_or_nan", default = "nan")]
     pub u_star_eq_log_sd: f64,
-    #[serde(with = "crate::io::sci", default = "nan")]
+    #[serde(with = "sci_or_nan", default = "nan")]
     pub log_law_height_m: f64,
     #[serde(default)]
     pub turbulence: Option<bool>,
-    #[serde(rename = "Q_total_kg_m_s", with = "crate::io::sci", default = "nan")]
+    #[serde(rename = "Q_total_kg_m_s", with = "sci_or_nan", default = "nan")]
     pub q_total: f64,
-    #[serde(with = "crate::io::sci", default = "nan")]
+    #[serde(with = "sci_or_nan", default = "nan")]
     pub suspended_fraction: f64,
+    #[serde(rename = "parcel_mass_kg", with = "sci_or_nan", default = "nan")]
+    pub parcel_mass: f64,
 }
 
 fn nan() -> f64 {
     f64::NAN
+}
+
+/// A number in the `{:e}` format; read back, an empty cell is NaN, as a
+/// missing column is (a case written before its column existed, assembled
+/// into a newer table: `sweep::dir::done_cases`).
+mod sci_or_nan {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        crate::io::sci::serialize(x, s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        let text = String::deserialize(d)?;
+        if text.trim().is_empty() {
+            return Ok(f64::NAN);
+        }
+        text.trim()
+            .parse()
+            .map_err(|_| serde::de::Error::custom(format!("`{text}` is not a number")))
+    }
 }
 
 /// Wall time to the millisecond: more digits would only be noise.
@@ -171,6 +187,7 @@ impl CaseOutputs {
             turbulence: Some(s.turbulence),
             q_total: s.q_total,
             suspended_fraction: s.suspended_fraction,
+            parcel_mass: s.parcel_mass,
         }
     }
 
@@ -279,6 +296,7 @@ mod tests {
             turbulence: Some(false),
             q_total: 0.0142,
             suspended_fraction: 0.0,
+            parcel_mass: 1.4e-5,
         }
     }
 

@@ -268,6 +268,9 @@ pub struct NumericsSection {
     pub dt: f64,
     pub integrator: Integrator,
     pub parcel_mass: f64,
+    /// Parcels per LES grid column that set the parcel mass (0: off;
+    /// `sim::resolve_parcel_mass`).
+    pub parcels_per_column: f64,
     pub seed: i64,
     pub random: RandomDraws,
 }
@@ -685,6 +688,18 @@ impl Scene {
                 expected: format!(
                     "a density above fluid.density = {} kg m-3",
                     spec::fmt_num(self.fluid.density)
+                ),
+            });
+        }
+        if self.numerics.parcels_per_column > 0.0
+            && matches!(self.flow.model, FlowModel::Column | FlowModel::Prescribed)
+        {
+            return Err(SceneError::Invalid {
+                key: "numerics.parcels_per_column".into(),
+                value: spec::fmt_num(self.numerics.parcels_per_column),
+                expected: format!(
+                    "0 for flow.model = \"{}\", which has no LES grid columns (set numerics.parcel_mass instead)",
+                    self.flow.model.name()
                 ),
             });
         }

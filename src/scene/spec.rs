@@ -545,6 +545,13 @@ pub const KEYS: &[KeySpec] = &[
         "target mass of one parcel: every entrained or ejected parcel carries round(parcel_mass / <m>) grains"
     ),
     key!(
+        "numerics.parcels_per_column",
+        Float(0.0),
+        "-",
+        closed(0.0, 1.0e4),
+        "LES only: 0 keeps numerics.parcel_mass; n > 0 sets the parcel mass at the start of the run to M dx dy / n, so that the LES carries about n parcels per grid column (M: the column model's mass aloft after 2 s of erosion, the estimate the parcel warning makes; where it is 0, numerics.parcel_mass stands). The mass used is in summary.json (parcel_mass). Below 30 per column the parcels bias u*,eq and Q (docs/model.md 5.8)"
+    ),
+    key!(
         "numerics.seed",
         Int(1),
         "-",

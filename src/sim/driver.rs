@@ -125,6 +125,11 @@ pub const SUMMARY_FIELDS: &[(&str, &str, &str)] = &[
     ),
     ("seed", "1", "random seed"),
     (
+        "parcel_mass",
+        "kg",
+        "mass of one parcel the run used (numerics.parcel_mass, or set by numerics.parcels_per_column)",
+    ),
+    (
         "steady",
         "1",
         "the run ended steady (drift test and momentum balance)",
@@ -234,6 +239,11 @@ pub struct Summary {
     pub mass_budget_residual: f64,
     pub model: String,
     pub seed: i64,
+    /// The mass of one parcel the run used [kg]: `numerics.parcel_mass`, or
+    /// what `numerics.parcels_per_column` made of it
+    /// ([`super::resolve_parcel_mass`]). (Absent from older summaries: 0.)
+    #[serde(default)]
+    pub parcel_mass: f64,
     /// Wall time of the whole run [s], summed over the segments of a resumed
     /// run (each counted up to its last checkpoint).
     pub wall_time_s: f64,
@@ -368,6 +378,7 @@ pub fn run_scene_with_callbacks(
     callbacks: Vec<Scheduled>,
     resume: Option<Vec<u8>>,
 ) -> Result<RunOutput, SimError> {
+    let scene = &*super::resolve_parcel_mass(scene)?;
     match resolve_model(scene) {
         FlowModel::Prescribed => {
             if scene.forcing.seed_u_star > 0.0 {
@@ -426,10 +437,11 @@ pub fn run_scene_on_ranks(
     use crate::les::slab::Slabs;
     use crate::les::slab_flow::{RankLes, SlabLes};
     use crate::scene::RandomDraws;
+    let scene = &*super::resolve_parcel_mass(scene)?;
     if resolve_model(scene) != FlowModel::Les {
         return Err(SimError::Setup(format!(
             "flow.model = \"{}\": only the LES is split over ranks; run the column or the prescribed flow on one process (or a sweep's cases on many)",
-            format!("{:?}", scene.flow.model).to_lowercase()
+            scene.flow.model.name()
         )));
     }
     if comm.size() > 1 && scene.numerics.random != RandomDraws::Keyed {
@@ -1224,6 +1236,7 @@ fn run_simulation_primed<F: Flow>(
         },
         model: sim.flow.model_name().to_string(),
         seed: scene.numerics.seed,
+        parcel_mass: scene.numerics.parcel_mass,
         wall_time_s: earlier_wall_time + started.elapsed().as_secs_f64(),
         wall_time_last_segment_s: started.elapsed().as_secs_f64(),
         version: env!("CARGO_PKG_VERSION").to_string(),

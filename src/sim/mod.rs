@@ -424,6 +424,47 @@ pub fn coarse_step_warning(scene: &Scene) -> Option<String> {
 /// 0.3/n; at 42 per column it is 0.02 (u*,eq 0.157).
 pub const MIN_PARCELS_PER_GRID_COLUMN: f64 = 30.0;
 
+/// The horizontal area of one grid column of the scene's LES [m²].
+fn les_grid_column_area(scene: &Scene) -> f64 {
+    scene.domain.lx * scene.domain.ly / (scene.les.nx * scene.les.ny) as f64
+}
+
+/// The scene a run actually runs: with `numerics.parcels_per_column = n > 0`
+/// (LES only), `numerics.parcel_mass` becomes M Δx Δy / n, M the column
+/// model's mass aloft after [`driver::MASS_ESTIMATE_TIME`] of erosion (with
+/// parcels of [`CHECK_PARCEL_MASS`]: M hardly depends on them), so that the
+/// LES starts with about n parcels per grid column whatever the bed carries
+/// aloft (a wide-spread bed at u* = 0.6 m s⁻¹ carries six times the mass of
+/// S1 at 0.4, a cohesive one a third of it). The estimate overshoots the
+/// steady state by 10–25 % (S1), so the LES settles at somewhat fewer. Where
+/// the column puts nothing aloft in that time, `numerics.parcel_mass`
+/// stands. With n = 0, the scene itself. The column is deterministic, so a
+/// resumed run resolves the same mass. Why a count per column: the parcels'
+/// self-interaction, which biases the LES, is set by it
+/// ([`MIN_PARCELS_PER_GRID_COLUMN`]; Horwitz & Mani 2016).
+pub fn resolve_parcel_mass(scene: &Scene) -> Result<std::borrow::Cow<'_, Scene>, SimError> {
+    use crate::scene::FlowModel;
+    use std::borrow::Cow;
+    let per_column = scene.numerics.parcels_per_column;
+    if per_column <= 0.0 {
+        return Ok(Cow::Borrowed(scene));
+    }
+    let model = driver::resolve_model(scene);
+    if model != FlowModel::Les {
+        return Err(SimError::Setup(format!(
+            "numerics.parcels_per_column = {per_column} sets the parcel mass of an LES by its grid columns; this scene runs flow.model = \"{}\": set numerics.parcels_per_column = 0 and numerics.parcel_mass instead",
+            model.name()
+        )));
+    }
+    let mass_aloft = driver::column_mass_aloft_estimate(scene, CHECK_PARCEL_MASS)?;
+    if mass_aloft <= 0.0 || !mass_aloft.is_finite() {
+        return Ok(Cow::Borrowed(scene));
+    }
+    let mut resolved = scene.clone();
+    resolved.numerics.parcel_mass = mass_aloft * les_grid_column_area(scene) / per_column;
+    Ok(Cow::Owned(resolved))
+}
+
 /// The parcel mass at which [`les_parcel_warning`] runs its column: the
 /// column's mass aloft does not depend on it (0.3 % between 4×10⁻⁴ and
 /// 10⁻⁴ kg, docs/model.md §5.8), and light parcels would make the check cost
@@ -442,11 +483,18 @@ pub fn les_parcel_warning(scene: &Scene) -> Result<Option<String>, SimError> {
     if driver::resolve_model(scene) != FlowModel::Les || scene.les.initial != LesInitial::Column {
         return Ok(None);
     }
+    let asked = scene.numerics.parcels_per_column;
+    if asked > 0.0 {
+        // The run sets its parcel mass for `asked` per column itself.
+        return Ok((asked < MIN_PARCELS_PER_GRID_COLUMN).then(|| {
+            format!(
+                "numerics.parcels_per_column = {asked}: below {MIN_PARCELS_PER_GRID_COLUMN} parcels per LES grid column each parcel slows the air it samples by its own drag, so the grains see too little wind and u*,eq and Q are biased (docs/model.md §5.8)"
+            )
+        }));
+    }
     let mass = scene.numerics.parcel_mass;
     let mass_aloft = driver::column_mass_aloft_estimate(scene, mass.max(CHECK_PARCEL_MASS))?;
-    let area = scene.domain.lx * scene.domain.ly;
-    let cell = area / (scene.les.nx * scene.les.ny) as f64;
-    let per_column = mass_aloft * cell / mass;
+    let per_column = mass_aloft * les_grid_column_area(scene) / mass;
     if per_column >= MIN_PARCELS_PER_GRID_COLUMN || mass_aloft <= 0.0 {
         return Ok(None);
     }

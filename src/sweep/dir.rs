@@ -41,7 +41,7 @@ pub fn open_sweep_dir(dir: &Path, sweep: &crate::sweep::Sweep) -> Result<Vec<Str
     };
     claim_sweep_dir(dir, &manifest, Some(&sweep.legacy_fingerprint()))?;
     fs::create_dir_all(dir.join("cases")).map_err(io_err(dir))?;
-    Ok(done_cases(dir)?.into_keys().collect())
+    done_case_ids(dir)
 }
 
 /// Make `dir` the directory of the sweep `manifest` describes: create its
@@ -57,7 +57,7 @@ fn claim_sweep_dir(
 ) -> Result<(), IoError> {
     let path = dir.join("sweep.json");
     fs::create_dir_all(dir).map_err(io_err(dir))?;
-    if !path.exists() && !done_cases(dir)?.is_empty() {
+    if !path.exists() && !done_case_ids(dir)?.is_empty() {
         return Err(IoError::Format {
             path: dir.join("cases").display().to_string(),
             reason: "holds case files but no sweep.json, so they cannot be told apart from this sweep's; use another --out".into(),
@@ -114,8 +114,14 @@ fn read_manifest(dir: &Path) -> Result<SweepManifest, IoError> {
     })
 }
 
-/// The finished cases of a sweep directory: id → row text (without header).
-pub fn done_cases(dir: &Path) -> Result<std::collections::BTreeMap<String, Vec<String>>, IoError> {
+/// A finished case's file: its own header and its one row.
+struct CaseFile {
+    header: Vec<String>,
+    row: Vec<String>,
+}
+
+/// The files of the finished cases of a sweep directory, by case id.
+fn case_files(dir: &Path) -> Result<std::collections::BTreeMap<String, CaseFile>, IoError> {
     let cases = dir.join("cases");
     let mut out = std::collections::BTreeMap::new();
     let Ok(entries) = fs::read_dir(&cases) else {
@@ -127,22 +133,75 @@ pub fn done_cases(dir: &Path) -> Result<std::collections::BTreeMap<String, Vec<S
         // Temporary files of interrupted writes start with a dot: not done.
         if let Some(id) = name.strip_suffix(".csv").filter(|_| !name.starts_with('.')) {
             let text = fs::read_to_string(e.path()).map_err(io_err(&e.path()))?;
+            let bad = |err: csv::Error| IoError::Format {
+                path: e.path().display().to_string(),
+                reason: err.to_string(),
+            };
             // Header and one record, parsed as CSV (a quoted field may hold a
             // comma or a line break).
-            let record = csv::Reader::from_reader(text.as_bytes())
-                .into_records()
-                .next()
-                .transpose()
-                .map_err(|err| IoError::Format {
-                    path: e.path().display().to_string(),
-                    reason: err.to_string(),
-                })?;
+            let mut reader = csv::Reader::from_reader(text.as_bytes());
+            let header: Vec<String> = reader
+                .headers()
+                .map_err(bad)?
+                .iter()
+                .map(str::to_string)
+                .collect();
+            let record = reader.into_records().next().transpose().map_err(bad)?;
             if let Some(r) = record {
-                out.insert(id.to_string(), r.iter().map(str::to_string).collect());
+                let row = r.iter().map(str::to_string).collect();
+                out.insert(id.to_string(), CaseFile { header, row });
             }
         }
     }
     Ok(out)
+}
+
+/// The ids of the finished cases of a sweep directory, in order.
+pub fn done_case_ids(dir: &Path) -> Result<Vec<String>, IoError> {
+    Ok(case_files(dir)?.into_keys().collect())
+}
+
+/// The finished cases of a sweep directory: id → row, its cells in the order
+/// of `header`. A column that a case's file lacks (it was written by an
+/// older version, before the column existed) is an empty cell; one that
+/// `header` lacks is left out. So a sweep resumed by a newer version, whose
+/// table has more columns, keeps its earlier cases.
+pub fn done_cases(
+    dir: &Path,
+    header: &[String],
+) -> Result<std::collections::BTreeMap<String, Vec<String>>, IoError> {
+    Ok(case_files(dir)?
+        .into_iter()
+        .map(|(id, file)| {
+            let row = header
+                .iter()
+                .map(|name| {
+                    file.header
+                        .iter()
+                        .position(|h| h == name)
+                        .and_then(|i| file.row.get(i))
+                        .cloned()
+                        .unwrap_or_default()
+                })
+                .collect();
+            (id, row)
+        })
+        .collect())
+}
+
+/// A manifest's header with today's output columns: its case id and input
+/// columns (everything before the first output column), then
+/// [`crate::run_files::table::OUTPUT_COLUMNS`]. Columns added since the
+/// manifest was written then reach the merged table.
+fn with_current_outputs(header: &[String]) -> Vec<String> {
+    use crate::run_files::table::OUTPUT_COLUMNS;
+    let first_output = OUTPUT_COLUMNS[0].name;
+    header
+        .iter()
+        .take_while(|h| h.as_str() != first_output)
+        .cloned()
+        .chain(OUTPUT_COLUMNS.iter().map(|c| c.name.to_string()))
+        .collect()
 }
 
 /// Record a finished case atomically (header and one row), then remove the
@@ -218,7 +277,7 @@ pub fn write_sweep_table(
     header: &[String],
     expected: &[String],
 ) -> Result<Vec<String>, IoError> {
-    let done = done_cases(dir)?;
+    let done = done_cases(dir, header)?;
     let mut missing = Vec::new();
     let mut rows = Vec::new();
     for id in expected {
@@ -301,7 +360,8 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
         reason: "nothing to merge: name at least one sweep directory".into(),
     })?;
     let manifest = read_manifest(first)?;
-    let wall = manifest.header.iter().position(|h| h == "wall_time_s");
+    let header = with_current_outputs(&manifest.header);
+    let wall = header.iter().position(|h| h == "wall_time_s");
     let strip = |row: &[String]| -> Vec<String> {
         row.iter()
             .enumerate()
@@ -324,7 +384,7 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
                 ),
             });
         }
-        for (id, row) in done_cases(d)? {
+        for (id, row) in done_cases(d, &header)? {
             if let Some(prev) = rows.get(&id) {
                 if strip(prev) != strip(&row) {
                     return Err(IoError::Format {
@@ -348,14 +408,14 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
         claim_sweep_dir(out, &manifest, None)?;
         fs::create_dir_all(out.join("cases")).map_err(io_err(out))?;
         for (id, row) in &rows {
-            write_case(out, &manifest.header, id, row)?;
+            write_case(out, &header, id, row)?;
         }
     }
     let width = manifest.cases.to_string().len().max(4);
     let expected: Vec<String> = (0..manifest.cases)
         .map(|i| format!("c{i:0width$}"))
         .collect();
-    let missing = write_sweep_table(out, &manifest.header, &expected)?;
+    let missing = write_sweep_table(out, &header, &expected)?;
     Ok((rows.len(), missing))
 }
 

@@ -145,6 +145,29 @@ fn a_split_les_gives_the_whole_les_results() {
     }
 }
 
+/// Sharing the bed rank's grain work over the ranks (`les.share_grain_work`,
+/// on by default) changes no bit: each parcel's step depends only on its
+/// own fields and the air it samples, and both travel exactly.
+#[test]
+fn sharing_the_bed_ranks_parcels_changes_no_bit() {
+    let shared = small_les(&[]);
+    let alone = small_les(&["les.share_grain_work=false"]);
+    assert!(shared.les.share_grain_work);
+    for ranks in [2, 3] {
+        let (a, b) = (on_ranks(&shared, ranks), on_ranks(&alone, ranks));
+        assert!(a[0].summary.parcels > 100.0);
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(fingerprint(x), fingerprint(y), "{ranks} ranks");
+            let (px, py) = (
+                x.flow_profile.as_ref().unwrap(),
+                y.flow_profile.as_ref().unwrap(),
+            );
+            assert_eq!(px.resolved_stress, py.resolved_stress, "{ranks} ranks");
+            assert_eq!(px.wind_shear, py.wind_shear, "{ranks} ranks");
+        }
+    }
+}
+
 /// Each rank's first checkpoint (at 0.2 s) and its output of the whole run.
 fn run_keeping_checkpoints(s: &Scene, ranks: usize) -> Vec<(Vec<u8>, RunOutput)> {
     Threads::run(ranks, |c| {

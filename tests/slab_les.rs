@@ -395,3 +395,127 @@ fn a_pending_source_is_split_with_the_state() {
         assert_eq!(*pending, if r == 0 { total } else { [0.0; 3] });
     }
 }
+
+/// One grain step of parcels that all sit on the bed rank, on `ranks`
+/// thread ranks with the bed rank's grain work shared or not: each rank's
+/// parcels after the step, the forces it spread, and how many parcels it
+/// advanced for the bed rank.
+fn one_grain_step(
+    start: &LesFlow,
+    all: &saltation::grains::Parcels,
+    ranks: usize,
+    share: bool,
+) -> Vec<(saltation::grains::Parcels, [f64; 3], usize)> {
+    use saltation::comm::Comm;
+    use saltation::grains::{step_parcels, GrainStep, StepEvents, StepScratch};
+    use saltation::les::slab_flow::RankLes;
+    let slabs = Slabs::even(start.grid(), ranks).unwrap();
+    Threads::run(ranks, |c| {
+        let mut flow = RankLes::new(SlabLes::from_whole(start, &slabs, c.rank()), c);
+        if share {
+            flow = flow.sharing_bed_parcels(start, &slabs);
+        }
+        let mut parcels = if c.rank() == 0 {
+            all.clone()
+        } else {
+            Default::default()
+        };
+        let cfg = GrainStep {
+            scheme: saltation::scene::Integrator::Exponential,
+            drag: drag(),
+            dt: 2e-3,
+        };
+        let (mut scratch, mut events) = (StepScratch::default(), StepEvents::default());
+        step_parcels(&mut flow, &mut parcels, &mut scratch, &mut events, &cfg);
+        (
+            parcels,
+            flow.particle_force_total(),
+            scratch.share.borrowed(),
+        )
+    })
+}
+
+fn drag() -> saltation::grains::DragParams {
+    saltation::grains::DragParams::from_scene(&scene(&[]))
+}
+
+/// The bed rank's parcels advanced in blocks on every rank, through a copy
+/// of its air, end where they end when it advances them all, and where the
+/// whole LES moves them: bit for bit, forces included.
+#[test]
+fn the_bed_ranks_parcels_advanced_on_every_rank_end_where_the_whole_les_moves_them() {
+    use saltation::grains::{step_parcels, GrainStep, Launch, Parcels, StepEvents, StepScratch};
+    let start = small("lasd", 2);
+    let g = start.grid().clone();
+    let d = start.domain();
+    // 301 parcels in the lowest slab of 3 (the lowest of 2 holds it too),
+    // below z1 (the log law) and above, some on its levels and faces.
+    let top = g.z_w[Slabs::even(&g, 3).unwrap().levels_of(0).end];
+    let mut all = Parcels::default();
+    let diameter: f64 = 200e-6;
+    let grain_mass = 2650.0 * std::f64::consts::PI / 6.0 * diameter.powi(3);
+    let n = 301;
+    for i in 0..n {
+        let f = (i as f64 + 0.5) / n as f64;
+        let mut z = 1e-4 + 0.98 * top * ((7.0 * f) % 1.0);
+        let mut w = 0.5 - f;
+        if i % 50 == 0 {
+            z = g.z_c[i / 50 % 2];
+        }
+        if i % 10 == 3 {
+            // Just above the bed, falling: an impact within the step.
+            (z, w) = (2e-4, -0.5);
+        }
+        let launch = Launch {
+            position: [d.lx * ((5.0 * f) % 1.0), d.ly * ((11.0 * f + 0.2) % 1.0), z],
+            velocity: [1.0 + 2.0 * f, 0.1 - 0.2 * f, w],
+            diameter,
+            count: 1.0 + (i % 4) as f64,
+            id: i as u64,
+        };
+        all.push(&launch, grain_mass, &drag());
+    }
+    // The whole LES's step.
+    let mut whole = LesFlow::new(start.config().clone());
+    let mut moved = all.clone();
+    let cfg = GrainStep {
+        scheme: saltation::scene::Integrator::Exponential,
+        drag: drag(),
+        dt: 2e-3,
+    };
+    let (mut scratch, mut events) = (StepScratch::default(), StepEvents::default());
+    step_parcels(&mut whole, &mut moved, &mut scratch, &mut events, &cfg);
+    assert!(!events.impacts.is_empty(), "some parcels hit the bed");
+    let bits = |p: &Parcels| -> Vec<[u64; 6]> {
+        (0..p.len())
+            .map(|i| [p.x[i], p.y[i], p.z[i], p.u[i], p.v[i], p.w[i]].map(f64::to_bits))
+            .collect()
+    };
+    for ranks in [2, 3] {
+        let shared = one_grain_step(&start, &all, ranks, true);
+        let alone = one_grain_step(&start, &all, ranks, false);
+        let survivors = shared.iter().map(|r| r.0.len()).sum::<usize>();
+        assert_eq!(
+            survivors,
+            moved.len(),
+            "{ranks} ranks: the same parcels left"
+        );
+        for (r, ((p, force, borrowed), (q, force_alone, none))) in
+            shared.iter().zip(&alone).enumerate()
+        {
+            assert_eq!(bits(p), bits(q), "{ranks} ranks, rank {r}: shared or not");
+            assert_eq!(force.map(f64::to_bits), force_alone.map(f64::to_bits));
+            assert_eq!(*none, 0, "nothing borrowed when not shared");
+            let block = (r + 1) * n / ranks - r * n / ranks;
+            let expect = if r == 0 { 0 } else { block };
+            assert_eq!(*borrowed, expect, "{ranks} ranks, rank {r}: its block");
+        }
+        // Rank 0 keeps the parcels that stayed in its slab, in the whole
+        // LES's order; the others arrived above it (none here).
+        assert_eq!(
+            bits(&shared[0].0),
+            bits(&moved),
+            "{ranks} ranks against the whole LES"
+        );
+    }
+}

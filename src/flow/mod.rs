@@ -223,6 +223,36 @@ pub trait Flow: Sync {
         [f64::NEG_INFINITY, f64::INFINITY]
     }
 
+    /// Whether the ranks of this split flow share the advance of the bed
+    /// rank's parcels: each rank advances a block of them, sampling a copy of
+    /// the bed rank's air ([`Flow::share_bed_air`], `grains::share`). False
+    /// for whole flows.
+    fn shares_bed_parcels(&self) -> bool {
+        false
+    }
+
+    /// Collective on a flow that [`Flow::shares_bed_parcels`]: the bed rank
+    /// hands every other rank the air its parcels at heights up to `top` [m]
+    /// sample (the bed rank's `top` counts; `-inf`: none), for
+    /// [`Flow::sample_bed_air`].
+    fn share_bed_air(&mut self, _top: f64) {}
+
+    /// The bed rank's air at points no higher than the `top` of the last
+    /// [`Flow::share_bed_air`], sampled as the bed rank samples it, bit for
+    /// bit (on the bed rank, and on a whole flow: [`Flow::sample_velocity`]).
+    #[allow(clippy::too_many_arguments)]
+    fn sample_bed_air(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        u: &mut [f64],
+        v: &mut [f64],
+        w: &mut [f64],
+    ) {
+        self.sample_velocity(x, y, z, u, v, w);
+    }
+
     /// Whether this rank holds the bed: its surface friction velocity, hence
     /// aerodynamic entrainment and the impacts (the parcels below z = 0).
     fn owns_bed(&self) -> bool {

@@ -6,6 +6,7 @@
 //! momentum and statistic is weighted by it.
 
 pub mod migrate;
+mod share;
 pub mod turbulence;
 
 use crate::flow::Flow;
@@ -221,6 +222,8 @@ pub struct StepScratch {
     pub conductance: Vec<f64>,
     /// Buffers of the parcels' moves between ranks (a split flow).
     pub migration: migrate::MigrationScratch,
+    /// Buffers of the bed rank's parcels advanced on other ranks.
+    pub share: share::ShareScratch,
 }
 
 impl StepScratch {
@@ -348,55 +351,51 @@ pub struct GrainStep {
     pub dt: f64,
 }
 
-/// Advance every parcel by one step in `flow`: sample the air, integrate drag and
-/// gravity (in parallel over chunks; deterministic, each parcel is independent),
-/// hand the reaction forces to the flow, wrap the periodic sides, and detect
-/// impacts (state linearly interpolated to the bed crossing) and exits. Parcels
-/// that hit the bed or left are removed; impacts are returned in `events`.
-pub fn step_parcels<F: Flow>(
-    flow: &mut F,
+/// Advance the parcels `range` of `parcels` by one step of `cfg` in the air
+/// that `sample` gives at their positions (in parallel over chunks;
+/// deterministic, each parcel is independent): integrate drag and gravity,
+/// interpolate an impact to the bed crossing, wrap the periodic sides, and
+/// write each parcel's reaction force on the air (and, if wanted, its drag
+/// conductance) into `force`, the range's slots of the scratch arrays.
+#[allow(clippy::too_many_arguments)]
+fn advance_range<S>(
+    sample: &S,
     parcels: &mut Parcels,
-    scratch: &mut StepScratch,
-    events: &mut StepEvents,
+    range: std::ops::Range<usize>,
+    force: [&mut [f64]; 4],
     cfg: &GrainStep,
-) {
-    events.clear();
-    let n = parcels.len();
-    // A rank without parcels still takes part in the migration and the force
-    // spreading of a split flow (both collective).
-    let split = flow.ranks().is_some();
-    if n == 0 && !split {
-        return;
-    }
-    scratch.resize(n);
-    let domain = flow.domain();
-    let flow_ref: &F = flow;
-    let want_conductance = flow.uses_conductance();
+    domain: crate::flow::Domain,
+    want_conductance: bool,
+) where
+    S: Fn([&[f64]; 3], [&mut [f64]; 3]) + Sync,
+{
     let GrainStep { scheme, drag, dt } = *cfg;
+    let r = range;
     let state = (
-        parcels.x.par_chunks_mut(CHUNK),
-        parcels.y.par_chunks_mut(CHUNK),
-        parcels.z.par_chunks_mut(CHUNK),
-        parcels.u.par_chunks_mut(CHUNK),
-        parcels.v.par_chunks_mut(CHUNK),
-        parcels.w.par_chunks_mut(CHUNK),
+        parcels.x[r.clone()].par_chunks_mut(CHUNK),
+        parcels.y[r.clone()].par_chunks_mut(CHUNK),
+        parcels.z[r.clone()].par_chunks_mut(CHUNK),
+        parcels.u[r.clone()].par_chunks_mut(CHUNK),
+        parcels.v[r.clone()].par_chunks_mut(CHUNK),
+        parcels.w[r.clone()].par_chunks_mut(CHUNK),
     )
         .into_par_iter();
+    let [force_x, force_y, force_z, conductance] = force;
     let force = (
-        scratch.force_x.par_chunks_mut(CHUNK),
-        scratch.force_y.par_chunks_mut(CHUNK),
-        scratch.force_z.par_chunks_mut(CHUNK),
-        scratch.conductance.par_chunks_mut(CHUNK),
+        force_x.par_chunks_mut(CHUNK),
+        force_y.par_chunks_mut(CHUNK),
+        force_z.par_chunks_mut(CHUNK),
+        conductance.par_chunks_mut(CHUNK),
     )
         .into_par_iter();
     let inputs = (
-        parcels.turb_u.par_chunks(CHUNK),
-        parcels.turb_v.par_chunks(CHUNK),
-        parcels.turb_w.par_chunks(CHUNK),
-        parcels.stokes_rate.par_chunks(CHUNK),
-        parcels.diameter.par_chunks(CHUNK),
-        parcels.count.par_chunks(CHUNK),
-        parcels.grain_mass.par_chunks(CHUNK),
+        parcels.turb_u[r.clone()].par_chunks(CHUNK),
+        parcels.turb_v[r.clone()].par_chunks(CHUNK),
+        parcels.turb_w[r.clone()].par_chunks(CHUNK),
+        parcels.stokes_rate[r.clone()].par_chunks(CHUNK),
+        parcels.diameter[r.clone()].par_chunks(CHUNK),
+        parcels.count[r.clone()].par_chunks(CHUNK),
+        parcels.grain_mass[r].par_chunks(CHUNK),
     )
         .into_par_iter();
     state.zip(force).zip(inputs).for_each(
@@ -404,7 +403,7 @@ pub fn step_parcels<F: Flow>(
             // Sample the air for this chunk while it is in cache.
             let len = x.len();
             let (mut uf, mut vf, mut wf) = ([0.0; CHUNK], [0.0; CHUNK], [0.0; CHUNK]);
-            flow_ref.sample_velocity(x, y, z, &mut uf[..len], &mut vf[..len], &mut wf[..len]);
+            sample([x, y, z], [&mut uf[..len], &mut vf[..len], &mut wf[..len]]);
             for i in 0..len {
                 let start_pos = [x[i], y[i], z[i]];
                 let start_vel = [u[i], v[i], w[i]];
@@ -459,6 +458,46 @@ pub fn step_parcels<F: Flow>(
             }
         },
     );
+}
+
+/// Advance every parcel by one step in `flow`: sample the air, integrate drag and
+/// gravity (in parallel over chunks; deterministic, each parcel is independent),
+/// hand the reaction forces to the flow, wrap the periodic sides, and detect
+/// impacts (state linearly interpolated to the bed crossing) and exits. Parcels
+/// that hit the bed or left are removed; impacts are returned in `events`.
+pub fn step_parcels<F: Flow>(
+    flow: &mut F,
+    parcels: &mut Parcels,
+    scratch: &mut StepScratch,
+    events: &mut StepEvents,
+    cfg: &GrainStep,
+) {
+    events.clear();
+    let n = parcels.len();
+    // A rank without parcels still takes part in the migration and the force
+    // spreading of a split flow (both collective).
+    let split = flow.ranks().is_some();
+    if n == 0 && !split {
+        return;
+    }
+    scratch.resize(n);
+    let domain = flow.domain();
+    let want_conductance = flow.uses_conductance();
+    if split && !want_conductance && flow.shares_bed_parcels() {
+        share::advance_shared(flow, parcels, scratch, cfg, domain);
+    } else {
+        let flow_ref: &F = flow;
+        let sample = |[x, y, z]: [&[f64]; 3], [u, v, w]: [&mut [f64]; 3]| {
+            flow_ref.sample_velocity(x, y, z, u, v, w)
+        };
+        let force = [
+            &mut scratch.force_x[..],
+            &mut scratch.force_y[..],
+            &mut scratch.force_z[..],
+            &mut scratch.conductance[..],
+        ];
+        advance_range(&sample, parcels, 0..n, force, cfg, domain, want_conductance);
+    }
     // On a split flow each parcel moves, with its force, to the rank that
     // owns its new height before the force is spread there: its weights then
     // reach only nodes its owner or a neighbour holds, and the impacts (the
@@ -471,6 +510,7 @@ pub fn step_parcels<F: Flow>(
             force_z,
             conductance,
             migration,
+            ..
         } = scratch;
         migrate::migrate_carrying(
             parcels,

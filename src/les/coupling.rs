@@ -6,7 +6,21 @@ use super::grid::Grid;
 use super::LesFlow;
 use crate::flow::{BedPatches, Domain, Flow, FlowError};
 
-impl LesFlow {
+/// What sampling the air at the parcels reads: the grid, the physical
+/// velocities of its levels and the wall model's filtered velocities at z₁
+/// (docs/model.md §5.8). The LES samples through it, and so does another
+/// rank's copy of the lowest rank's air (`slab_flow::BedAir`, which lets
+/// other ranks advance the bed rank's parcels): the same code on the same
+/// values, so the same bits.
+pub(crate) struct AirView<'a> {
+    pub grid: &'a Grid,
+    pub up: &'a [f64],
+    pub vp: &'a [f64],
+    pub wp: &'a [f64],
+    pub wall: &'a super::wall::Wall,
+}
+
+impl AirView<'_> {
     fn bilinear(&self, f: &[f64], k: usize, c: &Corner) -> f64 {
         let (nx, pp) = (self.grid.nx, self.grid.plane());
         let b = k * pp;
@@ -15,7 +29,7 @@ impl LesFlow {
     }
 
     fn sample_point(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
-        let g = &self.grid;
+        let g = self.grid;
         let c = Corner::new(g, x, y);
         let (u, v) = if z < g.z_c[0] {
             let f = self.wall.log_factor(z);
@@ -26,8 +40,8 @@ impl LesFlow {
         } else {
             let (k0, k1, t) = Grid::locate_clamped(&g.z_c, z);
             (
-                (1.0 - t) * self.bilinear(&self.up, k0, &c) + t * self.bilinear(&self.up, k1, &c),
-                (1.0 - t) * self.bilinear(&self.vp, k0, &c) + t * self.bilinear(&self.vp, k1, &c),
+                (1.0 - t) * self.bilinear(self.up, k0, &c) + t * self.bilinear(self.up, k1, &c),
+                (1.0 - t) * self.bilinear(self.vp, k0, &c) + t * self.bilinear(self.vp, k1, &c),
             )
         };
         let (k0, k1, t) = Grid::locate_clamped(&g.z_w, z.clamp(0.0, g.lz));
@@ -35,11 +49,48 @@ impl LesFlow {
             if k >= g.nz {
                 0.0
             } else {
-                self.bilinear(&self.wp, k, &c)
+                self.bilinear(self.wp, k, &c)
             }
         };
         let w = (1.0 - t) * wat(k0) + t * wat(k1);
         [u, v, w]
+    }
+
+    /// The air velocity at the points (x, y, z) into (u, v, w).
+    pub fn sample(&self, [x, y, z]: [&[f64]; 3], [u, v, w]: [&mut [f64]; 3]) {
+        for i in 0..x.len() {
+            let s = self.sample_point(x[i], y[i], z[i]);
+            u[i] = s[0];
+            v[i] = s[1];
+            w[i] = s[2];
+        }
+    }
+}
+
+impl LesFlow {
+    /// How many planes (from the lowest) of the physical velocities sampling
+    /// reads at heights up to `top` [m]: the bracketing levels of
+    /// [`AirView::sample_point`] for u, v (centres) and w (faces); 0 for
+    /// `top` = −∞ or NaN (no point).
+    pub(crate) fn planes_sampled_up_to(&self, top: f64) -> usize {
+        if top.is_nan() || top == f64::NEG_INFINITY {
+            return 0;
+        }
+        let g = &self.grid;
+        let centres = g.z_c.partition_point(|&h| h <= top).min(g.nz - 1) + 1;
+        let faces = g.z_w.partition_point(|&h| h <= top).min(g.nz - 1) + 1;
+        centres.max(faces)
+    }
+
+    /// This flow's air as the parcels sample it.
+    pub(crate) fn air(&self) -> AirView<'_> {
+        AirView {
+            grid: &self.grid,
+            up: &self.up,
+            vp: &self.vp,
+            wp: &self.wp,
+            wall: &self.wall,
+        }
     }
 }
 
@@ -87,12 +138,7 @@ impl Flow for LesFlow {
         v: &mut [f64],
         w: &mut [f64],
     ) {
-        for i in 0..x.len() {
-            let s = self.sample_point(x[i], y[i], z[i]);
-            u[i] = s[0];
-            v[i] = s[1];
-            w[i] = s[2];
-        }
+        self.air().sample([x, y, z], [u, v, w]);
     }
 
     fn bed_patches(&self) -> BedPatches {

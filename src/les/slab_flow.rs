@@ -528,7 +528,38 @@ impl SlabLes {
 pub struct RankLes<'c> {
     slab: SlabLes,
     comm: crate::comm::RankEndpoint<'c>,
+    /// Set when the ranks share the advance of the bed rank's parcels.
+    share: Option<BedShare>,
 }
+
+/// The lowest rank's sampled air on another rank, for advancing a share of
+/// the lowest rank's parcels there (`grains::share`): that rank's slab grid,
+/// the physical velocities of its lowest levels and its wall model's
+/// filtered velocities at z₁, refreshed before every grain step. Sampled
+/// through the same code ([`super::coupling::AirView`]) on the same values
+/// as the lowest rank samples its own, so bit for bit.
+struct BedAir {
+    grid: Grid,
+    up: Vec<f64>,
+    vp: Vec<f64>,
+    wp: Vec<f64>,
+    wall: super::wall::Wall,
+    /// Planes of `up`, `vp`, `wp` that hold the lowest rank's values now.
+    levels: usize,
+    /// The height up to which they serve [m].
+    top: f64,
+}
+
+/// What a rank needs to share the bed rank's parcels: the copy of its air
+/// (`None` on the bed rank itself) and a buffer for the exchange.
+struct BedShare {
+    air: Option<BedAir>,
+    buffer: Vec<f64>,
+    counts: [Vec<usize>; 2],
+}
+
+/// The rank that holds the bed in a z-slab split.
+const BED_RANK: usize = 0;
 
 impl<'c> RankLes<'c> {
     /// `slab`, stepped with the other ranks of `comm` (this rank's endpoint,
@@ -537,7 +568,37 @@ impl<'c> RankLes<'c> {
         RankLes {
             slab,
             comm: crate::comm::RankEndpoint::new(comm),
+            share: None,
         }
+    }
+
+    /// This rank's flow, with the ranks sharing the advance of the bed
+    /// rank's parcels ([`Flow::shares_bed_parcels`]): each rank but the bed
+    /// rank keeps a copy of the bed rank's sampled air (levels of `whole`
+    /// split by `slabs`, whose lowest slab is the bed rank's).
+    pub fn sharing_bed_parcels(mut self, whole: &LesFlow, slabs: &Slabs) -> RankLes<'c> {
+        let size = slabs.ranks();
+        let air = (self.slab.layout.rank != BED_RANK).then(|| {
+            let g = &whole.grid;
+            let end = slabs.levels_of(BED_RANK).end;
+            let grid = g.levels(0, end + (g.nz - end).min(HALO));
+            let n = grid.nz * grid.plane();
+            BedAir {
+                up: vec![0.0; n],
+                vp: vec![0.0; n],
+                wp: vec![0.0; n],
+                wall: whole.wall.clone(),
+                grid,
+                levels: 0,
+                top: f64::NEG_INFINITY,
+            }
+        });
+        self.share = Some(BedShare {
+            air,
+            buffer: Vec::new(),
+            counts: [vec![0; size], vec![0; size]],
+        });
+        self
     }
 
     /// The slab this rank steps.
@@ -658,6 +719,100 @@ impl Flow for RankLes<'_> {
 
     fn ranks(&self) -> Option<&dyn Comm> {
         Some(self.comm.get())
+    }
+
+    fn shares_bed_parcels(&self) -> bool {
+        self.share.is_some() && self.slab.layout.ranks > 1
+    }
+
+    /// The bed rank sends its velocity planes that sampling at heights up
+    /// to `top` reads, and its wall model's filtered velocities, to every
+    /// other rank (one all-to-all; the count first, so that every rank
+    /// knows the size).
+    fn share_bed_air(&mut self, top: f64) {
+        let Some(share) = &mut self.share else {
+            return;
+        };
+        let comm = self.comm.get();
+        let (rank, size) = (comm.rank(), comm.size());
+        let pp = self.slab.whole.plane();
+        let mine = if rank == BED_RANK {
+            [self.slab.flow.planes_sampled_up_to(top) as f64, top]
+        } else {
+            [0.0; 2]
+        };
+        let told = comm.all_gather(&mine);
+        let (levels, top) = (told[2 * BED_RANK] as usize, told[2 * BED_RANK + 1]);
+        let m = if levels == 0 {
+            0
+        } else {
+            (3 * levels + 2) * pp
+        };
+        let [send_counts, recv_counts] = &mut share.counts;
+        send_counts.fill(0);
+        recv_counts.fill(0);
+        let flow = &self.slab.flow;
+        if rank == BED_RANK {
+            share.buffer.clear();
+            for q in (0..size).filter(|&q| q != BED_RANK) {
+                send_counts[q] = m;
+                if m > 0 {
+                    for f in [&flow.up, &flow.vp, &flow.wp] {
+                        share.buffer.extend_from_slice(&f[..levels * pp]);
+                    }
+                    share.buffer.extend_from_slice(&flow.wall.uf);
+                    share.buffer.extend_from_slice(&flow.wall.vf);
+                }
+            }
+            comm.all_to_all_v(&share.buffer, send_counts, &mut [], recv_counts);
+        } else {
+            recv_counts[BED_RANK] = m;
+            share.buffer.resize(m, 0.0);
+            comm.all_to_all_v(&[], send_counts, &mut share.buffer, recv_counts);
+            let air = share
+                .air
+                .as_mut()
+                .expect("a copy of the bed's air off the bed rank");
+            if m > 0 {
+                let mut from = share.buffer.chunks_exact(levels * pp);
+                for f in [&mut air.up, &mut air.vp, &mut air.wp] {
+                    f[..levels * pp].copy_from_slice(from.next().expect("three fields"));
+                }
+                let wall = &share.buffer[3 * levels * pp..];
+                air.wall.uf.copy_from_slice(&wall[..pp]);
+                air.wall.vf.copy_from_slice(&wall[pp..2 * pp]);
+            }
+            air.levels = levels;
+            air.top = top;
+        }
+    }
+
+    fn sample_bed_air(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        u: &mut [f64],
+        v: &mut [f64],
+        w: &mut [f64],
+    ) {
+        match self.share.as_ref().and_then(|s| s.air.as_ref()) {
+            Some(air) => {
+                debug_assert!(
+                    air.levels > 0 && z.iter().all(|&h| h <= air.top || h.is_nan()),
+                    "a borrowed parcel above the bed air shared"
+                );
+                let view = super::coupling::AirView {
+                    grid: &air.grid,
+                    up: &air.up,
+                    vp: &air.vp,
+                    wp: &air.wp,
+                    wall: &air.wall,
+                };
+                view.sample([x, y, z], [u, v, w]);
+            }
+            None => self.sample_velocity(x, y, z, u, v, w),
+        }
     }
 
     fn owned_heights(&self) -> [f64; 2] {

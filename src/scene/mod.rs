@@ -260,6 +260,9 @@ pub struct LesSection {
     pub initial: LesInitial,
     pub precursor: String,
     pub precursor_time: f64,
+    /// Ranks share the grain step of the lowest rank's parcels
+    /// (`grains::share`).
+    pub share_grain_work: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -517,6 +517,13 @@ pub const KEYS: &[KeySpec] = &[
         positive(1e5),
         "simulated time of the particle-free run that builds a precursor from the log profile plus noise (at u* = 0.4 m/s)"
     ),
+    key!(
+        "les.share_grain_work",
+        Bool(true),
+        "-",
+        Flag,
+        "an LES split over ranks (saltation run --mpi): every rank advances an equal share of the parcels of the lowest rank, which holds nearly all of them, sampling a copy of that rank's air; the result is the same bit for bit (false: the lowest rank advances them all)"
+    ),
     // numerics
     key!(
         "numerics.dt",

@@ -463,7 +463,10 @@ pub fn run_scene_on_ranks(
             scene.les.nz, scene.les.nx
         ))
     })?;
-    let flow = RankLes::new(SlabLes::from_whole(&whole, &slabs, comm.rank()), comm);
+    let mut flow = RankLes::new(SlabLes::from_whole(&whole, &slabs, comm.rank()), comm);
+    if scene.les.share_grain_work {
+        flow = flow.sharing_bed_parcels(&whole, &slabs);
+    }
     drop(whole);
     let sim = Simulation::new(scene, flow)?;
     let mut prime = |sim: &mut Simulation<RankLes>| prime_slab_from_column(scene, sim);

@@ -338,8 +338,12 @@ fn cmd_run(
     let mut write_checkpoint = |bytes: &[u8]| -> Result<(), sim::SinkError> {
         Ok(saltation::io::write_atomic(&checkpoint_path, bytes)?)
     };
+    // A split run gathers each snapshot to the lowest rank, which writes it.
     let mut write_snapshot = |s: &sim::Snapshot| -> Result<(), sim::SinkError> {
-        Ok(saltation::run_files::write_snapshot(&out, s)?)
+        if lead {
+            saltation::run_files::write_snapshot(&out, s)?;
+        }
+        Ok(())
     };
     // Progress by wall clock: the bar moves every quarter second however slow
     // a step is (an LES step can take a second of wall time).

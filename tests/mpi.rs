@@ -292,7 +292,7 @@ mod on_mpi {
             "[flow]\nmodel = \"les\"\n[domain]\nlz = 0.4\n[les]\nnx = 16\nny = 8\nnz = 16\nprecursor = \"none\"\n\
              [numerics]\nrandom = \"keyed\"\nparcel_mass = 2e-4\n\
              [run]\nduration = 0.4\nwindow = 0.2\nstop_when_steady = false\ncheckpoint_interval = 0.2\n\
-             [output]\nsample_interval = 0.01\n",
+             [output]\nsample_interval = 0.01\nsnapshot_interval = 0.2\n",
         )
         .unwrap();
         let exe = env!("CARGO_BIN_EXE_saltation");
@@ -335,6 +335,17 @@ mod on_mpi {
                 "rank {r}'s checkpoint"
             );
         }
+        // Rank 0 writes the snapshots, gathered: as many as the single
+        // process, each as large (the same parcel count and field).
+        for k in 1..=2 {
+            let size = |d: &std::path::Path| {
+                std::fs::metadata(saltation::run_files::snapshot_path(d, k))
+                    .map(|m| m.len())
+                    .unwrap_or_else(|e| panic!("snapshot {k} in {}: {e}", d.display()))
+            };
+            assert_eq!(size(&split), size(&single), "snapshot {k}");
+        }
+        assert!(!saltation::run_files::snapshot_path(&split, 3).exists());
         // Sequential draws cannot be split: one line from rank 0, the job fails.
         let o = Command::new("timeout")
             .args(["300", "mpirun", "--oversubscribe", "-np", "2", exe, "run"])

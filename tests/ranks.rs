@@ -212,7 +212,7 @@ fn a_split_checkpoint_resumes_bit_for_bit_on_its_ranks_and_no_other() {
 
 #[test]
 fn a_split_run_refuses_what_it_cannot_keep_in_one_line() {
-    let cases: [(Scene, usize, &str); 4] = [
+    let cases: [(Scene, usize, &str); 3] = [
         (
             small_les(&["numerics.random=sequential"]),
             2,
@@ -221,11 +221,6 @@ fn a_split_run_refuses_what_it_cannot_keep_in_one_line() {
         // 16 levels hold at most 8 ranks of 2 levels each.
         (small_les(&[]), 9, "les.nz = 16"),
         (small_les(&["flow.model=column"]), 2, "flow.model"),
-        (
-            small_les(&["output.snapshot_interval=0.1"]),
-            2,
-            "output.snapshot_interval",
-        ),
     ];
     for (s, ranks, key) in cases {
         let errors = Threads::run(ranks, |c| {
@@ -240,5 +235,84 @@ fn a_split_run_refuses_what_it_cannot_keep_in_one_line() {
         for e in errors {
             assert!(e.contains(key) && !e.contains('\n'), "{key}: {e}");
         }
+    }
+}
+
+/// The snapshots of `s` on `ranks` thread ranks (every rank's, in order),
+/// taken every 0.1 s.
+fn snapshots_on_ranks(s: &Scene, ranks: usize) -> Vec<Vec<sim::Snapshot>> {
+    use saltation::sim::callbacks::{Snapshotter, SNAPSHOTS};
+    Threads::run(ranks, |c| {
+        let mut taken = Vec::new();
+        let mut sink = |snap: &sim::Snapshot| -> Result<(), sim::SinkError> {
+            taken.push(snap.clone());
+            Ok(())
+        };
+        let callbacks = vec![Scheduled::new(
+            SNAPSHOTS,
+            Trigger::erosion_time(0.1),
+            Snapshotter { sink: &mut sink },
+        )];
+        sim::run_scene_on_ranks(s, c, callbacks, None).expect("the split run");
+        taken
+    })
+}
+
+/// A split run's snapshots are gathered to the lowest rank: on one rank
+/// they are the whole LES's bit for bit; on 8, whose slab edges the grains
+/// cross, the lowest rank's hold every parcel (the whole run's mass and
+/// count) and the whole field, as the whole LES's to round-off; the other
+/// ranks' hold neither.
+#[test]
+fn a_split_runs_snapshots_are_the_whole_les_gathered_to_the_lowest_rank() {
+    use saltation::sim::callbacks::{Snapshotter, SNAPSHOTS};
+    let s = small_les(&[]);
+    let mut whole = Vec::new();
+    let mut sink = |snap: &sim::Snapshot| -> Result<(), sim::SinkError> {
+        whole.push(snap.clone());
+        Ok(())
+    };
+    let callbacks = vec![Scheduled::new(
+        SNAPSHOTS,
+        Trigger::erosion_time(0.1),
+        Snapshotter { sink: &mut sink },
+    )];
+    sim::run_scene_with_callbacks(&s, callbacks, None).unwrap();
+    assert_eq!(whole.len(), 4);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let one = snapshots_on_ranks(&s, 1);
+    for (a, b) in one[0].iter().zip(&whole) {
+        assert_eq!((a.index, a.time.to_bits()), (b.index, b.time.to_bits()));
+        for (x, y) in [(&a.x, &b.x), (&a.z, &b.z), (&a.u, &b.u), (&a.mass, &b.mass)] {
+            assert_eq!(bits(x), bits(y), "1 rank: parcels");
+        }
+        let (fa, fb) = (a.field.as_ref().unwrap(), b.field.as_ref().unwrap());
+        assert_eq!(bits(&fa.u), bits(&fb.u), "1 rank: field");
+        assert_eq!(bits(&fa.w), bits(&fb.w), "1 rank: field");
+        assert_eq!(
+            bits(a.grain_concentration.as_ref().unwrap()),
+            bits(b.grain_concentration.as_ref().unwrap())
+        );
+    }
+    let eight = snapshots_on_ranks(&s, 8);
+    for (a, b) in eight[0].iter().zip(&whole) {
+        assert_eq!(a.index, b.index);
+        assert_eq!(a.x.len(), b.x.len(), "every parcel, at {} s", b.time);
+        let (ma, mb) = (a.mass.iter().sum::<f64>(), b.mass.iter().sum::<f64>());
+        assert!(relative(ma, mb) <= 1e-12, "mass {ma:e} against {mb:e}");
+        let (fa, fb) = (a.field.as_ref().unwrap(), b.field.as_ref().unwrap());
+        assert_eq!(fa.z_centre, fb.z_centre);
+        assert_eq!(fa.z_face, fb.z_face);
+        for (x, y) in [(&fa.u, &fb.u), (&fa.v, &fb.v), (&fa.w, &fb.w)] {
+            let scale = y.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            assert!(x.iter().zip(y).all(|(p, q)| (p - q).abs() <= 1e-9 * scale));
+        }
+        // Parcels above the lowest slab came from other ranks.
+        let top = fb.z_face[2];
+        assert!(a.z.iter().any(|&z| z > top), "parcels gathered from above");
+    }
+    for (r, taken) in eight.iter().enumerate().skip(1) {
+        assert_eq!(taken.len(), whole.len(), "rank {r} takes them too");
+        assert!(taken.iter().all(|s| s.field.is_none() && s.x.is_empty()));
     }
 }

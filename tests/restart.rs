@@ -112,6 +112,26 @@ fn les_run_resumes_bit_identically() {
     resume_matches(&sc, 0.1);
 }
 
+/// An LES whose parcel mass follows its grid columns
+/// (`numerics.parcels_per_column`) resolves the same mass when resumed, so
+/// it resumes bit for bit too.
+#[test]
+fn an_les_with_parcels_per_column_resumes_bit_identically() {
+    let sc = scene(&[
+        "flow.model=les",
+        "les.precursor=none",
+        "les.nx=8",
+        "les.ny=8",
+        "les.nz=12",
+        "run.duration=0.3",
+        "run.window=0.1",
+        "output.sample_interval=0.01",
+        "run.stop_when_steady=false",
+        "numerics.parcels_per_column=20",
+    ]);
+    resume_matches(&sc, 0.1);
+}
+
 /// The arguments of a 3 s column `saltation run --quiet` into `out` with
 /// small parcels and no steady stop, plus `--set` of each of `extra`.
 /// Run `saltation` with `args` uninterrupted; it must succeed.

@@ -337,6 +337,45 @@ impl SlabLes {
         root.then_some(out)
     }
 
+    /// The whole physical velocity (u, v at the centres, w at the faces of
+    /// every level) on the lowest rank, gathered from every rank's own
+    /// levels in level order: the field a snapshot holds; `None` on the
+    /// other ranks. Collective.
+    pub fn gather_velocity_field(&self, comm: &dyn Comm) -> Option<crate::flow::VelocityField> {
+        let g = &self.whole;
+        let pp = g.plane();
+        let ranks = self.layout.ranks;
+        let root = self.layout.rank == 0;
+        let mut send = vec![0; ranks];
+        send[0] = self.layout.owned * pp;
+        let recv: Vec<usize> = (0..ranks)
+            .map(|q| {
+                if root {
+                    self.slabs.levels_of(q).len() * pp
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let whole = if root { g.nz * pp } else { 0 };
+        let own = self.layout.below * pp..(self.layout.below + self.layout.owned) * pp;
+        let f = &self.flow;
+        let mut out = [vec![0.0; whole], vec![0.0; whole], vec![0.0; whole]];
+        for (mine, all) in [&f.up, &f.vp, &f.wp].into_iter().zip(out.iter_mut()) {
+            comm.all_to_all_v(&mine[own.clone()], &send, all, &recv);
+        }
+        let [u, v, w] = out;
+        root.then(|| crate::flow::VelocityField {
+            x: (0..g.nx).map(|i| (i as f64 + 0.5) * g.dx).collect(),
+            y: (0..g.ny).map(|j| (j as f64 + 0.5) * g.dy).collect(),
+            z_centre: g.z_c.clone(),
+            z_face: g.z_w[..g.nz].to_vec(),
+            u,
+            v,
+            w,
+        })
+    }
+
     /// max(|u|/dx, |v|/dy, |w|/dz) over the whole grid [s⁻¹].
     pub fn cfl_rate(&self) -> f64 {
         self.flow.rate
@@ -706,6 +745,12 @@ impl Flow for RankLes<'_> {
     /// for it once, at the end, on every rank.
     fn flow_profile(&self) -> Option<crate::flow::FlowProfile> {
         Some(self.slab.flow_profile(self.comm.get()))
+    }
+
+    /// The whole field on the lowest rank, `None` on the others.
+    /// Collective: snapshots are taken at the same step on every rank.
+    fn velocity_field(&self) -> Option<crate::flow::VelocityField> {
+        self.slab.gather_velocity_field(self.comm.get())
     }
 
     fn save_state(&self) -> Vec<u8> {

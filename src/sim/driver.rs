@@ -427,7 +427,8 @@ pub fn run_scene_with_callbacks(
 /// keyed (`numerics.random = "keyed"`): the run's one generator in item
 /// order is an order the split cannot keep. Same scene and seed, the same
 /// result on any rank count, up to the order of the force sums at the slab
-/// edges (tests/ranks.rs states the bound). Not yet: snapshots.
+/// edges (tests/ranks.rs states the bound). Snapshots are gathered to the
+/// lowest rank ([`Snapshot::take`]), whose sink should write them.
 pub fn run_scene_on_ranks(
     scene: &Scene,
     comm: &dyn crate::comm::Comm,
@@ -448,12 +449,6 @@ pub fn run_scene_on_ranks(
         return Err(SimError::Setup(format!(
             "numerics.random = \"sequential\" draws from one generator in one global order, which a run split over {} ranks cannot keep: set numerics.random = \"keyed\"",
             comm.size()
-        )));
-    }
-    if scene.output.snapshot_interval > 0.0 {
-        return Err(SimError::Setup(format!(
-            "output.snapshot_interval = {}: a run split over ranks writes no snapshots yet (its field is not gathered): set output.snapshot_interval = 0",
-            scene.output.snapshot_interval
         )));
     }
     let whole = whole_les(scene)?;

@@ -66,9 +66,19 @@ pub struct Snapshot {
 }
 
 impl Snapshot {
-    /// A snapshot of `sim` now.
+    /// A snapshot of `sim` now. On a flow split over ranks it is collective
+    /// (every rank takes it at the same step): the lowest rank's holds every
+    /// rank's parcels, in rank order, and the whole field; the others' hold
+    /// neither.
     pub fn take<F: Flow>(sim: &Simulation<F>, index: u64) -> Snapshot {
-        let p = &sim.parcels;
+        let gathered;
+        let p = match sim.flow.ranks() {
+            Some(comm) => {
+                gathered = gather_parcels(comm, &sim.parcels);
+                &gathered
+            }
+            None => &sim.parcels,
+        };
         let mass: Vec<f64> = (0..p.len()).map(|i| p.mass(i)).collect();
         let field = sim.flow.velocity_field();
         let grain_concentration = field.as_ref().map(|f| {
@@ -110,6 +120,66 @@ impl Snapshot {
             grain_concentration,
         }
     }
+}
+
+/// Every rank's parcels on the lowest rank, in rank order (the snapshot's
+/// columns: position, velocity, diameter, grains, grain mass); none on the
+/// others. Collective.
+fn gather_parcels(
+    comm: &dyn crate::comm::Comm,
+    p: &crate::grains::Parcels,
+) -> crate::grains::Parcels {
+    let (rank, size) = (comm.rank(), comm.size());
+    let columns = [
+        &p.x,
+        &p.y,
+        &p.z,
+        &p.u,
+        &p.v,
+        &p.w,
+        &p.diameter,
+        &p.count,
+        &p.grain_mass,
+    ];
+    const COLUMNS: usize = 9;
+    let counts = comm.all_gather(&[p.len() as f64]);
+    let mut send_counts = vec![0; size];
+    send_counts[0] = COLUMNS * p.len();
+    let recv_counts: Vec<usize> = (0..size)
+        .map(|q| {
+            if rank == 0 {
+                COLUMNS * counts[q] as usize
+            } else {
+                0
+            }
+        })
+        .collect();
+    let mut send = Vec::with_capacity(COLUMNS * p.len());
+    for i in 0..p.len() {
+        send.extend(columns.iter().map(|c| c[i]));
+    }
+    let mut recv = vec![0.0; recv_counts.iter().sum()];
+    comm.all_to_all_v(&send, &send_counts, &mut recv, &recv_counts);
+    let mut out = crate::grains::Parcels::default();
+    for r in recv.chunks_exact(COLUMNS) {
+        for (c, &v) in [
+            &mut out.x,
+            &mut out.y,
+            &mut out.z,
+            &mut out.u,
+            &mut out.v,
+            &mut out.w,
+            &mut out.diameter,
+            &mut out.count,
+            &mut out.grain_mass,
+        ]
+        .into_iter()
+        .zip(r)
+        {
+            c.push(v);
+        }
+    }
+    out
 }
 
 #[cfg(test)]

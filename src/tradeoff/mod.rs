@@ -49,8 +49,13 @@ fn level(name: &str, overrides: &[String]) -> Level {
 pub fn levels(scene: &Scene, set: LevelSet) -> Vec<Level> {
     let dt = scene.numerics.dt;
     let pm = scene.numerics.parcel_mass;
+    // The column's levels carry the scene's parcel mass: a parcel count per
+    // LES grid column (`numerics.parcels_per_column`) means nothing there.
     let col = |extra: &[String]| {
-        let mut o = vec!["flow.model=column".to_string()];
+        let mut o = vec![
+            "flow.model=column".to_string(),
+            "numerics.parcels_per_column=0".to_string(),
+        ];
         o.extend_from_slice(extra);
         o
     };
@@ -242,4 +247,37 @@ pub fn write_study(dir: &Path, results: &[LevelResult]) -> Result<(), IoError> {
         crate::run_files::write_run(&dir.join(format!("level{i:02}")), &r.scene, &r.output)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An LES scene whose parcels follow its grid columns gives levels that
+    /// all make valid scenes: the column's carry the parcel mass, the LES's
+    /// keep the count per grid column.
+    #[test]
+    fn the_levels_of_a_scene_with_parcels_per_column_are_all_valid() {
+        let scene = Scene::default()
+            .with_overrides(&[
+                "flow.model=les".to_string(),
+                "numerics.parcels_per_column=30".to_string(),
+            ])
+            .unwrap();
+        let all = levels(
+            &scene,
+            LevelSet {
+                column: true,
+                les: true,
+            },
+        );
+        assert!(all.len() > 6);
+        for l in &all {
+            let s = scene
+                .with_overrides(&l.overrides)
+                .unwrap_or_else(|e| panic!("{}: {e}", l.name));
+            let les = s.flow.model == crate::scene::FlowModel::Les;
+            assert_eq!(s.numerics.parcels_per_column > 0.0, les, "{}", l.name);
+        }
+    }
 }

@@ -77,6 +77,11 @@ enum Command {
         set: Vec<String>,
         #[arg(long)]
         quiet: bool,
+        /// Run nothing: list each case of the sweep in --out as done (with
+        /// its Q, u*,eq and steady flag), in progress (how far its last
+        /// checkpoint got), failed or pending.
+        #[arg(long)]
+        status: bool,
     },
     /// Join the directories of sweep shards into one table.
     Merge {
@@ -411,6 +416,58 @@ fn cmd_run(
     Ok(())
 }
 
+/// `saltation sweep --status`: one line per case, then the counts.
+fn print_sweep_status(sweep: &saltation::sweep::Sweep, out: &std::path::Path) -> Result<()> {
+    use saltation::sweep::dir::CaseStatus;
+    let cases = saltation::sweep::dir::status(sweep, out)?;
+    println!(
+        "{:<8} {:<8} {:>9} {:>10} {:>14} {:>13} {:>6}",
+        "case", "status", "t_s", "wall_s", "Q_kg_m_s", "u_star_eq_m_s", "steady"
+    );
+    let mut counts = [0usize; 4];
+    for (id, state) in &cases {
+        match state {
+            CaseStatus::Done(o) => {
+                counts[0] += 1;
+                let steady = match o.steady {
+                    Some(true) => "yes",
+                    Some(false) => "no",
+                    None => "-",
+                };
+                println!(
+                    "{id:<8} {:<8} {:>9.1} {:>10.0} {:>14.5e} {:>13.4} {steady:>6}",
+                    "done", o.simulated_s, o.wall_time_s, o.q, o.u_star_eq
+                );
+            }
+            CaseStatus::Running(p) => {
+                counts[1] += 1;
+                println!(
+                    "{id:<8} {:<8} {:>9.1} {:>10.0}   ({} parcels, step {})",
+                    "running", p.time_since_erosion, p.wall_time_s, p.parcels, p.steps
+                );
+            }
+            CaseStatus::Failed(e) => {
+                counts[2] += 1;
+                println!("{id:<8} {:<8}   {e}", "failed");
+            }
+            CaseStatus::Pending => {
+                counts[3] += 1;
+                println!("{id:<8} pending");
+            }
+        }
+    }
+    println!(
+        "{} cases in {}: {} done, {} in progress (as of their last checkpoint), {} failed, {} pending",
+        cases.len(),
+        out.display(),
+        counts[0],
+        counts[1],
+        counts[2],
+        counts[3]
+    );
+    Ok(())
+}
+
 /// The lines a finished run prints.
 fn print_summary(s: &sim::Summary, out: &std::path::Path) {
     say!("model              {}", s.model);
@@ -679,12 +736,16 @@ fn cmd_sweep(
     shard: Option<String>,
     set: Vec<String>,
     quiet: bool,
+    status: bool,
 ) -> Result<()> {
     use saltation::sweep::{self, Sweep};
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("sweep file {}", path.display()))?;
     let dir = path.parent().unwrap_or(std::path::Path::new("."));
     let sweep = Sweep::parse(&text, &path.display().to_string(), dir, &set)?;
+    if status {
+        return print_sweep_status(&sweep, &out);
+    }
     let (index, count) = match &shard {
         Some(s) => sweep::parse_shard(s)?,
         None => (0, 1),
@@ -1178,7 +1239,8 @@ fn main() -> ExitCode {
             shard,
             set,
             quiet,
-        } => cmd_sweep(sweep, out, shard, set, quiet),
+            status,
+        } => cmd_sweep(sweep, out, shard, set, quiet, status),
         Command::Merge { dirs, out, partial } => cmd_merge(dirs, out, partial),
         Command::Fit {
             table,

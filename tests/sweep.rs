@@ -184,6 +184,30 @@ fn a_case_killed_mid_run_resumes_from_its_checkpoint_to_the_uninterrupted_row() 
     assert!(still_running, "the case finished before it could be killed");
     assert!(checkpoint(&killed).exists());
     assert!(!killed.join("cases").join("c0000.csv").exists());
+    // --status reads how far the case got from its checkpoint, and the
+    // finished sweep's row; it runs nothing.
+    let status = |d: &Path| {
+        let o = sweep(&file, d, &["--status"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let running = status(&killed);
+    let line = running.lines().find(|l| l.starts_with("c0000")).unwrap();
+    let fields: Vec<&str> = line.split_whitespace().collect();
+    assert_eq!(fields[1], "running", "{running}");
+    let t: f64 = fields[2].parse().unwrap();
+    assert!(t > 0.0 && t < 30.0, "{line}");
+    assert!(running.contains("0 done, 1 in progress"), "{running}");
+    assert!(!killed.join("cases").join("c0000.csv").exists());
+    let done = status(&full);
+    let line = done.lines().find(|l| l.starts_with("c0000")).unwrap();
+    let q: f64 = line.split_whitespace().nth(4).unwrap().parse().unwrap();
+    let table = saltation::run_files::table::read_case_rows(&full.join("table.csv")).unwrap();
+    assert!(
+        (q - table[0].outputs.q).abs() <= 1e-5 * table[0].outputs.q,
+        "{line}"
+    );
+    assert!(done.contains("1 done, 0 in progress"), "{done}");
     // A damaged checkpoint fails the case with a diagnosis naming the file.
     let good = std::fs::read(checkpoint(&killed)).unwrap();
     let mut bad = good.clone();
@@ -270,6 +294,10 @@ fn a_sweep_directory_of_an_older_version_resumes_and_its_manifest_is_updated() {
     // Another sweep's fingerprint is still refused.
     std::fs::write(&manifest, recorded.replace(&new, "0123456789abcdef")).unwrap();
     let o = sweep(&file, &out, &[]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("another sweep"));
+    // --status, too, refuses to report another sweep's directory.
+    let o = sweep(&file, &out, &["--status"]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("another sweep"));
 }

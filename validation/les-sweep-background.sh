@@ -22,6 +22,8 @@
 # checkpoints' size again against a submission's diff limit (256 MiB), and a
 # session that parked five times was refused whole. Check with
 #   bash validation/submission-size.sh BASE   (BASE: the session's first commit)
+# Where each case stands (done, running and how far, pending), any time:
+#   saltation sweep "$SWEEP" --out "$OUT" --status
 # Stop both: kill $(cat out/les-sweep.pids). SIGTERM makes the cases in
 # progress write a checkpoint of their last step first; wait for the sweep to
 # exit (a few seconds), then --park.

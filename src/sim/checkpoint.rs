@@ -148,6 +148,34 @@ fn parts(bytes: &[u8]) -> Result<(&[u8], &[u8]), CheckpointError> {
     Ok((&bytes[HEADER..json_end], &bytes[json_end..body]))
 }
 
+/// How far the run of a checkpoint had got: simulated time since the bed
+/// became erodible [s] (negative in spin-up), its steps, the parcels aloft
+/// and the wall time of all its segments [s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckpointProgress {
+    pub time_since_erosion: f64,
+    pub steps: u64,
+    pub parcels: usize,
+    pub wall_time_s: f64,
+}
+
+/// [`CheckpointProgress`] of an intact checkpoint (checked as [`verify`]
+/// does), without restoring it: what a sweep's status reports of a case in
+/// progress.
+pub fn progress(bytes: &[u8]) -> Result<CheckpointProgress, CheckpointError> {
+    let (state, _) = decode(bytes)?;
+    let spinup = crate::scene::Scene::from_toml_str(&state.scene, &[])
+        .map_err(|e| CheckpointError::Unreadable(format!("its scene: {e}")))?
+        .run
+        .spinup;
+    Ok(CheckpointProgress {
+        time_since_erosion: state.sim.time - spinup,
+        steps: state.sim.steps,
+        parcels: state.sim.parcels.len(),
+        wall_time_s: state.wall_time_s,
+    })
+}
+
 /// Check a checkpoint completely without restoring it: framing, checksum, the
 /// driver state readable, no NaN in the flow's state. `--resume` calls this
 /// before it builds anything, so a bad file costs nothing.

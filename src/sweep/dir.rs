@@ -223,6 +223,97 @@ pub fn write_case(dir: &Path, header: &[String], id: &str, row: &[String]) -> Re
     }
 }
 
+/// Where a case of a sweep stands ([`status`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum CaseStatus {
+    /// Finished: its row.
+    Done(crate::run_files::table::CaseOutputs),
+    /// In progress: how far its last checkpoint had got.
+    Running(crate::sim::checkpoint::CheckpointProgress),
+    /// Failed (in `failed.csv`), with the error recorded.
+    Failed(String),
+    /// Not started, or started with no checkpoint yet.
+    Pending,
+}
+
+/// Every case of `sweep` in `dir` and where it stands, in case order,
+/// read without claiming or changing the directory. A directory of another
+/// sweep is refused; one without a manifest has every case pending.
+pub fn status(
+    sweep: &crate::sweep::Sweep,
+    dir: &Path,
+) -> Result<Vec<(String, CaseStatus)>, IoError> {
+    if dir.join("sweep.json").exists() {
+        let m = read_manifest(dir)?;
+        if m.fingerprint != sweep.fingerprint() && m.fingerprint != sweep.legacy_fingerprint() {
+            return Err(IoError::Format {
+                path: dir.join("sweep.json").display().to_string(),
+                reason: format!(
+                    "this directory holds another sweep (fingerprint {} from {}, this one {} from {})",
+                    m.fingerprint,
+                    m.source,
+                    sweep.fingerprint(),
+                    sweep.source
+                ),
+            });
+        }
+    }
+    let failed = read_failed(dir)?;
+    let mut out = Vec::with_capacity(sweep.cases.len());
+    for case in &sweep.cases {
+        let row = dir.join("cases").join(format!("{}.csv", case.id));
+        let checkpoint = case_checkpoint_path(dir, &case.id);
+        let state = if row.is_file() {
+            let rows = crate::run_files::table::read_case_rows(&row)?;
+            match rows.into_iter().next() {
+                Some(r) => CaseStatus::Done(r.outputs),
+                None => CaseStatus::Pending,
+            }
+        } else if checkpoint.is_file() {
+            let bytes = fs::read(&checkpoint).map_err(io_err(&checkpoint))?;
+            let p = crate::sim::checkpoint::progress(&bytes).map_err(|e| IoError::Format {
+                path: checkpoint.display().to_string(),
+                reason: e.to_string(),
+            })?;
+            CaseStatus::Running(p)
+        } else if let Some(e) = failed.get(&case.id) {
+            CaseStatus::Failed(e.clone())
+        } else {
+            CaseStatus::Pending
+        };
+        out.push((case.id.clone(), state));
+    }
+    Ok(out)
+}
+
+/// The errors of `failed.csv` by case id (none without the file).
+fn read_failed(dir: &Path) -> Result<std::collections::BTreeMap<String, String>, IoError> {
+    let path = dir.join("failed.csv");
+    let mut out = std::collections::BTreeMap::new();
+    if !path.is_file() {
+        return Ok(out);
+    }
+    let bad = |e: csv::Error| IoError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    let mut r = csv::Reader::from_path(&path).map_err(bad)?;
+    let header = r.headers().map_err(bad)?.clone();
+    let (Some(c), Some(e)) = (
+        header.iter().position(|h| h == "case"),
+        header.iter().position(|h| h == "error"),
+    ) else {
+        return Ok(out);
+    };
+    for rec in r.records() {
+        let rec = rec.map_err(bad)?;
+        if let (Some(id), Some(err)) = (rec.get(c), rec.get(e)) {
+            out.insert(id.to_string(), err.to_string());
+        }
+    }
+    Ok(out)
+}
+
 /// Where a sweep in `dir` keeps the checkpoint of case `id` while it runs
 /// (its scene's `run.checkpoint_interval` > 0): a rerun of the sweep resumes
 /// the case from it. Not a `.csv`, so never counted as a finished case.

@@ -434,8 +434,9 @@ fn les_grid_column_area(scene: &Scene) -> f64 {
 /// model's mass aloft after [`driver::MASS_ESTIMATE_TIME`] of erosion (with
 /// parcels of [`CHECK_PARCEL_MASS`]: M hardly depends on them), so that the
 /// LES starts with about n parcels per grid column whatever the bed carries
-/// aloft (a wide-spread bed at u* = 0.6 m s⁻¹ carries six times the mass of
-/// S1 at 0.4, a cohesive one a third of it). The estimate overshoots the
+/// aloft (at a fixed 1e-5 kg on the laptop grid, a bed of σ_d = 100 µm at
+/// u* = 0.6 m s⁻¹ carried about 240 parcels per column, S1 at 0.4 about 40
+/// and a cohesive bed about 21). The estimate overshoots the
 /// steady state by 10–25 % (S1), so the LES settles at somewhat fewer. Where
 /// the column puts nothing aloft in that time, `numerics.parcel_mass`
 /// stands. With n = 0, the scene itself. The column is deterministic, so a

@@ -238,23 +238,28 @@ fn a_split_run_refuses_what_it_cannot_keep_in_one_line() {
     }
 }
 
-/// The snapshots of `s` on `ranks` thread ranks (every rank's, in order),
-/// taken every 0.1 s.
-fn snapshots_on_ranks(s: &Scene, ranks: usize) -> Vec<Vec<sim::Snapshot>> {
+/// The snapshots a run takes every 0.1 s: `run` is given the callbacks.
+fn snapshots_of(run: impl FnOnce(Vec<Scheduled>)) -> Vec<sim::Snapshot> {
     use saltation::sim::callbacks::{Snapshotter, SNAPSHOTS};
+    let mut taken = Vec::new();
+    let mut sink = |snap: &sim::Snapshot| -> Result<(), sim::SinkError> {
+        taken.push(snap.clone());
+        Ok(())
+    };
+    run(vec![Scheduled::new(
+        SNAPSHOTS,
+        Trigger::erosion_time(0.1),
+        Snapshotter { sink: &mut sink },
+    )]);
+    taken
+}
+
+/// The snapshots of `s` on `ranks` thread ranks (every rank's, in order).
+fn snapshots_on_ranks(s: &Scene, ranks: usize) -> Vec<Vec<sim::Snapshot>> {
     Threads::run(ranks, |c| {
-        let mut taken = Vec::new();
-        let mut sink = |snap: &sim::Snapshot| -> Result<(), sim::SinkError> {
-            taken.push(snap.clone());
-            Ok(())
-        };
-        let callbacks = vec![Scheduled::new(
-            SNAPSHOTS,
-            Trigger::erosion_time(0.1),
-            Snapshotter { sink: &mut sink },
-        )];
-        sim::run_scene_on_ranks(s, c, callbacks, None).expect("the split run");
-        taken
+        snapshots_of(|callbacks| {
+            sim::run_scene_on_ranks(s, c, callbacks, None).expect("the split run");
+        })
     })
 }
 
@@ -265,19 +270,10 @@ fn snapshots_on_ranks(s: &Scene, ranks: usize) -> Vec<Vec<sim::Snapshot>> {
 /// ranks' hold neither.
 #[test]
 fn a_split_runs_snapshots_are_the_whole_les_gathered_to_the_lowest_rank() {
-    use saltation::sim::callbacks::{Snapshotter, SNAPSHOTS};
     let s = small_les(&[]);
-    let mut whole = Vec::new();
-    let mut sink = |snap: &sim::Snapshot| -> Result<(), sim::SinkError> {
-        whole.push(snap.clone());
-        Ok(())
-    };
-    let callbacks = vec![Scheduled::new(
-        SNAPSHOTS,
-        Trigger::erosion_time(0.1),
-        Snapshotter { sink: &mut sink },
-    )];
-    sim::run_scene_with_callbacks(&s, callbacks, None).unwrap();
+    let whole = snapshots_of(|callbacks| {
+        sim::run_scene_with_callbacks(&s, callbacks, None).unwrap();
+    });
     assert_eq!(whole.len(), 4);
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     let one = snapshots_on_ranks(&s, 1);

@@ -407,7 +407,7 @@ fn one_grain_step(
     share: bool,
 ) -> Vec<(saltation::grains::Parcels, [f64; 3], usize)> {
     use saltation::comm::Comm;
-    use saltation::grains::{step_parcels, GrainStep, StepEvents, StepScratch};
+    use saltation::grains::{step_parcels, StepEvents, StepScratch};
     use saltation::les::slab_flow::RankLes;
     let slabs = Slabs::even(start.grid(), ranks).unwrap();
     Threads::run(ranks, |c| {
@@ -420,13 +420,14 @@ fn one_grain_step(
         } else {
             Default::default()
         };
-        let cfg = GrainStep {
-            scheme: saltation::scene::Integrator::Exponential,
-            drag: drag(),
-            dt: 2e-3,
-        };
         let (mut scratch, mut events) = (StepScratch::default(), StepEvents::default());
-        step_parcels(&mut flow, &mut parcels, &mut scratch, &mut events, &cfg);
+        step_parcels(
+            &mut flow,
+            &mut parcels,
+            &mut scratch,
+            &mut events,
+            &grain_step(),
+        );
         (
             parcels,
             flow.particle_force_total(),
@@ -439,12 +440,21 @@ fn drag() -> saltation::grains::DragParams {
     saltation::grains::DragParams::from_scene(&scene(&[]))
 }
 
+/// The grain step of these tests: exponential, 2 ms.
+fn grain_step() -> saltation::grains::GrainStep {
+    saltation::grains::GrainStep {
+        scheme: saltation::scene::Integrator::Exponential,
+        drag: drag(),
+        dt: 2e-3,
+    }
+}
+
 /// The bed rank's parcels advanced in blocks on every rank, through a copy
 /// of its air, end where they end when it advances them all, and where the
 /// whole LES moves them: bit for bit, forces included.
 #[test]
 fn the_bed_ranks_parcels_advanced_on_every_rank_end_where_the_whole_les_moves_them() {
-    use saltation::grains::{step_parcels, GrainStep, Launch, Parcels, StepEvents, StepScratch};
+    use saltation::grains::{step_parcels, Launch, Parcels, StepEvents, StepScratch};
     let start = small("lasd", 2);
     let g = start.grid().clone();
     let d = start.domain();
@@ -478,13 +488,14 @@ fn the_bed_ranks_parcels_advanced_on_every_rank_end_where_the_whole_les_moves_th
     // The whole LES's step.
     let mut whole = LesFlow::new(start.config().clone());
     let mut moved = all.clone();
-    let cfg = GrainStep {
-        scheme: saltation::scene::Integrator::Exponential,
-        drag: drag(),
-        dt: 2e-3,
-    };
     let (mut scratch, mut events) = (StepScratch::default(), StepEvents::default());
-    step_parcels(&mut whole, &mut moved, &mut scratch, &mut events, &cfg);
+    step_parcels(
+        &mut whole,
+        &mut moved,
+        &mut scratch,
+        &mut events,
+        &grain_step(),
+    );
     assert!(!events.impacts.is_empty(), "some parcels hit the bed");
     let bits = |p: &Parcels| -> Vec<[u64; 6]> {
         (0..p.len())

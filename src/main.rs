@@ -420,9 +420,15 @@ fn cmd_run(
 fn print_sweep_status(sweep: &saltation::sweep::Sweep, out: &std::path::Path) -> Result<()> {
     use saltation::sweep::dir::CaseStatus;
     let cases = saltation::sweep::dir::status(sweep, out)?;
-    println!(
+    say!(
         "{:<8} {:<8} {:>9} {:>10} {:>14} {:>13} {:>6}",
-        "case", "status", "t_s", "wall_s", "Q_kg_m_s", "u_star_eq_m_s", "steady"
+        "case",
+        "status",
+        "t_s",
+        "wall_s",
+        "Q_kg_m_s",
+        "u_star_eq_m_s",
+        "steady"
     );
     let mut counts = [0usize; 4];
     for (id, state) in &cases {
@@ -434,29 +440,37 @@ fn print_sweep_status(sweep: &saltation::sweep::Sweep, out: &std::path::Path) ->
                     Some(false) => "no",
                     None => "-",
                 };
-                println!(
+                say!(
                     "{id:<8} {:<8} {:>9.1} {:>10.0} {:>14.5e} {:>13.4} {steady:>6}",
-                    "done", o.simulated_s, o.wall_time_s, o.q, o.u_star_eq
+                    "done",
+                    o.simulated_s,
+                    o.wall_time_s,
+                    o.q,
+                    o.u_star_eq
                 );
             }
             CaseStatus::Running(p) => {
                 counts[1] += 1;
-                println!(
+                say!(
                     "{id:<8} {:<8} {:>9.1} {:>10.0}   ({} parcels, step {})",
-                    "running", p.time_since_erosion, p.wall_time_s, p.parcels, p.steps
+                    "running",
+                    p.time_since_erosion,
+                    p.wall_time_s,
+                    p.parcels,
+                    p.steps
                 );
             }
             CaseStatus::Failed(e) => {
                 counts[2] += 1;
-                println!("{id:<8} {:<8}   {e}", "failed");
+                say!("{id:<8} {:<8}   {e}", "failed");
             }
             CaseStatus::Pending => {
                 counts[3] += 1;
-                println!("{id:<8} pending");
+                say!("{id:<8} pending");
             }
         }
     }
-    println!(
+    say!(
         "{} cases in {}: {} done, {} in progress (as of their last checkpoint), {} failed, {} pending",
         cases.len(),
         out.display(),

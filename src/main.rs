@@ -93,6 +93,21 @@ enum Command {
         /// Write the table even if cases are missing.
         #[arg(long)]
         partial: bool,
+        /// Take each case's statistics again over the long part of its
+        /// record (series/<id>.csv) instead of its run's last window: from
+        /// T0 seconds after erosion to the end, or `auto` for the start that
+        /// leaves the most independent samples (Chodera 2016). Standard
+        /// errors count the record's correlation; the steady flag tests the
+        /// window's drift (docs/model.md §7.5a).
+        #[arg(long, value_name = "auto|T0")]
+        window: Option<String>,
+        /// With --window: the sweep file the directories were made from
+        /// (default: the one their sweep.json names).
+        #[arg(long, value_name = "FILE")]
+        sweep: Option<PathBuf>,
+        /// With --window: the --set the sweep was run with.
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Fit the mass-flux laws to a sweep table, per bed.
     Fit {
@@ -832,8 +847,46 @@ fn cmd_sweep(
     Ok(())
 }
 
-fn cmd_merge(dirs: Vec<PathBuf>, out: PathBuf, partial: bool) -> Result<()> {
-    let (n, missing) = saltation::sweep::dir::merge_sweeps(&dirs, &out)?;
+fn cmd_merge(
+    dirs: Vec<PathBuf>,
+    out: PathBuf,
+    partial: bool,
+    window: Option<String>,
+    sweep_file: Option<PathBuf>,
+    set: Vec<String>,
+) -> Result<()> {
+    use saltation::sweep::{self, long_window::WindowStart, Sweep};
+    if window.is_none() && (sweep_file.is_some() || !set.is_empty()) {
+        anyhow::bail!(
+            "--sweep and --set name the sweep for --window; without --window they do nothing"
+        );
+    }
+    let rewindow = match &window {
+        None => None,
+        Some(text) => {
+            let start: WindowStart = text.parse().map_err(anyhow::Error::msg)?;
+            let path = match sweep_file {
+                Some(p) => p,
+                None => PathBuf::from(sweep::dir::sweep_source(&dirs[0])?),
+            };
+            let text = std::fs::read_to_string(&path).with_context(|| {
+                format!(
+                    "sweep file {} (for --window; name another with --sweep)",
+                    path.display()
+                )
+            })?;
+            let dir = path.parent().unwrap_or(std::path::Path::new("."));
+            let parsed = Sweep::parse(&text, &path.display().to_string(), dir, &set)?;
+            Some((parsed, start))
+        }
+    };
+    let rewindow = rewindow
+        .as_ref()
+        .map(|(sweep, start)| sweep::dir::Rewindow {
+            sweep,
+            start: *start,
+        });
+    let (n, missing) = sweep::dir::merge_sweeps(&dirs, &out, rewindow.as_ref())?;
     if !missing.is_empty() && !partial {
         anyhow::bail!(
             "{} case(s) missing ({}{}): run their shards, or pass --partial",
@@ -1255,7 +1308,14 @@ fn main() -> ExitCode {
             quiet,
             status,
         } => cmd_sweep(sweep, out, shard, set, quiet, status),
-        Command::Merge { dirs, out, partial } => cmd_merge(dirs, out, partial),
+        Command::Merge {
+            dirs,
+            out,
+            partial,
+            window,
+            sweep,
+            set,
+        } => cmd_merge(dirs, out, partial, window, sweep, set),
         Command::Fit {
             table,
             out,

@@ -890,3 +890,112 @@ fn a_case_written_before_a_column_existed_joins_the_newer_table() {
         );
     }
 }
+
+#[test]
+fn merge_window_re_averages_each_case_over_its_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("long.toml");
+    std::fs::write(
+        &file,
+        "set = [\"run.window=2\", \"run.duration=30\", \"run.stop_when_steady=false\", \"numerics.parcel_mass=2e-3\", \"numerics.dt=4e-3\"]\n\
+         seed = 3\n[axes]\n\"forcing.u_star\" = [0.4, 0.5]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("sweep");
+    let o = sweep(&file, &out, &["--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let merged = dir.path().join("long");
+    let merge = |extra: &[&str], to: &Path| {
+        saltation()
+            .arg("merge")
+            .arg(&out)
+            .arg("--out")
+            .arg(to)
+            .arg("--sweep")
+            .arg(&file)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = merge(&["--window", "5"], &merged);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = saltation::run_files::table::read_case_rows(&merged.join("table.csv")).unwrap();
+    let runs = saltation::run_files::table::read_case_rows(&out.join("table.csv")).unwrap();
+    assert_eq!(rows.len(), 2);
+    for (row, run) in rows.iter().zip(&runs) {
+        // Q is the plain mean of the record from 5 s on, to round-off.
+        let series: Vec<saltation::run_files::SeriesRow> =
+            saltation::io::read_rows(&merged.join("series").join(format!("{}.csv", row.case)))
+                .unwrap();
+        let part: Vec<f64> = series
+            .iter()
+            .filter(|s| s.time >= 5.0)
+            .map(|s| s.q)
+            .collect();
+        let mean = part.iter().sum::<f64>() / part.len() as f64;
+        let o = &row.outputs;
+        assert!((o.q / mean - 1.0).abs() < 1e-12, "{} against {mean}", o.q);
+        assert!((o.window_start_s - 5.0).abs() < 0.5, "{}", o.window_start_s);
+        // The standard error is below the spread, and the run's own last
+        // window (2 s) is a different mean.
+        assert!(o.q_se > 0.0 && o.q_se < o.q_sd, "{o:?}");
+        assert_ne!(o.q, run.outputs.q);
+        // What the record does not hold stays the run's own.
+        assert_eq!(o.z95_m, run.outputs.z95_m);
+        assert_eq!(o.simulated_s, run.outputs.simulated_s);
+        assert!(o.steady.is_some());
+    }
+    // `auto` finds a start in the record's first half.
+    let auto = dir.path().join("auto");
+    let o = merge(&["--window", "auto"], &auto);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for row in saltation::run_files::table::read_case_rows(&auto.join("table.csv")).unwrap() {
+        let start = row.outputs.window_start_s;
+        assert!((0.0..=15.0).contains(&start), "{start}");
+    }
+    // Bad requests: one line each, naming what is wrong.
+    for (extra, to, words) in [
+        (
+            vec!["--window", "29.9"],
+            dir.path().join("x1"),
+            vec!["c0000.csv", "holds 1 samples", "at least 20"],
+        ),
+        (
+            vec!["--window", "soon"],
+            dir.path().join("x2"),
+            vec!["--window soon", "auto"],
+        ),
+        (
+            vec!["--window", "auto"],
+            out.clone(),
+            vec!["--out must be another directory"],
+        ),
+    ] {
+        let o = merge(&extra, &to);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{extra:?} accepted");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        for w in words {
+            assert!(err.contains(w), "{err} lacks {w}");
+        }
+    }
+    // Another sweep file than the directory's: refused by fingerprint.
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, short_sweep("0.4, 0.5", 3)).unwrap();
+    let o = saltation()
+        .arg("merge")
+        .arg(&out)
+        .arg("--out")
+        .arg(dir.path().join("x3"))
+        .arg("--sweep")
+        .arg(&other)
+        .args(["--window", "auto"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("different sweep") && err.contains("--sweep"),
+        "{err}"
+    );
+}

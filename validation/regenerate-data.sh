@@ -32,6 +32,11 @@ $bin calibrate data/column-calibration/les-table.csv --exclude c0000 \
   --sweep validation/sweeps/column-on-les-grid.toml --out data/column-calibration
 $bin calibrate data/column-calibration-with-c0000/les-table.csv \
   --sweep validation/sweeps/column-on-les-grid.toml --out data/column-calibration-with-c0000
+# The LES table's finished cases re-averaged over the long part of their
+# records (seconds; data/les-table itself grows in the background sweep,
+# validation/les-sweep-background.sh).
+rm -rf data/les-table-long
+$bin merge data/les-table --out data/les-table-long --partial --window auto
 if [ "${1:-}" = "--les" ]; then
   # Not removed first: finished cases are kept and the sweep resumes.
   $bin sweep validation/sweeps/les.toml --out data/les-sweep

@@ -49,6 +49,9 @@ pub const OUTPUT_COLUMNS: &[OutputColumn] = &[
     col("Q_total_kg_m_s", "q_total"),
     col("suspended_fraction", "suspended_fraction"),
     col("parcel_mass_kg", "parcel_mass"),
+    col("Q_se_kg_m_s", "Q_se"),
+    col("u_star_eq_se_m_s", "u_star_eq_se"),
+    col("window_start_s", "window_start_s"),
 ];
 
 /// The outputs of one case as the sweep table holds them ([`OUTPUT_COLUMNS`];
@@ -107,6 +110,12 @@ pub struct CaseOutputs {
     pub suspended_fraction: f64,
     #[serde(rename = "parcel_mass_kg", with = "sci_or_nan", default = "nan")]
     pub parcel_mass: f64,
+    #[serde(rename = "Q_se_kg_m_s", with = "sci_or_nan", default = "nan")]
+    pub q_se: f64,
+    #[serde(rename = "u_star_eq_se_m_s", with = "sci_or_nan", default = "nan")]
+    pub u_star_eq_se: f64,
+    #[serde(with = "sci_or_nan", default = "nan")]
+    pub window_start_s: f64,
 }
 
 fn nan() -> f64 {
@@ -188,6 +197,9 @@ impl CaseOutputs {
             q_total: s.q_total,
             suspended_fraction: s.suspended_fraction,
             parcel_mass: s.parcel_mass,
+            q_se: s.q_se,
+            u_star_eq_se: s.u_star_eq_se,
+            window_start_s: s.window_start_s,
         }
     }
 
@@ -297,6 +309,9 @@ mod tests {
             q_total: 0.0142,
             suspended_fraction: 0.0,
             parcel_mass: 1.4e-5,
+            q_se: 4.1e-4,
+            u_star_eq_se: 2e-4,
+            window_start_s: 420.0,
         }
     }
 

@@ -35,7 +35,7 @@ pub const SUMMARY_FIELDS: &[(&str, &str, &str)] = &[
     (
         "Q_se",
         "kg m-1 s-1",
-        "standard error of the window mean of Q, by batch means of the window's 10 blocks",
+        "standard error of the window mean of Q (batch means of the window's 10 blocks; after merge --window, from the autocorrelation time)",
     ),
     (
         "q_total",
@@ -61,7 +61,7 @@ pub const SUMMARY_FIELDS: &[(&str, &str, &str)] = &[
     (
         "u_star_eq_se",
         "m s-1",
-        "standard error of the window mean of u*,s, by batch means of the window's 10 blocks",
+        "standard error of the window mean of u*,s (batch means of the window's 10 blocks; after merge --window, from the autocorrelation time)",
     ),
     (
         "u_star_eq_log",
@@ -92,7 +92,12 @@ pub const SUMMARY_FIELDS: &[(&str, &str, &str)] = &[
     (
         "time_to_steady_s",
         "s",
-        "time after erosion when the run first tested steady",
+        "time after erosion when the run first tested steady (after merge --window: the window's start, where steady)",
+    ),
+    (
+        "window_start_s",
+        "s",
+        "time after erosion at which the averaging window of the means began",
     ),
     (
         "simulated_s",
@@ -216,6 +221,11 @@ pub struct Summary {
     pub time_to_steady_s: Option<f64>,
     /// Simulated time after erosion began [s].
     pub simulated_s: f64,
+    /// Time after erosion at which the window of the means began [s]
+    /// (`simulated_s` less the window's completed blocks). (Absent from
+    /// summaries written before it existed: read as 0.)
+    #[serde(default)]
+    pub window_start_s: f64,
     /// Heights below which 50 % and 95 % of q travels [m].
     pub z50_m: f64,
     pub z95_m: f64,
@@ -1219,6 +1229,7 @@ fn run_simulation_primed<F: Flow>(
         steady: window.steady,
         time_to_steady_s: stats.steady_since,
         simulated_s: sim.time_since_erosion(),
+        window_start_s: stats.window_start(),
         z50_m: height_below(&tops, &q_dz, 0.5),
         z95_m: height_below(&tops, &q_dz, 0.95),
         near_bed_speed: window.near_bed_speed,

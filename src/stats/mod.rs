@@ -8,6 +8,8 @@
 //! c = Σ m_n / (L_x L_y Δz_k), ⟨u_p⟩ = Σ m_n u_n / Σ m_n, q = Σ m_n u_n / (L_x L_y Δz_k),
 //! and Q = Σ over parcels below H_Q of m_n u_n / (L_x L_y) = ∫₀^{H_Q} q dz.
 
+pub mod record;
+
 use crate::flow::Flow;
 use crate::grains::Parcels;
 use crate::numerics::CompensatedSum;
@@ -378,6 +380,13 @@ impl Statistics {
     /// Whether a full window of blocks has been completed.
     pub fn window_complete(&self) -> bool {
         self.completed >= BLOCKS_PER_WINDOW
+    }
+
+    /// Time after erosion at which the window of [`Statistics::window`]
+    /// begins [s]: its oldest completed block's start.
+    pub fn window_start(&self) -> f64 {
+        let blocks = self.completed.min(BLOCKS_PER_WINDOW);
+        self.block_start - blocks as f64 * self.block_length
     }
 
     /// Number of blocks completed since erosion began.

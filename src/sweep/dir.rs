@@ -227,7 +227,7 @@ pub fn write_case(dir: &Path, header: &[String], id: &str, row: &[String]) -> Re
 #[derive(Debug, Clone, PartialEq)]
 pub enum CaseStatus {
     /// Finished: its row.
-    Done(crate::run_files::table::CaseOutputs),
+    Done(Box<crate::run_files::table::CaseOutputs>),
     /// In progress: how far its last checkpoint had got.
     Running(crate::sim::checkpoint::CheckpointProgress),
     /// Failed (in `failed.csv`), with the error recorded.
@@ -266,7 +266,7 @@ pub fn status(
         let state = if row.is_file() {
             let rows = crate::run_files::table::read_case_rows(&row)?;
             match rows.into_iter().next() {
-                Some(r) => CaseStatus::Done(r.outputs),
+                Some(r) => CaseStatus::Done(Box::new(r.outputs)),
                 None => CaseStatus::Pending,
             }
         } else if checkpoint.is_file() {
@@ -442,10 +442,31 @@ pub fn table_netcdf(csv_text: &str, csv_path: &Path) -> Result<NetcdfFile, IoErr
     Ok(nc)
 }
 
+/// The sweep file a sweep directory was made from, as its manifest names it
+/// (the path the `sweep` command was given).
+pub fn sweep_source(dir: &Path) -> Result<String, IoError> {
+    Ok(read_manifest(dir)?.source)
+}
+
+/// Re-average every merged case over the long part of its record
+/// ([`super::long_window`]): the sweep the cases came from (for each case's
+/// air density, imposed u\* and steady tolerance) and where the window starts.
+pub struct Rewindow<'a> {
+    pub sweep: &'a super::Sweep,
+    pub start: super::long_window::WindowStart,
+}
+
 /// Join shard directories of one sweep into `out`. Every shard must hold the
 /// same sweep; a case found in two shards must have the same row (apart from
-/// its wall time). Returns the number of cases and the missing ones.
-pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>), IoError> {
+/// its wall time). With `rewindow`, each case's statistics are taken again
+/// over the long part of its record (`series/<id>.csv`, copied to `out`),
+/// and `out` must be none of `dirs` (their rows are the runs' own). Returns
+/// the number of cases and the missing ones.
+pub fn merge_sweeps(
+    dirs: &[PathBuf],
+    out: &Path,
+    rewindow: Option<&Rewindow>,
+) -> Result<(usize, Vec<String>), IoError> {
     let first = dirs.first().ok_or_else(|| IoError::Format {
         path: out.display().to_string(),
         reason: "nothing to merge: name at least one sweep directory".into(),
@@ -461,6 +482,9 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
             .collect()
     };
     let mut rows: std::collections::BTreeMap<String, Vec<String>> =
+        std::collections::BTreeMap::new();
+    // The directory each case was taken from (its series is there).
+    let mut source_dir: std::collections::BTreeMap<String, &Path> =
         std::collections::BTreeMap::new();
     for d in dirs {
         let m = read_manifest(d)?;
@@ -489,10 +513,49 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
                 }
                 continue;
             }
+            source_dir.insert(id.clone(), d);
             rows.insert(id, row);
         }
     }
     let same_dir = dirs.iter().any(|d| d == out);
+    if let Some(rw) = rewindow {
+        if same_dir {
+            return Err(IoError::Format {
+                path: out.display().to_string(),
+                reason: "--window re-averages the cases into a new table: --out must be another directory than the sweep's".into(),
+            });
+        }
+        if rw.sweep.fingerprint() != manifest.fingerprint {
+            return Err(IoError::Format {
+                path: first.join("sweep.json").display().to_string(),
+                reason: format!(
+                    "made from a different sweep (fingerprint {}) than {} ({}): name the sweep file with --sweep, with the --set it was run with",
+                    manifest.fingerprint,
+                    rw.sweep.source,
+                    rw.sweep.fingerprint()
+                ),
+            });
+        }
+        for (id, row) in rows.iter_mut() {
+            let from = case_series_path(source_dir[id], id);
+            let case =
+                rw.sweep
+                    .cases
+                    .iter()
+                    .find(|c| &c.id == id)
+                    .ok_or_else(|| IoError::Format {
+                        path: from.display().to_string(),
+                        reason: format!("case {id} is not a case of {}", rw.sweep.source),
+                    })?;
+            rewindow_row(&header, row, &from, case, rw.start)?;
+            let to = case_series_path(out, id);
+            let bytes = fs::read(&from).map_err(io_err(&from))?;
+            if let Some(parent) = to.parent() {
+                fs::create_dir_all(parent).map_err(io_err(parent))?;
+            }
+            write_atomic(&to, &bytes)?;
+        }
+    }
     if !same_dir {
         // `out` must be new, empty or hold this same sweep: never another
         // sweep's manifest, cases and table mixed with these.
@@ -508,6 +571,41 @@ pub fn merge_sweeps(dirs: &[PathBuf], out: &Path) -> Result<(usize, Vec<String>)
         .collect();
     let missing = write_sweep_table(out, &header, &expected)?;
     Ok((rows.len(), missing))
+}
+
+/// Replace the cells of `row` (in `header` order) that the long window of
+/// the case's record at `series` sets ([`super::long_window::LongWindow::cells`]).
+fn rewindow_row(
+    header: &[String],
+    row: &mut [String],
+    series: &Path,
+    case: &super::Case,
+    start: super::long_window::WindowStart,
+) -> Result<(), IoError> {
+    let record: Vec<crate::run_files::SeriesRow> = crate::io::read_rows(series)?;
+    let model = header
+        .iter()
+        .position(|h| h == "model")
+        .map_or("", |i| row[i].as_str());
+    let scene = &case.scene;
+    let window = super::long_window::long_window(
+        &record,
+        start,
+        scene.fluid.density,
+        scene.forcing.u_star,
+        scene.run.steady_tolerance,
+        model != "prescribed",
+    )
+    .map_err(|reason| IoError::Format {
+        path: series.display().to_string(),
+        reason,
+    })?;
+    for (name, cell) in window.cells() {
+        if let Some(i) = header.iter().position(|h| h == name) {
+            row[i] = cell;
+        }
+    }
+    Ok(())
 }
 
 /// The cases of one shard of a sweep in a directory: all of the shard's

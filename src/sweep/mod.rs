@@ -31,6 +31,7 @@
 //! ```
 
 pub mod dir;
+pub mod long_window;
 
 use crate::scene::{FlowModel, Scene, SceneError, Switch};
 use crate::sim::driver::resolve_model;

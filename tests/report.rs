@@ -171,12 +171,14 @@ fn the_report_compares_every_les_case_with_the_column_case_of_its_bed_and_u_star
         // Same u*,eq in both: the grains' share of the stress is the same, and
         // is 1 − (u*,eq/u*)² (the steady bed balance), with A = ½ (1 − s)/s.
         let cells: Vec<&str> = r.split('|').map(str::trim).collect();
-        let (u_star, u_eq): (f64, f64) = (cells[1].parse().unwrap(), cells[8].parse().unwrap());
+        let (u_star, u_eq): (f64, f64) = (cells[1].parse().unwrap(), cells[9].parse().unwrap());
         let air = (u_eq / u_star).powi(2);
-        let share: f64 = cells[14].parse().unwrap();
+        let share: f64 = cells[15].parse().unwrap();
         assert!((share - (1.0 - air)).abs() < 1e-3, "{r}");
-        assert_eq!(cells[15], "+0.0", "Δshare: {r}");
-        let a: f64 = cells[16].parse().unwrap();
+        assert_eq!(cells[16], "+0.0", "Δshare: {r}");
+        // These LES rows come from runs' own windows: no standard error of Q.
+        assert_eq!(cells[6], "–", "se(Q): {r}");
+        let a: f64 = cells[17].parse().unwrap();
         assert!((a - 0.5 * (1.0 - air) / air).abs() < 0.06, "{r}");
     }
     assert!(
@@ -208,7 +210,7 @@ fn the_report_compares_every_les_case_with_the_column_case_of_its_bed_and_u_star
             })
             .map(|g| g[gcol("Q_kg_m_s")].parse::<f64>().unwrap())
             .expect("the LES-grid row of the case");
-        assert_eq!(cells[6], format!("{expected:.5}"), "{r}");
+        assert_eq!(cells[7], format!("{expected:.5}"), "{r}");
     }
     assert!(out.join("plots/les_vs_column_cases.svg").exists());
     let share = std::fs::read_to_string(out.join("plots/les_vs_column_share.svg")).unwrap();
@@ -349,14 +351,14 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
     // u* = 0.5 row (coarse), whose column is the table's only row of it.
     let paired = cells(group("columns"));
     assert_eq!(paired.len(), 3, "{cases}");
-    assert_eq!([&paired[0][7], &paired[0][13]], ["-3.8 %", "–"], "{cases}");
+    assert_eq!([&paired[0][8], &paired[0][14]], ["-3.8 %", "–"], "{cases}");
     assert_eq!(
-        [&paired[1][7], &paired[1][13]],
+        [&paired[1][8], &paired[1][14]],
         ["+20.0 %", "+0.0 %"],
         "{cases}"
     );
     assert_eq!(
-        [&paired[2][7], &paired[2][13]],
+        [&paired[2][8], &paired[2][14]],
         ["+800.0 %", "–"],
         "{cases}"
     );

@@ -50,6 +50,10 @@ pub struct CaseComparison {
     /// The sweep table the column row comes from (several column tables, e.g.
     /// on the column's own grid and on the LES's, are each compared).
     pub column_table: String,
+    /// The standard error of the LES's Q (`Q_se_kg_m_s`, e.g. of a table
+    /// re-averaged by `merge --window`), NaN where its table lacks it: a ΔQ
+    /// within about two of it is no evidence of a difference.
+    pub les_q_se: f64,
 }
 
 /// Every LES row of the sweep tables paired with the column row of the same
@@ -60,6 +64,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
         key: [f64; 4],
         model: String,
         values: [f64; 3],
+        q_se: f64,
         log_height: f64,
         /// [`first_node`] of the row.
         first_node: f64,
@@ -74,6 +79,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
                 key: case_key(row),
                 model: o.model.clone(),
                 values: [o.q, o.u_star_eq, o.u_star_eq_log],
+                q_se: o.q_se,
                 log_height: o.log_law_height_m,
                 first_node,
                 table: sw.name.clone(),
@@ -112,6 +118,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
                     column: c.values,
                     log_heights: [l.log_height, c.log_height],
                     column_table: table.to_string(),
+                    les_q_se: l.q_se,
                 });
             }
         }
@@ -330,6 +337,7 @@ mod tests {
             column: [0.01, column_eq, f64::NAN],
             log_heights: [f64::NAN; 2],
             column_table: String::new(),
+            les_q_se: f64::NAN,
         }
     }
 

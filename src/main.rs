@@ -855,7 +855,8 @@ fn cmd_merge(
     sweep_file: Option<PathBuf>,
     set: Vec<String>,
 ) -> Result<()> {
-    use saltation::sweep::{self, long_window::WindowStart, Sweep};
+    use saltation::stats::record::WindowStart;
+    use saltation::sweep::{self, Sweep};
     if window.is_none() && (sweep_file.is_some() || !set.is_empty()) {
         anyhow::bail!(
             "--sweep and --set name the sweep for --window; without --window they do nothing"

@@ -106,6 +106,21 @@ fn malformed_inputs_fail_with_one_line_naming_key_value_and_range() {
         (
             vec![
                 "--set".into(),
+                "run.averaging=record".into(),
+                "--set".into(),
+                "run.duration=8".into(),
+                "--set".into(),
+                "run.window=2".into(),
+            ],
+            vec!["run.duration", "8", "at least 10 s", "run.averaging"],
+        ),
+        (
+            vec!["--set".into(), "run.averaging=tail".into()],
+            vec!["run.averaging", "tail", "window", "record"],
+        ),
+        (
+            vec![
+                "--set".into(),
                 "bed.diameter_sd=1e-4".into(),
                 "--set".into(),
                 "bed.min_diameter=3e-4".into(),

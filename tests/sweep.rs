@@ -999,3 +999,44 @@ fn merge_window_re_averages_each_case_over_its_record() {
         "{err}"
     );
 }
+
+#[test]
+fn a_run_averaged_over_its_record_is_what_merge_window_auto_makes_of_its_case() {
+    // run.averaging = "record": the run's own means, errors, steady flag and
+    // window start are those `merge --window auto` takes from its series.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("record.toml");
+    std::fs::write(
+        &file,
+        "set = [\"run.averaging=record\", \"run.window=2\", \"run.duration=40\", \"numerics.parcel_mass=2e-3\", \"numerics.dt=4e-3\"]\n\
+         seed = 5\n[axes]\n\"forcing.u_star\" = [0.4, 0.6]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("sweep");
+    let o = sweep(&file, &out, &["--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let merged = dir.path().join("merged");
+    let o = saltation()
+        .arg("merge")
+        .arg(&out)
+        .arg("--out")
+        .arg(&merged)
+        .args(["--window", "auto"])
+        .arg("--sweep")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let runs = table_without_wall_time(&out);
+    let again = table_without_wall_time(&merged);
+    assert_eq!(runs, again);
+    // And the runs stopped when their records tested steady, before 40 s.
+    let rows = saltation::run_files::table::read_case_rows(&out.join("table.csv")).unwrap();
+    for r in &rows {
+        let o = &r.outputs;
+        assert_eq!(o.steady, Some(true), "{o:?}");
+        assert!(o.simulated_s < 39.0 && o.time_to_steady_s == Some(o.simulated_s));
+        assert!(o.window_start_s >= 0.0 && o.window_start_s < 0.5 * o.simulated_s);
+        assert!(o.q_se > 0.0 && o.q_se < o.q_sd);
+    }
+}

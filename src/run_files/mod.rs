@@ -149,6 +149,30 @@ impl SeriesRow {
             seen_wind_ratio: s.seen_wind_ratio.unwrap_or(f64::NAN),
         }
     }
+
+    /// The sample this row records (the inverse of [`SeriesRow::of`]; a
+    /// NaN seen-wind ratio, not recorded, is `None`).
+    pub fn sample(&self) -> Sample {
+        Sample {
+            time: self.time,
+            mass_aloft: self.mass_aloft,
+            q_integrated: self.q,
+            q_total: self.q_total,
+            mass_above_flux_top: self.mass_above_flux_top,
+            u_star_s: self.u_star_s,
+            u_star_log: self.u_star_log,
+            entrainment_flux: self.entrainment_flux,
+            splash_flux: self.splash_flux,
+            deposition_flux: self.deposition_flux,
+            exit_flux: self.exit_flux,
+            grain_stress: self.grain_stress,
+            parcels: self.parcels as usize,
+            seen_wind_ratio: self
+                .seen_wind_ratio
+                .is_finite()
+                .then_some(self.seen_wind_ratio),
+        }
+    }
 }
 
 /// One row of `wind_profile.csv`: the mean wind at one height, before
@@ -210,17 +234,10 @@ pub fn write_thinned_series(
     series: &[crate::stats::Sample],
     spacing: f64,
 ) -> Result<(), IoError> {
-    let mut rows = Vec::new();
-    let mut next = f64::NEG_INFINITY;
-    // Sample times are sums of steps, a little off the multiples they aim
-    // at: a sample within the slack of one belongs to it.
-    let slack = 1e-6 * spacing;
-    for s in series {
-        if spacing <= 0.0 || s.time + slack >= next {
-            rows.push(SeriesRow::of(s));
-            next = ((s.time + slack) / spacing).floor() * spacing + spacing;
-        }
-    }
+    let rows: Vec<SeriesRow> = crate::stats::record::thinned(series, spacing)
+        .iter()
+        .map(SeriesRow::of)
+        .collect();
     if let Some(parent) = path.parent() {
         fs::create_dir_all(parent).map_err(io_err(parent))?;
     }

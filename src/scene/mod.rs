@@ -278,6 +278,21 @@ pub struct NumericsSection {
     pub random: RandomDraws,
 }
 
+/// The shortest run whose record can be averaged (`run.averaging =
+/// "record"`) [s]: `stats::record::MIN_WINDOW_SAMPLES` samples at
+/// `stats::record::RECORD_SPACING` (a test there holds the two together).
+pub const MIN_RECORD_SPAN: f64 = 10.0;
+
+/// What the summary's means and the steady test cover (`run.averaging`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Averaging {
+    /// The last `run.window`, in ten blocks (`stats::Statistics::window`).
+    Window,
+    /// The longest steady tail of the whole record (`stats::record::record_window`).
+    Record,
+}
+
 /// Where the random draws come from (`numerics.random`; src/random.rs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -296,6 +311,7 @@ pub struct RunSection {
     pub window: f64,
     pub stop_when_steady: bool,
     pub steady_tolerance: f64,
+    pub averaging: Averaging,
     pub checkpoint_interval: f64,
     pub max_parcels: i64,
 }
@@ -713,6 +729,17 @@ impl Scene {
                 expected: format!(
                     "a window no longer than run.duration = {} s",
                     spec::fmt_num(self.run.duration)
+                ),
+            });
+        }
+        let record_span = MIN_RECORD_SPAN;
+        if self.run.averaging == Averaging::Record && self.run.duration < record_span {
+            return Err(SceneError::Invalid {
+                key: "run.duration".into(),
+                value: spec::fmt_num(self.run.duration),
+                expected: format!(
+                    "at least {} s with run.averaging = \"record\" (20 samples of its 0.5 s record)",
+                    spec::fmt_num(record_span)
                 ),
             });
         }

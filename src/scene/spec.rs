@@ -609,6 +609,13 @@ pub const KEYS: &[KeySpec] = &[
         "steady: over the last two windows, the straight-line drift of mass aloft, Q and u*,s (block means, 10 blocks a window) plus one standard error of it is within this fraction of the mean, and the bed momentum balance closes to this fraction"
     ),
     key!(
+        "run.averaging",
+        Str("window"),
+        "-",
+        Choice(&["window", "record"]),
+        "what the summary's means and the steady test cover: window (the last run.window; steady when the last two windows are free of drift) or record (the whole record thinned to 0.5 s, from the earliest start in its first half whose window, at least two run.window long, has a mean that drifts by less than run.steady_tolerance counting one standard error, holds at least 10 independent samples, and closes the bed momentum balance; standard errors from the record's autocorrelation time; needs run.duration >= 10 s; docs/model.md 7.5a)"
+    ),
+    key!(
         "run.checkpoint_interval",
         Float(0.0),
         "s",

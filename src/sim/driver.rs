@@ -1206,7 +1206,7 @@ fn run_simulation_primed<F: Flow>(
     sim.flow.sum_over_ranks(&mut launched);
     let launched = launched[0] + launched[1];
     let residual = sim.mass_budget_residual(initial_mass);
-    let summary = Summary {
+    let mut summary = Summary {
         q: window.q.mean,
         q_sd: window.q.sd,
         q_se: window.q_se,
@@ -1250,6 +1250,9 @@ fn run_simulation_primed<F: Flow>(
         wall_time_last_segment_s: started.elapsed().as_secs_f64(),
         version: env!("CARGO_PKG_VERSION").to_string(),
     };
+    if stats_cover_record(scene) {
+        record_means(&mut summary, &stats);
+    }
     let wind_profile = heights
         .iter()
         .zip(wind_before.iter().zip(&wind_end))
@@ -1265,6 +1268,42 @@ fn run_simulation_primed<F: Flow>(
         },
         sim,
     ))
+}
+
+/// Whether the scene's summary means cover the record (`run.averaging =
+/// "record"`) rather than the last window.
+fn stats_cover_record(scene: &Scene) -> bool {
+    scene.run.averaging == crate::scene::Averaging::Record
+}
+
+/// The summary's means, spreads and standard errors, its steady flag and
+/// window start, and the bed's grain stress, taken over the record's longest
+/// steady tail ([`Statistics::record`]; docs/model.md §7.5a). The profiles,
+/// z50, z95, the near-bed speed, the parcels and the seen-wind ratio stay the
+/// last window's. A record too short to average (a run stopped early) keeps
+/// the window's means and is not steady.
+fn record_means(summary: &mut Summary, stats: &Statistics) {
+    let Some(r) = stats.record() else {
+        summary.steady = false;
+        return;
+    };
+    summary.q = r.q.mean;
+    summary.q_sd = r.q.sd;
+    summary.q_se = r.q.se;
+    summary.u_star_eq = r.u_star_s.mean;
+    summary.u_star_eq_sd = r.u_star_s.sd;
+    summary.u_star_eq_se = r.u_star_s.se;
+    if let Some(l) = &r.u_star_log {
+        summary.u_star_eq_log = l.mean;
+        summary.u_star_eq_log_sd = l.sd;
+    }
+    summary.mass_aloft = r.mass_aloft.mean;
+    summary.mass_aloft_sd = r.mass_aloft.sd;
+    summary.q_total = r.q_total;
+    summary.suspended_fraction = r.suspended_fraction;
+    summary.grain_stress_bed = r.grain_stress;
+    summary.steady = r.steady;
+    summary.window_start_s = r.start_s;
 }
 
 #[cfg(test)]

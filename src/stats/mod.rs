@@ -39,7 +39,7 @@ pub trait Observer<F: Flow> {
 }
 
 /// One sample of the time series.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
     /// Time since the bed became erodible [s] (negative during spin-up).
     pub time: f64,
@@ -298,6 +298,11 @@ pub struct Statistics {
     /// before it existed: the drift over the window span alone.)
     #[serde(default)]
     adjustment_time: f64,
+    /// `run.averaging = "record"`: the steady test and the final means are
+    /// the record's ([`Statistics::record`]). (False in checkpoints written
+    /// before it existed.)
+    #[serde(default)]
+    record_averaging: bool,
 }
 
 /// The slowest adjustment time of a scene [s]: for grains carried in
@@ -364,6 +369,7 @@ impl Statistics {
             steady_since: None,
             shift: None,
             adjustment_time: adjustment_time(scene),
+            record_averaging: scene.run.averaging == crate::scene::Averaging::Record,
         }
     }
 
@@ -570,8 +576,30 @@ impl Statistics {
         })
     }
 
-    /// Whether the run is steady (false before [`STEADY_WINDOWS`] windows exist).
+    /// The statistics of the record so far, thinned to
+    /// [`record::RECORD_SPACING`], over its longest steady tail
+    /// ([`record::record_window`] from [`record::WindowStart::Equilibrated`]);
+    /// `None` while it holds too few samples.
+    pub fn record(&self) -> Option<record::RecordWindow> {
+        let kept = record::thinned(&self.series, record::RECORD_SPACING);
+        let test = record::SteadyTest {
+            air_density: self.air_density,
+            u_star: self.imposed_stress.sqrt(),
+            tolerance: self.tolerance,
+            two_way: self.check_momentum_balance,
+            min_span: (STEADY_WINDOWS * BLOCKS_PER_WINDOW) as f64 * self.block_length,
+        };
+        record::record_window(&kept, record::WindowStart::Equilibrated, &test).ok()
+    }
+
+    /// Whether the run is steady: with `run.averaging = "window"` (false
+    /// before [`STEADY_WINDOWS`] windows exist) the drift test of the blocks
+    /// and the momentum balance; with `"record"` the record's steady tail
+    /// ([`Statistics::record`]).
     pub fn is_steady(&self) -> bool {
+        if self.record_averaging {
+            return self.record().is_some_and(|w| w.steady);
+        }
         self.completed >= STEADY_WINDOWS * BLOCKS_PER_WINDOW
             && self.window_is_flat()
             && (!self.check_momentum_balance || self.momentum_balance_closes())

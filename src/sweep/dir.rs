@@ -453,7 +453,7 @@ pub fn sweep_source(dir: &Path) -> Result<String, IoError> {
 /// air density, imposed u\* and steady tolerance) and where the window starts.
 pub struct Rewindow<'a> {
     pub sweep: &'a super::Sweep,
-    pub start: super::long_window::WindowStart,
+    pub start: crate::stats::record::WindowStart,
 }
 
 /// Join shard directories of one sweep into `out`. Every shard must hold the
@@ -580,27 +580,20 @@ fn rewindow_row(
     row: &mut [String],
     series: &Path,
     case: &super::Case,
-    start: super::long_window::WindowStart,
+    start: crate::stats::record::WindowStart,
 ) -> Result<(), IoError> {
     let record: Vec<crate::run_files::SeriesRow> = crate::io::read_rows(series)?;
     let model = header
         .iter()
         .position(|h| h == "model")
         .map_or("", |i| row[i].as_str());
-    let scene = &case.scene;
-    let window = super::long_window::long_window(
-        &record,
-        start,
-        scene.fluid.density,
-        scene.forcing.u_star,
-        scene.run.steady_tolerance,
-        model != "prescribed",
-    )
-    .map_err(|reason| IoError::Format {
-        path: series.display().to_string(),
-        reason,
-    })?;
-    for (name, cell) in window.cells() {
+    let window =
+        super::long_window::long_window(&record, start, &case.scene, model != "prescribed")
+            .map_err(|reason| IoError::Format {
+                path: series.display().to_string(),
+                reason,
+            })?;
+    for (name, cell) in super::long_window::cells(&window) {
         if let Some(i) = header.iter().position(|h| h == name) {
             row[i] = cell;
         }
@@ -739,7 +732,7 @@ fn error_chain(e: &dyn std::error::Error) -> String {
 /// Seconds between the samples a case's series keeps ([`case_series_path`]):
 /// 480 rows for a 240 s LES case, enough to see its drift and its slow
 /// oscillations (periods of minutes on the laptop grid, README).
-pub const CASE_SERIES_SPACING: f64 = 0.5;
+pub const CASE_SERIES_SPACING: f64 = crate::stats::record::RECORD_SPACING;
 
 /// Where a finished case's time series goes: `series/<id>.csv` (the columns
 /// of a run's `timeseries.csv`, thinned to one sample per

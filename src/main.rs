@@ -79,7 +79,9 @@ enum Command {
         quiet: bool,
         /// Run nothing: list each case of the sweep in --out as done (with
         /// its Q, u*,eq and steady flag), in progress (how far its last
-        /// checkpoint got), failed or pending.
+        /// checkpoint got, and its record so far: Q and u*,eq over the
+        /// record's longest steady tail, whether that is steady, and the
+        /// standard error of Q; docs/model.md §7.5a), failed or pending.
         #[arg(long)]
         status: bool,
     },
@@ -466,8 +468,20 @@ fn print_sweep_status(sweep: &saltation::sweep::Sweep, out: &std::path::Path) ->
             }
             CaseStatus::Running(p) => {
                 counts[1] += 1;
+                // The record so far: its mean over its longest steady tail.
+                let record = match &p.record {
+                    Some(r) => format!(
+                        " {:>14.5e} {:>13.4} {:>6}   (record from {:.0} s, se(Q) {:.1} %; ",
+                        r.q.mean,
+                        r.u_star_s.mean,
+                        if r.steady { "yes" } else { "no" },
+                        r.start_s,
+                        100.0 * r.q.se / r.q.mean.abs().max(f64::MIN_POSITIVE),
+                    ),
+                    None => "   (".to_string(),
+                };
                 say!(
-                    "{id:<8} {:<8} {:>9.1} {:>10.0}   ({} parcels, step {})",
+                    "{id:<8} {:<8} {:>9.1} {:>10.0}{record}{} parcels, step {})",
                     "running",
                     p.time_since_erosion,
                     p.wall_time_s,

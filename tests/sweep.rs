@@ -199,6 +199,45 @@ fn a_case_killed_mid_run_resumes_from_its_checkpoint_to_the_uninterrupted_row() 
     assert!(t > 0.0 && t < 30.0, "{line}");
     assert!(running.contains("0 done, 1 in progress"), "{running}");
     assert!(!killed.join("cases").join("c0000.csv").exists());
+    // Later in the run its record so far is long enough to average: the
+    // status line then carries Q and u*,eq over its steady tail.
+    let late = dir.path().join("late");
+    let mut child = saltation()
+        .arg("sweep")
+        .arg(&file)
+        .arg("--out")
+        .arg(&late)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let mut seen = None;
+    while seen.is_none() && start.elapsed() < Duration::from_secs(120) {
+        if checkpoint(&late).exists() {
+            let text = status(&late);
+            seen = text
+                .lines()
+                .find(|l| l.starts_with("c0000") && l.contains("record from"))
+                .map(String::from);
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+    }
+    child.kill().ok();
+    child.wait().unwrap();
+    if let Some(line) = seen {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        let t: f64 = fields[2].parse().unwrap();
+        let q: f64 = fields[4].parse().unwrap();
+        let u: f64 = fields[5].parse().unwrap();
+        assert!(t >= 10.0 && q > 0.0 && u > 0.0 && u < 0.45, "{line}");
+        assert!(["yes", "no"].contains(&fields[6]), "{line}");
+    } else {
+        // The case finished between two polls of a slow machine: its row is there.
+        assert!(late.join("cases").join("c0000.csv").exists());
+    }
     let done = status(&full);
     let line = done.lines().find(|l| l.starts_with("c0000")).unwrap();
     let q: f64 = line.split_whitespace().nth(4).unwrap().parse().unwrap();

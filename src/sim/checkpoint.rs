@@ -157,6 +157,9 @@ pub struct CheckpointProgress {
     pub steps: u64,
     pub parcels: usize,
     pub wall_time_s: f64,
+    /// The statistics of the record so far over its longest steady tail
+    /// ([`Statistics::record`]); `None` while it is too short.
+    pub record: Option<crate::stats::record::RecordWindow>,
 }
 
 /// [`CheckpointProgress`] of an intact checkpoint (checked as [`verify`]
@@ -173,6 +176,7 @@ pub fn progress(bytes: &[u8]) -> Result<CheckpointProgress, CheckpointError> {
         steps: state.sim.steps,
         parcels: state.sim.parcels.len(),
         wall_time_s: state.wall_time_s,
+        record: state.stats.record(),
     })
 }
 

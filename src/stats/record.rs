@@ -239,7 +239,7 @@ impl std::str::FromStr for WindowStart {
 pub const MIN_WINDOW_SAMPLES: usize = 20;
 
 /// The statistics of a record over the window [start, end].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RecordWindow {
     /// Time after erosion at which the window starts, and at which the record ends [s].
     pub start_s: f64,

@@ -229,7 +229,7 @@ pub enum CaseStatus {
     /// Finished: its row.
     Done(Box<crate::run_files::table::CaseOutputs>),
     /// In progress: how far its last checkpoint had got.
-    Running(crate::sim::checkpoint::CheckpointProgress),
+    Running(Box<crate::sim::checkpoint::CheckpointProgress>),
     /// Failed (in `failed.csv`), with the error recorded.
     Failed(String),
     /// Not started, or started with no checkpoint yet.
@@ -275,7 +275,7 @@ pub fn status(
                 path: checkpoint.display().to_string(),
                 reason: e.to_string(),
             })?;
-            CaseStatus::Running(p)
+            CaseStatus::Running(Box::new(p))
         } else if let Some(e) = failed.get(&case.id) {
             CaseStatus::Failed(e.clone())
         } else {

@@ -132,23 +132,10 @@ fn case_files(dir: &Path) -> Result<std::collections::BTreeMap<String, CaseFile>
         let name = e.file_name().to_string_lossy().to_string();
         // Temporary files of interrupted writes start with a dot: not done.
         if let Some(id) = name.strip_suffix(".csv").filter(|_| !name.starts_with('.')) {
-            let text = fs::read_to_string(e.path()).map_err(io_err(&e.path()))?;
-            let bad = |err: csv::Error| IoError::Format {
-                path: e.path().display().to_string(),
-                reason: err.to_string(),
-            };
             // Header and one record, parsed as CSV (a quoted field may hold a
             // comma or a line break).
-            let mut reader = csv::Reader::from_reader(text.as_bytes());
-            let header: Vec<String> = reader
-                .headers()
-                .map_err(bad)?
-                .iter()
-                .map(str::to_string)
-                .collect();
-            let record = reader.into_records().next().transpose().map_err(bad)?;
-            if let Some(r) = record {
-                let row = r.iter().map(str::to_string).collect();
+            let (header, rows) = crate::io::read_csv(&e.path())?;
+            if let Some(row) = rows.into_iter().next() {
                 out.insert(id.to_string(), CaseFile { header, row });
             }
         }
@@ -293,22 +280,16 @@ fn read_failed(dir: &Path) -> Result<std::collections::BTreeMap<String, String>,
     if !path.is_file() {
         return Ok(out);
     }
-    let bad = |e: csv::Error| IoError::Format {
-        path: path.display().to_string(),
-        reason: e.to_string(),
-    };
-    let mut r = csv::Reader::from_path(&path).map_err(bad)?;
-    let header = r.headers().map_err(bad)?.clone();
+    let (header, rows) = crate::io::read_csv(&path)?;
     let (Some(c), Some(e)) = (
         header.iter().position(|h| h == "case"),
         header.iter().position(|h| h == "error"),
     ) else {
         return Ok(out);
     };
-    for rec in r.records() {
-        let rec = rec.map_err(bad)?;
+    for rec in rows {
         if let (Some(id), Some(err)) = (rec.get(c), rec.get(e)) {
-            out.insert(id.to_string(), err.to_string());
+            out.insert(id.clone(), err.clone());
         }
     }
     Ok(out)

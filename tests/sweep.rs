@@ -1034,7 +1034,7 @@ fn merge_window_re_averages_each_case_over_its_record() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(
-        err.contains("different sweep") && err.contains("--sweep"),
+        err.contains("another sweep") && err.contains("--sweep"),
         "{err}"
     );
 }

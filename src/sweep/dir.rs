@@ -88,13 +88,13 @@ fn claim_sweep_dir(
                 return write_atomic(&path, json.as_bytes());
             }
             if old.fingerprint != manifest.fingerprint {
-                return Err(IoError::Format {
-                    path: path.display().to_string(),
-                    reason: format!(
-                        "this directory holds another sweep (fingerprint {} from {}, this one {} from {}); use another --out",
-                        old.fingerprint, old.source, manifest.fingerprint, manifest.source
-                    ),
-                });
+                return Err(another_sweep(
+                    &path,
+                    &old,
+                    &manifest.fingerprint,
+                    &manifest.source,
+                    "; use another --out",
+                ));
             }
             Ok(())
         }
@@ -112,6 +112,46 @@ fn read_manifest(dir: &Path) -> Result<SweepManifest, IoError> {
         path: path.display().to_string(),
         reason: format!("not a sweep manifest: {e}"),
     })
+}
+
+/// The refusal of the sweep directory whose manifest at `path` is `found`,
+/// for a sweep of another fingerprint (`fingerprint`, from `source`); `hint`
+/// ends the line.
+fn another_sweep(
+    path: &Path,
+    found: &SweepManifest,
+    fingerprint: &str,
+    source: &str,
+    hint: &str,
+) -> IoError {
+    IoError::Format {
+        path: path.display().to_string(),
+        reason: format!(
+            "this directory holds another sweep (fingerprint {} from {}, this one {fingerprint} from {source}){hint}",
+            found.fingerprint, found.source
+        ),
+    }
+}
+
+/// Whether the directory `dir` with manifest `found` holds `sweep` (by its
+/// fingerprint, or the legacy one of versions up to 0.1.0); else the refusal.
+fn check_holds(
+    dir: &Path,
+    found: &SweepManifest,
+    sweep: &super::Sweep,
+    hint: &str,
+) -> Result<(), IoError> {
+    let fingerprint = sweep.fingerprint();
+    if found.fingerprint == fingerprint || found.fingerprint == sweep.legacy_fingerprint() {
+        return Ok(());
+    }
+    Err(another_sweep(
+        &dir.join("sweep.json"),
+        found,
+        &fingerprint,
+        &sweep.source,
+        hint,
+    ))
 }
 
 /// A finished case's file: its own header and its one row.
@@ -231,19 +271,7 @@ pub fn status(
     dir: &Path,
 ) -> Result<Vec<(String, CaseStatus)>, IoError> {
     if dir.join("sweep.json").exists() {
-        let m = read_manifest(dir)?;
-        if m.fingerprint != sweep.fingerprint() && m.fingerprint != sweep.legacy_fingerprint() {
-            return Err(IoError::Format {
-                path: dir.join("sweep.json").display().to_string(),
-                reason: format!(
-                    "this directory holds another sweep (fingerprint {} from {}, this one {} from {})",
-                    m.fingerprint,
-                    m.source,
-                    sweep.fingerprint(),
-                    sweep.source
-                ),
-            });
-        }
+        check_holds(dir, &read_manifest(dir)?, sweep, "")?;
     }
     let failed = read_failed(dir)?;
     let mut out = Vec::with_capacity(sweep.cases.len());
@@ -506,17 +534,12 @@ pub fn merge_sweeps(
                 reason: "--window re-averages the cases into a new table: --out must be another directory than the sweep's".into(),
             });
         }
-        if rw.sweep.fingerprint() != manifest.fingerprint {
-            return Err(IoError::Format {
-                path: first.join("sweep.json").display().to_string(),
-                reason: format!(
-                    "made from a different sweep (fingerprint {}) than {} ({}): name the sweep file with --sweep, with the --set it was run with",
-                    manifest.fingerprint,
-                    rw.sweep.source,
-                    rw.sweep.fingerprint()
-                ),
-            });
-        }
+        check_holds(
+            first,
+            &manifest,
+            rw.sweep,
+            ": name the sweep file it was made from with --sweep, with the --set it was run with",
+        )?;
         for (id, row) in rows.iter_mut() {
             let from = case_series_path(source_dir[id], id);
             let case =

@@ -586,6 +586,15 @@ fn rewindow_row(
     case: &super::Case,
     start: crate::stats::record::WindowStart,
 ) -> Result<(), IoError> {
+    if !series.is_file() {
+        return Err(IoError::Format {
+            path: series.display().to_string(),
+            reason: format!(
+                "case {} has no record to re-average (sweeps keep one per finished case since 2026-12-21; rerun the case, or merge without --window)",
+                case.id
+            ),
+        });
+    }
     let record: Vec<crate::run_files::SeriesRow> = crate::io::read_rows(series)?;
     let model = header
         .iter()

@@ -1021,6 +1021,22 @@ fn merge_window_re_averages_each_case_over_its_record() {
     // Another sweep file than the directory's: refused by fingerprint.
     let other = dir.path().join("other.toml");
     std::fs::write(&other, short_sweep("0.4, 0.5", 3)).unwrap();
+    // Into a directory of another sweep: refused, and nothing written there.
+    let taken = dir.path().join("taken");
+    assert!(sweep(&other, &taken, &["--quiet"]).status.success());
+    let o = merge(&["--window", "auto"], &taken);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("another sweep"),
+        "{err}"
+    );
+    assert!(
+        !taken.join("series").join("c0000.csv").exists() || {
+            // The other sweep's own record of its c0000, untouched.
+            let own = std::fs::read_to_string(taken.join("series").join("c0000.csv")).unwrap();
+            own != std::fs::read_to_string(out.join("series").join("c0000.csv")).unwrap()
+        }
+    );
     let o = saltation()
         .arg("merge")
         .arg(&out)

@@ -552,20 +552,25 @@ pub fn merge_sweeps(
                         reason: format!("case {id} is not a case of {}", rw.sweep.source),
                     })?;
             rewindow_row(&header, row, &from, case, rw.start)?;
-            let to = case_series_path(out, id);
-            let bytes = fs::read(&from).map_err(io_err(&from))?;
-            if let Some(parent) = to.parent() {
-                fs::create_dir_all(parent).map_err(io_err(parent))?;
-            }
-            write_atomic(&to, &bytes)?;
         }
     }
     if !same_dir {
         // `out` must be new, empty or hold this same sweep: never another
-        // sweep's manifest, cases and table mixed with these.
+        // sweep's manifest, cases and table mixed with these. Nothing is
+        // written into it before it is claimed.
         claim_sweep_dir(out, &manifest, None)?;
         fs::create_dir_all(out.join("cases")).map_err(io_err(out))?;
         for (id, row) in &rows {
+            if rewindow.is_some() {
+                // The record the row was averaged from goes with it.
+                let from = case_series_path(source_dir[id], id);
+                let bytes = fs::read(&from).map_err(io_err(&from))?;
+                let to = case_series_path(out, id);
+                if let Some(parent) = to.parent() {
+                    fs::create_dir_all(parent).map_err(io_err(parent))?;
+                }
+                write_atomic(&to, &bytes)?;
+            }
             write_case(out, &header, id, row)?;
         }
     }

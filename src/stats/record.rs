@@ -295,14 +295,16 @@ pub fn record_window(
             Ok(window_from(&eroding[first..], end_s, test))
         }
         WindowStart::Equilibrated => {
-            if eroding.len() < 2 * MIN_WINDOW_SAMPLES {
+            if eroding.len() < MIN_WINDOW_SAMPLES {
                 return Err(too_short(0, "from its equilibrated start".into()));
             }
             // Candidate starts every 1 % of the record over its first half,
-            // leaving at least the shortest span.
+            // leaving at least the shortest span and MIN_WINDOW_SAMPLES.
             let stride = (eroding.len() / 100).max(1);
             for first in (0..=eroding.len() / 2).step_by(stride) {
-                if end_s - eroding[first].time < test.min_span {
+                if end_s - eroding[first].time < test.min_span
+                    || eroding.len() - first < MIN_WINDOW_SAMPLES
+                {
                     break;
                 }
                 let w = window_from(&eroding[first..], end_s, test);

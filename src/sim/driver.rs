@@ -92,7 +92,7 @@ pub const SUMMARY_FIELDS: &[(&str, &str, &str)] = &[
     (
         "time_to_steady_s",
         "s",
-        "time after erosion when the run first tested steady (after merge --window: the window's start, where steady)",
+        "time after erosion when the run first tested steady",
     ),
     (
         "window_start_s",
@@ -221,9 +221,11 @@ pub struct Summary {
     pub time_to_steady_s: Option<f64>,
     /// Simulated time after erosion began [s].
     pub simulated_s: f64,
-    /// Time after erosion at which the window of the means began [s]
-    /// (`simulated_s` less the window's completed blocks). (Absent from
-    /// summaries written before it existed: read as 0.)
+    /// Time after erosion at which the window of the means began [s]:
+    /// `simulated_s` less the window's completed blocks, or, with
+    /// `run.averaging = "record"` (and after `merge --window`), where the
+    /// record's window begins. (Absent from summaries written before it
+    /// existed: read as 0.)
     #[serde(default)]
     pub window_start_s: f64,
     /// Heights below which 50 % and 95 % of q travels [m].

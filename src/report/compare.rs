@@ -54,6 +54,8 @@ pub struct CaseComparison {
     /// re-averaged by `merge --window`), NaN where its table lacks it: a ΔQ
     /// within about two of it is no evidence of a difference.
     pub les_q_se: f64,
+    /// Whether the LES row is steady (`None` where its table does not say).
+    pub les_steady: Option<bool>,
 }
 
 /// Every LES row of the sweep tables paired with the column row of the same
@@ -65,6 +67,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
         model: String,
         values: [f64; 3],
         q_se: f64,
+        steady: Option<bool>,
         log_height: f64,
         /// [`first_node`] of the row.
         first_node: f64,
@@ -80,6 +83,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
                 model: o.model.clone(),
                 values: [o.q, o.u_star_eq, o.u_star_eq_log],
                 q_se: o.q_se,
+                steady: o.steady,
                 log_height: o.log_law_height_m,
                 first_node,
                 table: sw.name.clone(),
@@ -119,6 +123,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
                     log_heights: [l.log_height, c.log_height],
                     column_table: table.to_string(),
                     les_q_se: l.q_se,
+                    les_steady: l.steady,
                 });
             }
         }
@@ -338,6 +343,7 @@ mod tests {
             log_heights: [f64::NAN; 2],
             column_table: String::new(),
             les_q_se: f64::NAN,
+            les_steady: None,
         }
     }
 

@@ -68,7 +68,7 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
     }
     let cases = case_comparison(sweeps);
     if !cases.is_empty() {
-        let _ = writeln!(md, "## LES against column, every case\n\nEvery LES row of the sweep tables against the column row of the same bed and u*, from each column table given (a column table on the LES's vertical grid, e.g. `validation/sweeps/column-on-les-grid.toml`, separates what the grid does from what the models do). u*,eq is each model's own u*,s (LES: the wall model at its first node; column: the air stress at the bed); u*,log is κU(z₁)/ln(z₁/z₀) at the LES's first node in both, the like-for-like definition; where the two tables took it at different heights (an LES on a finer grid against a column's fixed 1.53 cm) Δu*,log is \"–\" and left out of its RMS. A column table holding one case on several grids (`column.first_cell`) pairs each LES row with its row on the LES's own grid. Δ: column relative to LES. Where grains carry most of the stress, u*,eq magnifies small differences: with the steady bed balance ρu*,eq² + τ_g = ρu*², the grains' share of the imposed stress is 1 − (u*,eq/u*)², and δu*,eq/u*,eq = −A δτ_g/τ_g with A = ½ (1 − s)/s at the air's share s (the LES's here); Δshare is the column's grain share less the LES's, in percentage points of ρu*². se(Q) LES is the standard error of the LES's Q relative to it, where its table has one (a table re-averaged over whole records, `saltation merge --window`): a ΔQ within about twice it is not a measured difference.\n");
+        let _ = writeln!(md, "## LES against column, every case\n\nEvery LES row of the sweep tables against the column row of the same bed and u*, from each column table given (a column table on the LES's vertical grid, e.g. `validation/sweeps/column-on-les-grid.toml`, separates what the grid does from what the models do). u*,eq is each model's own u*,s (LES: the wall model at its first node; column: the air stress at the bed); u*,log is κU(z₁)/ln(z₁/z₀) at the LES's first node in both, the like-for-like definition; where the two tables took it at different heights (an LES on a finer grid against a column's fixed 1.53 cm) Δu*,log is \"–\" and left out of its RMS. A column table holding one case on several grids (`column.first_cell`) pairs each LES row with its row on the LES's own grid. Δ: column relative to LES. Where grains carry most of the stress, u*,eq magnifies small differences: with the steady bed balance ρu*,eq² + τ_g = ρu*², the grains' share of the imposed stress is 1 − (u*,eq/u*)², and δu*,eq/u*,eq = −A δτ_g/τ_g with A = ½ (1 − s)/s at the air's share s (the LES's here); Δshare is the column's grain share less the LES's, in percentage points of ρu*². se(Q) LES is the standard error of the LES's Q relative to it, where its table has one (a table re-averaged over whole records, `saltation merge --window`): a ΔQ within about twice it is not a measured difference. An LES Q marked † is from a case its table calls not steady.\n");
         for table in comparison_tables(&cases) {
             let group: Vec<&CaseComparison> =
                 cases.iter().filter(|c| c.column_table == table).collect();
@@ -91,12 +91,13 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
                 };
                 let _ = writeln!(
                 md,
-                "| {:.2} | {:.0} | {:.0} | {:e} | {:.5} | {} | {:.5} | {} | {:.4} | {:.4} | {} | {:.4} | {:.4} | {} | {:.3} | {:+.1} | {:.1} |",
+                "| {:.2} | {:.0} | {:.0} | {:e} | {:.5}{} | {} | {:.5} | {} | {:.4} | {:.4} | {} | {:.4} | {:.4} | {} | {:.3} | {:+.1} | {:.1} |",
                 c.u_star,
                 c.diameter * 1e6,
                 c.diameter_sd * 1e6,
                 c.cohesion,
                 c.les[0],
+                if c.les_steady == Some(false) { " †" } else { "" },
                 q_se,
                 c.column[0],
                 rel(c.column[0], c.les[0]),

@@ -4,7 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
-use saltation::flow::{Domain, PrescribedFlow};
+use saltation::flow::{Domain, Flow, PrescribedFlow};
 use saltation::grains::{
     step_parcels, DragParams, GrainStep, Launch, Parcels, StepEvents, StepScratch,
 };
@@ -90,6 +90,32 @@ fn bench_step(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
+    group.finish();
+    // Force spreading alone: 20 000 parcels onto the 32×32×64 grid's nodes,
+    // with float sums (serial) and exact sums (on the pool's threads).
+    let mut group = c.benchmark_group("spread_forces_les");
+    group.throughput(Throughput::Elements(PARCELS as u64));
+    let n = initial.len();
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
+    let force: Vec<Vec<f64>> = (0..3)
+        .map(|_| (0..n).map(|_| 1e-6 * (rng.random::<f64>() - 0.5)).collect())
+        .collect();
+    for sums in ["float", "exact"] {
+        let scene = saltation::scene::Scene::default()
+            .with_overrides(&[
+                "flow.model=les".to_string(),
+                format!("les.force_sums={sums}"),
+            ])
+            .expect("LES scene");
+        let mut les = saltation::les::LesFlow::from_scene(&scene).expect("LES flow");
+        group.bench_function(format!("32x32x64_{sums}"), |b| {
+            b.iter(|| {
+                les.add_particle_forces(
+                    &initial.x, &initial.y, &initial.z, &force[0], &force[1], &force[2],
+                )
+            })
+        });
+    }
     group.finish();
 }
 

@@ -312,3 +312,64 @@ fn a_split_runs_snapshots_are_the_whole_les_gathered_to_the_lowest_rank() {
         assert!(taken.iter().all(|s| s.field.is_none() && s.x.is_empty()));
     }
 }
+
+/// With exact force sums (`les.force_sums = "exact"`) the grains' forces
+/// reach every node with the same bits whichever rank holds each parcel, so
+/// a split LES is the whole LES bit for bit: on 2 and 8 ranks (whose slab
+/// edges the grains cross) every snapshot holds the same field and the same
+/// parcels, in another order; only the statistics, summed over the ranks in
+/// rank order, may differ in their last bits.
+#[test]
+fn with_exact_force_sums_a_split_les_is_the_whole_les_bit_for_bit() {
+    let s = small_les(&["les.force_sums=exact"]);
+    let whole = snapshots_of(|callbacks| {
+        sim::run_scene_with_callbacks(&s, callbacks, None).unwrap();
+    });
+    assert_eq!(whole.len(), 4);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    // Every parcel as the bits of its fields, sorted: the set of parcels.
+    let parcels = |p: &sim::Snapshot| {
+        let mut rows: Vec<Vec<u64>> = (0..p.x.len())
+            .map(|i| {
+                [p.x[i], p.y[i], p.z[i], p.u[i], p.v[i], p.w[i], p.mass[i]]
+                    .map(f64::to_bits)
+                    .to_vec()
+            })
+            .collect();
+        rows.sort();
+        rows
+    };
+    for ranks in [2, 8] {
+        let split = snapshots_on_ranks(&s, ranks);
+        for (a, b) in split[0].iter().zip(&whole) {
+            assert_eq!(a.index, b.index);
+            let (fa, fb) = (a.field.as_ref().unwrap(), b.field.as_ref().unwrap());
+            for (x, y) in [(&fa.u, &fb.u), (&fa.v, &fb.v), (&fa.w, &fb.w)] {
+                assert_eq!(bits(x), bits(y), "{ranks} ranks: the field at {} s", b.time);
+            }
+            assert!(b.x.len() > 100, "grains aloft");
+            assert_eq!(
+                parcels(a),
+                parcels(b),
+                "{ranks} ranks: the parcels at {} s",
+                b.time
+            );
+        }
+    }
+    let whole_run = sim::run_scene(&s, &mut |_| {}).unwrap();
+    for ranks in [2, 8] {
+        let split = on_ranks(&s, ranks);
+        let (a, b) = (&split[0].summary, &whole_run.summary);
+        assert_eq!(a.parcels, b.parcels, "{ranks} ranks: mean parcel count");
+        for (name, x, y) in [
+            ("Q", a.q, b.q),
+            ("u*,eq", a.u_star_eq, b.u_star_eq),
+            ("mass aloft", a.mass_aloft, b.mass_aloft),
+        ] {
+            assert!(
+                relative(x, y) <= 1e-13,
+                "{ranks} ranks: {name} {x:e} against {y:e}"
+            );
+        }
+    }
+}

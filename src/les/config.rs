@@ -28,6 +28,8 @@ pub struct LesConfig {
     pub density: f64,
     pub viscosity: f64,
     pub seed: u64,
+    /// Spread the grains' forces as exact sums (`les.force_sums = "exact"`).
+    pub exact_force_sums: bool,
 }
 
 fn range_err(key: &str, value: impl std::fmt::Display, expected: &str) -> SceneError {
@@ -114,6 +116,7 @@ impl LesConfig {
                 }
                 s.numerics.seed as u64
             },
+            exact_force_sums: l.force_sums == crate::scene::ForceSumMode::Exact,
         };
         let g = Grid::new(c.nx, c.ny, c.nz, c.lx, c.ly, c.lz, c.stretching);
         let z1 = g.z_c[0];

@@ -244,20 +244,34 @@ impl SlabPressure {
 /// spread locally and then sent to the neighbour that owns them, which adds
 /// them to its own: every contribution reaches its node's owner.
 pub struct SlabForces {
-    /// Levels of `spread`: the slab with its halo planes, clipped to the grid.
+    /// Levels of the float sums: the slab with its halo planes, clipped to the grid.
     first: usize,
     /// The slab's own levels.
     mine: Range<usize>,
     below: Option<usize>,
     above: Option<usize>,
-    /// The source on `first..`, three components per level.
+    /// `les.force_sums = "float"`: the source on `first..`, three components
+    /// per level.
     spread: Vec<f64>,
-    /// A plane received from a neighbour.
+    /// A plane received from a neighbour: three components of reals (float),
+    /// or two reals per exact sum and the sender's poison flag (exact).
     halo: Vec<f64>,
+    /// `les.force_sums = "exact"`: the exact sums on the slab and its halo
+    /// planes, a halo plane's sums as reals to send, and a received plane's
+    /// sums.
+    exact: Option<ExactSlabSums>,
+}
+
+struct ExactSlabSums {
+    sums: super::coupling::ForceSums,
+    out: Vec<f64>,
+    received: Vec<i128>,
 }
 
 impl SlabForces {
-    pub fn new(g: &Grid, slabs: &Slabs, rank: usize) -> SlabForces {
+    /// The force spreading of rank `rank`, with exact sums when `exact`
+    /// (`les.force_sums`).
+    pub fn new(g: &Grid, slabs: &Slabs, rank: usize, exact: bool) -> SlabForces {
         let mine = slabs.levels_of(rank);
         let first = mine.start.saturating_sub(1);
         let end = (mine.end + 1).min(g.nz);
@@ -267,8 +281,17 @@ impl SlabForces {
             mine,
             below: rank.checked_sub(1),
             above: (rank + 1 < slabs.ranks()).then_some(rank + 1),
-            spread: vec![0.0; (end - first) * plane],
-            halo: vec![0.0; plane],
+            spread: if exact {
+                Vec::new()
+            } else {
+                vec![0.0; (end - first) * plane]
+            },
+            halo: vec![0.0; if exact { 2 * plane + 1 } else { plane }],
+            exact: exact.then(|| ExactSlabSums {
+                sums: super::coupling::ForceSums::new(g, first, end - first),
+                out: vec![0.0; 2 * plane + 1],
+                received: vec![0; plane],
+            }),
         }
     }
 
@@ -291,6 +314,10 @@ impl SlabForces {
     /// [`SlabForces::owned_heights`]) and settle the halo planes with the
     /// neighbours; `src` (this rank's levels, the LES's source layout) gets
     /// every contribution to its nodes, its own parcels' and its neighbours'.
+    /// With float sums a halo node sums the two ranks' parts in another order
+    /// than the whole LES does; with exact sums the halo planes travel as
+    /// exact sums and are added before any sum is rounded, so every node's
+    /// value is the whole LES's bit for bit, however the parcels are shared.
     /// Each force is added to `pending`. Returns whether this rank spread any.
     #[allow(clippy::too_many_arguments)]
     pub fn spread(
@@ -303,7 +330,6 @@ impl SlabForces {
         src: &mut [f64],
         pending: &mut [f64; 3],
     ) -> bool {
-        let plane = 3 * g.plane();
         let [bottom, top] = self.owned_heights(g);
         debug_assert!(
             position[2]
@@ -311,6 +337,25 @@ impl SlabForces {
                 .all(|&z| !z.is_finite() || (bottom..top).contains(&z)),
             "a parcel outside its rank's slab: migrate first"
         );
+        if self.exact.is_some() {
+            self.spread_exact(g, rho, comm, position, force, src, pending)
+        } else {
+            self.spread_float(g, rho, comm, position, force, src, pending)
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn spread_float(
+        &mut self,
+        g: &Grid,
+        rho: f64,
+        comm: &dyn Comm,
+        position: [&[f64]; 3],
+        force: [&[f64]; 3],
+        src: &mut [f64],
+        pending: &mut [f64; 3],
+    ) -> bool {
+        let plane = 3 * g.plane();
         self.spread.fill(0.0);
         let any = super::coupling::spread_forces(
             g,
@@ -358,6 +403,70 @@ impl SlabForces {
             }
         }
         any
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn spread_exact(
+        &mut self,
+        g: &Grid,
+        rho: f64,
+        comm: &dyn Comm,
+        position: [&[f64]; 3],
+        force: [&[f64]; 3],
+        src: &mut [f64],
+        pending: &mut [f64; 3],
+    ) -> bool {
+        let ex = self.exact.as_mut().expect("exact sums");
+        let any = ex.sums.spread_parallel(g, rho, pending, position, force);
+        // The plane below the slab goes down and is added to the lower
+        // rank's top plane; the plane above goes up, to the upper rank's
+        // bottom plane.
+        let (start, end) = (self.mine.start, self.mine.end);
+        let (below, above) = (self.below, self.above);
+        let halo = &mut self.halo;
+        ex.exchange(comm, below.map(|r| (start - 1, r)), above, end - 1, halo);
+        ex.exchange(comm, above.map(|r| (end, r)), below, start, halo);
+        ex.sums.settle(self.mine.clone(), src);
+        any
+    }
+}
+
+impl ExactSlabSums {
+    /// Send the sums of level `send.0` (if any) to rank `send.1`, and add
+    /// what `source` sends to level `into`.
+    fn exchange(
+        &mut self,
+        comm: &dyn Comm,
+        send: Option<(usize, usize)>,
+        source: Option<usize>,
+        into: usize,
+        halo: &mut [f64],
+    ) {
+        use crate::numerics::FixedSum;
+        let n = self.out.len();
+        if let Some((k, _)) = send {
+            for (pair, s) in self.out.chunks_exact_mut(2).zip(self.sums.level(k)) {
+                pair.copy_from_slice(&FixedSum(*s).to_reals());
+            }
+            self.out[n - 1] = if self.sums.poisoned() { 1.0 } else { 0.0 };
+        }
+        let sent = if send.is_some() { n } else { 0 };
+        let got = if source.is_some() { n } else { 0 };
+        comm.shift(
+            send.map(|s| s.1),
+            &self.out[..sent],
+            source,
+            &mut halo[..got],
+        );
+        if source.is_some() {
+            for (r, pair) in self.received.iter_mut().zip(halo.chunks_exact(2)) {
+                *r = FixedSum::from_reals([pair[0], pair[1]]).0;
+            }
+            self.sums.add_level(into, &self.received);
+            if halo[n - 1] != 0.0 {
+                self.sums.poison();
+            }
+        }
     }
 }
 
@@ -462,60 +571,124 @@ mod tests {
             .collect();
         let rho = 1.3;
         let plane = 3 * g.plane();
-        let mut serial = vec![0.0; g.nz * plane];
+        let mut float = vec![0.0; g.nz * plane];
         let mut pending = [0.0; 3];
         super::super::coupling::spread_forces(
             &g,
             rho,
             0,
-            &mut serial,
+            &mut float,
             &mut pending,
             [&x, &y, &z],
             [&f[0], &f[1], &f[2]],
         );
-        let scale = serial.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        for ranks in 1..=5 {
-            let slabs = Slabs::even(&g, ranks).unwrap();
-            let parts = Threads::run(ranks, |c| {
-                let mut sf = SlabForces::new(&g, &slabs, c.rank());
-                let [lo, hi] = sf.owned_heights(&g);
-                let mine: Vec<usize> = (0..n).filter(|&i| (lo..hi).contains(&z[i])).collect();
-                let pick = |a: &[f64]| mine.iter().map(|&i| a[i]).collect::<Vec<f64>>();
-                let (px, py, pz) = (pick(&x), pick(&y), pick(&z));
-                let pf: Vec<Vec<f64>> = f.iter().map(|a| pick(a)).collect();
-                let mut src = vec![0.0; slabs.levels_of(c.rank()).len() * plane];
-                let mut pend = [0.0; 3];
-                sf.spread(
-                    &g,
-                    rho,
-                    c,
-                    [&px, &py, &pz],
-                    [&pf[0], &pf[1], &pf[2]],
-                    &mut src,
-                    &mut pend,
+        let mut exact = vec![0.0; g.nz * plane];
+        let mut sums = super::super::coupling::ForceSums::new(&g, 0, g.nz);
+        sums.spread(&g, rho, &mut [0.0; 3], [&x, &y, &z], [&f[0], &f[1], &f[2]]);
+        sums.settle(0..g.nz, &mut exact);
+        let scale = float.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // The exact sums are the float sums to round-off.
+        for (i, (a, b)) in exact.iter().zip(&float).enumerate() {
+            assert!((a - b).abs() <= 1e-15 * scale, "node {i}: {a} vs {b}");
+        }
+        for exact_sums in [false, true] {
+            for ranks in 1..=5 {
+                let slabs = Slabs::even(&g, ranks).unwrap();
+                let parts = Threads::run(ranks, |c| {
+                    let mut sf = SlabForces::new(&g, &slabs, c.rank(), exact_sums);
+                    let [lo, hi] = sf.owned_heights(&g);
+                    let mut mine: Vec<usize> =
+                        (0..n).filter(|&i| (lo..hi).contains(&z[i])).collect();
+                    if exact_sums {
+                        // Any order gives the same exact sums.
+                        mine.reverse();
+                    }
+                    let pick = |a: &[f64]| mine.iter().map(|&i| a[i]).collect::<Vec<f64>>();
+                    let (px, py, pz) = (pick(&x), pick(&y), pick(&z));
+                    let pf: Vec<Vec<f64>> = f.iter().map(|a| pick(a)).collect();
+                    let mut src = vec![0.0; slabs.levels_of(c.rank()).len() * plane];
+                    let mut pend = [0.0; 3];
+                    sf.spread(
+                        &g,
+                        rho,
+                        c,
+                        [&px, &py, &pz],
+                        [&pf[0], &pf[1], &pf[2]],
+                        &mut src,
+                        &mut pend,
+                    );
+                    (mine.len(), src, pend)
+                });
+                assert_eq!(
+                    parts.iter().map(|p| p.0).sum::<usize>(),
+                    n,
+                    "every parcel has one owner"
                 );
-                (mine.len(), src, pend)
-            });
-            assert_eq!(
-                parts.iter().map(|p| p.0).sum::<usize>(),
-                n,
-                "every parcel has one owner"
+                let joined: Vec<f64> = parts.iter().flat_map(|p| p.1.clone()).collect();
+                if exact_sums {
+                    // The same bits at every node, halo nodes included.
+                    assert_eq!(bits(&joined), bits(&exact), "{ranks} ranks");
+                } else {
+                    // The same terms, summed in another order only at halo nodes.
+                    for (i, (a, b)) in joined.iter().zip(&float).enumerate() {
+                        assert!(
+                            (a - b).abs() <= 1e-15 * scale,
+                            "node {i} on {ranks} ranks: {a} vs {b}"
+                        );
+                    }
+                }
+                for (c, want) in pending.iter().enumerate() {
+                    let total: f64 = parts.iter().map(|p| p.2[c]).sum();
+                    assert!(
+                        (total - want).abs() <= 1e-13,
+                        "pending {c}: {total} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_non_finite_force_makes_the_exact_source_nan_on_every_rank_it_reaches() {
+        let g = Grid::new(8, 6, 10, 1.0, 0.7, 1.3, 2.5);
+        let slabs = Slabs::even(&g, 2).unwrap();
+        let plane = 3 * g.plane();
+        // One parcel just below the slab edge, whose weights reach both ranks.
+        let edge = g.z_w[slabs.levels_of(1).start];
+        let parts = Threads::run(2, |c| {
+            let mut sf = SlabForces::new(&g, &slabs, c.rank(), true);
+            let [lo, hi] = sf.owned_heights(&g);
+            let z = edge - 1e-3;
+            let mine = (lo..hi).contains(&z);
+            let pick = |v: f64| if mine { vec![v] } else { Vec::new() };
+            let mut src = vec![0.0; slabs.levels_of(c.rank()).len() * plane];
+            sf.spread(
+                &g,
+                1.3,
+                c,
+                [&pick(0.3), &pick(0.2), &pick(z)],
+                [&pick(f64::NAN), &pick(1.0), &pick(0.0)],
+                &mut src,
+                &mut [0.0; 3],
             );
-            let joined: Vec<f64> = parts.iter().flat_map(|p| p.1.clone()).collect();
-            // The same terms, summed in another order only at halo nodes.
-            for (i, (a, b)) in joined.iter().zip(&serial).enumerate() {
-                assert!(
-                    (a - b).abs() <= 1e-15 * scale,
-                    "node {i} on {ranks} ranks: {a} vs {b}"
-                );
-            }
-            for (c, want) in pending.iter().enumerate() {
-                let total: f64 = parts.iter().map(|p| p.2[c]).sum();
-                assert!(
-                    (total - want).abs() <= 1e-13,
-                    "pending {c}: {total} vs {want}"
-                );
-            }
+            // A clean spread afterwards is clean again.
+            let mut after = vec![0.0; src.len()];
+            sf.spread(
+                &g,
+                1.3,
+                c,
+                [&pick(0.3), &pick(0.2), &pick(z)],
+                [&pick(1.0), &pick(1.0), &pick(0.0)],
+                &mut after,
+                &mut [0.0; 3],
+            );
+            (src, after)
+        });
+        for (r, (src, after)) in parts.iter().enumerate() {
+            assert!(src.iter().any(|v| v.is_nan()), "rank {r}");
+            assert!(after.iter().all(|v| v.is_finite()), "rank {r}");
+            assert!(after.iter().any(|&v| v != 0.0), "rank {r}");
         }
     }
 

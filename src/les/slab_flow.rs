@@ -143,7 +143,7 @@ impl SlabLes {
         flow.mean_ustar = whole.mean_ustar;
         SlabLes {
             pressure: SlabPressure::new(g, slabs, rank),
-            forces: SlabForces::new(g, slabs, rank),
+            forces: SlabForces::new(g, slabs, rank, whole.cfg.exact_force_sums),
             phi: vec![Complex64::new(0.0, 0.0); levels.len() * ns],
             whole: g.clone(),
             layout: Layout {

@@ -62,6 +62,9 @@ pub struct LesFlow {
     pub(super) mean_ustar: f64,
     // particle source, physical bundle nz × 3 planes (u, v at uvp, w at faces)
     pub(super) src: Vec<f64>,
+    /// The exact sums the parcels' forces are spread into before they enter
+    /// `src` (made at the first spread, so a particle-free flow holds none).
+    pub(super) force_sums: Option<super::coupling::ForceSums>,
     pub(super) pending: [f64; 3],
     pub(super) has_src: bool,
     /// The levels whose values this flow answers for (local indices): every
@@ -161,6 +164,7 @@ impl LesFlow {
             visc_rate: 0.0,
             mean_ustar: 0.0,
             src: vec![0.0; nz * 3 * pp],
+            force_sums: None,
             pending: [0.0; 3],
             has_src: false,
             owned: 0..nz,

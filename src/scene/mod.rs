@@ -263,6 +263,18 @@ pub struct LesSection {
     /// Ranks share the grain step of the lowest rank's parcels
     /// (`grains::share`).
     pub share_grain_work: bool,
+    pub force_sums: ForceSumMode,
+}
+
+/// How the grains' forces are summed onto the LES's nodes (`les.force_sums`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ForceSumMode {
+    /// Floating-point sums in the order of the parcels in memory.
+    Float,
+    /// Exact fixed-point sums (`numerics::FixedSum`): the same bits in any
+    /// order, on any number of ranks or threads.
+    Exact,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -524,6 +524,13 @@ pub const KEYS: &[KeySpec] = &[
         Flag,
         "an LES split over ranks (saltation run --mpi): every rank advances an equal share of the parcels of the lowest rank, which holds nearly all of them, sampling a copy of that rank's air; the result is the same bit for bit (false: the lowest rank advances them all)"
     ),
+    key!(
+        "les.force_sums",
+        Str("float"),
+        "-",
+        Choice(&["float", "exact"]),
+        "how the grains' forces are summed onto the grid's nodes: float (floating-point sums in the order of the parcels in memory, serial) or exact (fixed-point sums of 2^-79 resolution, whose value does not depend on the order: the flow and the parcels are then the same bit for bit on any number of ranks, and the spreading runs on all threads; about 2.3 times the single-thread cost of float; docs/distributed.md)"
+    ),
     // numerics
     key!(
         "numerics.dt",

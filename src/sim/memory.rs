@@ -11,7 +11,7 @@
 
 use super::driver::resolve_model;
 use crate::les::{advection::FINE_FIELDS, work};
-use crate::scene::{Closure, FlowModel, Scene};
+use crate::scene::{Closure, FlowModel, ForceSumMode, Scene};
 
 const F64: u64 = 8;
 const C64: u64 = 16;
@@ -52,6 +52,14 @@ fn les_bytes(scene: &Scene) -> u64 {
         Closure::Lasd => (1 + 4 + 4) * nz * plane * F64,
         Closure::Smagorinsky => 0,
     };
+    // coupling::ForceSums with les.force_sums = "exact": the exact sums of
+    // the grain forces, 3 components of 16 bytes per node (each thread's
+    // block of them covers only the levels the parcels reach, a few near the
+    // bed, and is not counted).
+    let force_sums = match scene.les.force_sums {
+        ForceSumMode::Exact => 3 * nz * plane * 16,
+        ForceSumMode::Float => 0,
+    };
     // Pressure::new: the tridiagonal inverse and c' per spectral mode.
     let pressure = 2 * nz * splane * F64;
     // work::Pool: one Work per rayon worker (at most nz): spectral and
@@ -62,7 +70,7 @@ fn les_bytes(scene: &Scene) -> u64 {
             + psplane * C64
             + pplane * F64
             + work::PHYS_TEMPS as u64 * plane * F64);
-    spectral_state + tau + physical + fine + lasd + pressure + work
+    spectral_state + tau + physical + fine + lasd + force_sums + pressure + work
 }
 
 #[cfg(test)]

@@ -282,8 +282,42 @@ pub(super) fn spread_forces(
     first: usize,
     src: &mut [f64],
     pending: &mut [f64; 3],
+    position: [&[f64]; 3],
+    force: [&[f64]; 3],
+) -> bool {
+    let [fx, fy, fz] = force;
+    for_each_term(
+        g,
+        rho,
+        first,
+        position,
+        force,
+        |i, v| src[i] += v,
+        |n, _| {
+            pending[0] += fx[n];
+            pending[1] += fy[n];
+            pending[2] += fz[n];
+        },
+    )
+}
+
+/// The terms of spreading parcel forces onto the staggered nodes with
+/// trilinear weights, as momentum sources per unit mass (F w / (ρ V) of each
+/// node's cell): `term(i, value)` for each, where `i` indexes the source's
+/// layout from level `first` (level k, component c, plane index p at
+/// ((k − first)·3 + c)·pp + p), and then `parcel(n, levels)` with the levels
+/// parcel `n` reached. Parcels at non-finite positions are skipped. Returns
+/// whether any parcel was spread. The one definition of the weights, for
+/// the float sums and the exact ones.
+#[inline(always)]
+fn for_each_term(
+    g: &Grid,
+    rho: f64,
+    first: usize,
     [x, y, z]: [&[f64]; 3],
     [fx, fy, fz]: [&[f64]; 3],
+    mut term: impl FnMut(usize, f64),
+    mut parcel: impl FnMut(usize, Range<usize>),
 ) -> bool {
     let (nx, nz, pp) = (g.nx, g.nz, g.plane());
     let at = |k: usize, c: usize, p: usize| ((k - first) * 3 + c) * pp + p;
@@ -299,15 +333,17 @@ pub(super) fn spread_forces(
             (c.i0 + nx * c.j1, (1.0 - c.tx) * c.ty),
             (c.i1 + nx * c.j1, c.tx * c.ty),
         ];
+        let (mut lowest, mut highest) = (usize::MAX, 0);
         let (k0, k1, t) = Grid::locate_clamped(&g.z_c, z[n]);
         for (k, wz) in [(k0, 1.0 - t), (k1, t)] {
             if wz == 0.0 {
                 continue;
             }
+            (lowest, highest) = (lowest.min(k), highest.max(k));
             let s = wz / (rho * g.volume_uvp(k));
             for &(p, wh) in &corners {
-                src[at(k, 0, p)] += fx[n] * wh * s;
-                src[at(k, 1, p)] += fy[n] * wh * s;
+                term(at(k, 0, p), fx[n] * wh * s);
+                term(at(k, 1, p), fy[n] * wh * s);
             }
         }
         // w: the interior faces 1..nz−1 (bed and top faces are fixed)
@@ -316,14 +352,13 @@ pub(super) fn spread_forces(
             if wz == 0.0 {
                 continue;
             }
+            (lowest, highest) = (lowest.min(k), highest.max(k));
             let s = wz / (rho * g.volume_w(k));
             for &(p, wh) in &corners {
-                src[at(k, 2, p)] += fz[n] * wh * s;
+                term(at(k, 2, p), fz[n] * wh * s);
             }
         }
-        pending[0] += fx[n];
-        pending[1] += fy[n];
-        pending[2] += fz[n];
+        parcel(n, lowest..highest + 1);
         any = true;
     }
     any
@@ -486,63 +521,36 @@ impl ForceSums {
         &mut self,
         g: &Grid,
         rho: f64,
-        [x, y, z]: [&[f64]; 3],
-        [fx, fy, fz]: [&[f64]; 3],
+        position: [&[f64]; 3],
+        force: [&[f64]; 3],
     ) -> (bool, [FixedSum; 3]) {
+        let [fx, fy, fz] = force;
         let mut total = [FixedSum::default(); 3];
-        let (nx, nz, pp, first) = (g.nx, g.nz, g.plane(), self.first);
-        let at = |k: usize, c: usize, p: usize| ((k - first) * 3 + c) * pp + p;
         let sums = &mut self.sums;
         let mut bad = false;
-        let (mut lowest, mut highest) = (usize::MAX, 0);
-        let mut add = |i: usize, v: f64| {
-            let (t, out_of_range) = FixedSum::term_or_zero(v);
-            bad |= out_of_range;
-            sums[i] = sums[i].wrapping_add(t);
-        };
-        let mut any = false;
-        for n in 0..x.len() {
-            if !(x[n].is_finite() && y[n].is_finite() && z[n].is_finite()) {
-                continue;
-            }
-            let c = Corner::new(g, x[n], y[n]);
-            let corners = [
-                (c.i0 + nx * c.j0, (1.0 - c.tx) * (1.0 - c.ty)),
-                (c.i1 + nx * c.j0, c.tx * (1.0 - c.ty)),
-                (c.i0 + nx * c.j1, (1.0 - c.tx) * c.ty),
-                (c.i1 + nx * c.j1, c.tx * c.ty),
-            ];
-            let (k0, k1, t) = Grid::locate_clamped(&g.z_c, z[n]);
-            for (k, wz) in [(k0, 1.0 - t), (k1, t)] {
-                if wz == 0.0 {
-                    continue;
-                }
-                (lowest, highest) = (lowest.min(k), highest.max(k));
-                let s = wz / (rho * g.volume_uvp(k));
-                for &(p, wh) in &corners {
-                    add(at(k, 0, p), fx[n] * wh * s);
-                    add(at(k, 1, p), fy[n] * wh * s);
-                }
-            }
-            // w: the interior faces 1..nz−1 (bed and top faces are fixed)
-            let (a0, a1, t) = Grid::locate_clamped(&g.z_w[1..nz], z[n]);
-            for (k, wz) in [(a0 + 1, 1.0 - t), (a1 + 1, t)] {
-                if wz == 0.0 {
-                    continue;
-                }
-                (lowest, highest) = (lowest.min(k), highest.max(k));
-                let s = wz / (rho * g.volume_w(k));
-                for &(p, wh) in &corners {
-                    add(at(k, 2, p), fz[n] * wh * s);
-                }
-            }
-            total[0].add(fx[n]);
-            total[1].add(fy[n]);
-            total[2].add(fz[n]);
-            any = true;
-        }
-        if any {
-            let now = lowest..highest + 1;
+        let mut reached: Option<Range<usize>> = None;
+        let any = for_each_term(
+            g,
+            rho,
+            self.first,
+            position,
+            force,
+            |i, v| {
+                let (t, out_of_range) = FixedSum::term_or_zero(v);
+                bad |= out_of_range;
+                sums[i] = sums[i].wrapping_add(t);
+            },
+            |n, levels| {
+                total[0].add(fx[n]);
+                total[1].add(fy[n]);
+                total[2].add(fz[n]);
+                reached = Some(match reached.take() {
+                    Some(r) => r.start.min(levels.start)..r.end.max(levels.end),
+                    None => levels,
+                });
+            },
+        );
+        if let Some(now) = reached {
             self.touched = Some(match self.touched.take() {
                 Some(r) => r.start.min(now.start)..r.end.max(now.end),
                 None => now,

@@ -116,13 +116,28 @@ fn parameterise_on_the_shipped_table_reproduces_the_shipped_constants() {
     }
 }
 
-/// The shipped calibration is what `calibrate` makes of its shipped LES table
-/// and column runs (found on disk: a rerun runs nothing new), and one of its
-/// column runs at the calibrated value is what the code computes today.
+/// The shipped calibrations are what `calibrate` makes of their shipped LES
+/// tables and column runs (found on disk: a rerun runs nothing new), and one
+/// of each one's column runs at the calibrated value is what the code
+/// computes today: the heavy-parcel fit of the isotropic intensity, and the
+/// light-parcel fit of the vertical share.
 #[test]
 fn the_shipped_calibration_is_reproduced_by_the_search_and_its_runs() {
+    check_shipped_calibration(
+        "column-calibration",
+        &["--exclude", "c0000"],
+        "flow.turbulence_intensity",
+    );
+    check_shipped_calibration(
+        "column-calibration-light-vertical",
+        &["--key", "flow.turbulence_vertical_share"],
+        "flow.turbulence_vertical_share",
+    );
+}
+
+fn check_shipped_calibration(name: &str, args: &[&str], key: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let shipped = root().join("data/column-calibration");
+    let shipped = root().join("data").join(name);
     let copy = tmp.path().join("cal");
     let o = Command::new("cp")
         .arg("-r")
@@ -137,7 +152,8 @@ fn the_shipped_calibration_is_reproduced_by_the_search_and_its_runs() {
         .arg("calibrate")
         .arg(copy.join("les-table.csv"))
         .args(["--sweep", "validation/sweeps/column-on-les-grid.toml"])
-        .args(["--exclude", "c0000", "--out"])
+        .args(args)
+        .arg("--out")
         .arg(&copy)
         .output()
         .unwrap();
@@ -156,20 +172,20 @@ fn the_shipped_calibration_is_reproduced_by_the_search_and_its_runs() {
         "evaluations",
         "column_runs_wall_time_s",
     ] {
-        assert_eq!(a[key], b[key], "{key}");
+        assert_eq!(a[key], b[key], "{name}: {key}");
     }
     for file in ["cases.csv", "evaluations.csv"] {
         assert_eq!(
             std::fs::read_to_string(shipped.join(file)).unwrap(),
             std::fs::read_to_string(copy.join(file)).unwrap(),
-            "{file}"
+            "{name}: {file}"
         );
     }
     // One held-back case rerun at the calibrated value, bit for bit.
     let value = a["value"].as_f64().unwrap();
     let dir = root().join("validation/sweeps");
     let text = std::fs::read_to_string(dir.join("column-on-les-grid.toml")).unwrap();
-    let set = [format!("flow.turbulence_intensity={value:e}")];
+    let set = [format!("{key}={value:e}")];
     let sweep = Sweep::parse(&text, "column-on-les-grid.toml", &dir, &set).unwrap();
     let cases = std::fs::read_to_string(shipped.join("cases.csv")).unwrap();
     let mut lines = cases.lines();

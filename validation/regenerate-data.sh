@@ -32,6 +32,19 @@ $bin calibrate data/column-calibration/les-table.csv --exclude c0000 \
   --sweep validation/sweeps/column-on-les-grid.toml --out data/column-calibration
 $bin calibrate data/column-calibration-with-c0000/les-table.csv \
   --sweep validation/sweeps/column-on-les-grid.toml --out data/column-calibration-with-c0000
+# The same against the light-parcel LES table (its cases landed by then,
+# each dir's les-table.csv a copy of data/les-table-long/table.csv): the
+# isotropic intensity, and the vertical share alone (minutes each).
+for cal in column-calibration-light column-calibration-light-vertical; do
+  cp data/$cal/les-table.csv out/$cal-les-table.csv
+  rm -rf data/$cal && mkdir -p data/$cal
+  mv out/$cal-les-table.csv data/$cal/les-table.csv
+done
+$bin calibrate data/column-calibration-light/les-table.csv \
+  --sweep validation/sweeps/column-on-les-grid.toml --out data/column-calibration-light
+$bin calibrate data/column-calibration-light-vertical/les-table.csv \
+  --sweep validation/sweeps/column-on-les-grid.toml --key flow.turbulence_vertical_share \
+  --out data/column-calibration-light-vertical
 # The LES table's finished cases re-averaged over the long part of their
 # records (seconds; data/les-table itself grows in the background sweep,
 # validation/les-sweep-background.sh).

@@ -22,8 +22,10 @@ pub const SIGMA_W: f64 = 1.4;
 
 /// Update every parcel's fluctuation over a step `h` [s], with the flow's
 /// local friction velocity at each parcel's height setting the variances,
-/// times `intensity` (`flow.turbulence_intensity`: 1 for the surface layer's
-/// σ; 0 draws nothing and leaves every fluctuation zero, as no turbulence).
+/// times `intensity` for u, v and w (`flow.turbulence_intensity` α, and
+/// α β for w with `flow.turbulence_vertical_share` β: 1 for the surface
+/// layer's σ; all three 0 draws nothing and leaves every fluctuation zero,
+/// as no turbulence).
 /// The Lagrangian time scale keeps the surface layer's σ_w. Each parcel draws
 /// from `draws`' stream of its id (keyed), or from the run's generator in
 /// parcel order (sequential); neither depends on thread count.
@@ -31,14 +33,15 @@ pub fn update_fluctuations<F: Flow>(
     flow: &F,
     parcels: &mut Parcels,
     h: f64,
-    intensity: f64,
+    intensity: [f64; 3],
     draws: &mut Draws,
 ) {
+    let none = intensity.iter().all(|&a| a <= 0.0);
     for i in 0..parcels.len() {
         let z = parcels.z[i].max(1e-6);
         let u_loc = flow.local_friction_velocity(z);
         let (su, sv, sw) = (SIGMA_U * u_loc, SIGMA_V * u_loc, SIGMA_W * u_loc);
-        if sw <= 0.0 || intensity <= 0.0 {
+        if sw <= 0.0 || none {
             parcels.turb_u[i] = 0.0;
             parcels.turb_v[i] = 0.0;
             parcels.turb_w[i] = 0.0;
@@ -56,10 +59,10 @@ pub fn update_fluctuations<F: Flow>(
             rng.sample(StandardNormal),
             rng.sample(StandardNormal),
         );
-        let amplitude = intensity * kick;
-        parcels.turb_u[i] = parcels.turb_u[i] * decay + su * amplitude * xu;
-        parcels.turb_v[i] = parcels.turb_v[i] * decay + sv * amplitude * xv;
-        parcels.turb_w[i] = parcels.turb_w[i] * decay + sw * amplitude * xw;
+        let [au, av, aw] = intensity.map(|a| a * kick);
+        parcels.turb_u[i] = parcels.turb_u[i] * decay + su * au * xu;
+        parcels.turb_v[i] = parcels.turb_v[i] * decay + sv * av * xv;
+        parcels.turb_w[i] = parcels.turb_w[i] * decay + sw * aw * xw;
     }
 }
 
@@ -110,12 +113,13 @@ mod tests {
     /// the variance of each component across the parcels must be σ² (σ_u,
     /// σ_v, σ_w = 2.5, 1.9, 1.4 u*) and the correlation of w′ over one step
     /// e^{−h/T}, with the run's generator and with keyed streams; with
-    /// `flow.turbulence_intensity` α the variance is (α σ)² and the time scale
-    /// the same. An update
+    /// intensities α (u, v, w: `flow.turbulence_intensity`, and for w times
+    /// `flow.turbulence_vertical_share`) the variance is (α σ)² and the time
+    /// scale the same. An update
     /// that is exact only for h ≪ T (Euler–Maruyama)
     /// grows without bound at h/T ≫ 1; one with the wrong time scale gets the
     /// correlation wrong at h/T ≪ 1.
-    fn check(ratio: f64, keyed: bool, intensity: f64) {
+    fn check(ratio: f64, keyed: bool, intensity: [f64; 3]) {
         let n = 20_000;
         let (flow, mut p) = parcels(n);
         let sw = SIGMA_W * U_STAR;
@@ -142,12 +146,12 @@ mod tests {
             x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / x.len() as f64
         };
         // The variance estimate of n Gaussian draws has relative SE √(2/n) = 1 %.
-        for (name, x, sigma) in [
-            ("u", &p.turb_u, SIGMA_U),
-            ("v", &p.turb_v, SIGMA_V),
-            ("w", &p.turb_w, SIGMA_W),
+        for (name, x, sigma, a) in [
+            ("u", &p.turb_u, SIGMA_U, intensity[0]),
+            ("v", &p.turb_v, SIGMA_V, intensity[1]),
+            ("w", &p.turb_w, SIGMA_W, intensity[2]),
         ] {
-            let rel = var(x) / (intensity * sigma * U_STAR).powi(2);
+            let rel = var(x) / (a * sigma * U_STAR).powi(2);
             assert!(
                 (rel - 1.0).abs() < 0.05,
                 "h/T = {ratio}: var({name}') / sigma^2 = {rel}"
@@ -174,9 +178,12 @@ mod tests {
     #[test]
     fn exact_update_keeps_variance_for_large_steps() {
         for ratio in [50.0, 1.0, 0.01] {
-            check(ratio, false, 1.0);
-            check(ratio, true, 1.0);
+            check(ratio, false, [1.0; 3]);
+            check(ratio, true, [1.0; 3]);
         }
-        check(1.0, false, 0.5);
+        check(1.0, false, [0.5; 3]);
+        // A vertical share of 0.3: w′ alone has 0.3 of the spread, with the
+        // same time scale.
+        check(1.0, true, [0.8, 0.8, 0.24]);
     }
 }

@@ -159,6 +159,7 @@ pub struct FlowSection {
     pub model: FlowModel,
     pub turbulence: Switch,
     pub turbulence_intensity: f64,
+    pub turbulence_vertical_share: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

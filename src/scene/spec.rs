@@ -130,6 +130,13 @@ pub const KEYS: &[KeySpec] = &[
         closed(0.0, 2.0),
         "factor on the standard deviations of those fluctuations (sigma_u, sigma_v, sigma_w = 2.5, 1.9, 1.4 u*,loc of the neutral surface layer times it): 1 is the surface layer's, 0 the same as flow.turbulence = off; a column parameter to calibrate against the LES, which resolves the turbulence"
     ),
+    key!(
+        "flow.turbulence_vertical_share",
+        Float(1.0),
+        "-",
+        closed(0.0, 2.0),
+        "a further factor on sigma_w alone (the vertical fluctuation's standard deviation is 1.4 u*,loc times flow.turbulence_intensity times it): 1 keeps the surface layer's anisotropy; below 1 the grains see less vertical turbulence than horizontal, as the LES's do near the bed, where its w falls linearly to zero below the first w-face (README, What the LES's grains see); a column parameter to calibrate against the LES"
+    ),
     // forcing
     key!(
         "forcing.u_star",

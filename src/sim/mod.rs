@@ -117,8 +117,10 @@ pub struct Simulation<F: Flow> {
     pub exited_mass: CompensatedSum,
     /// Whether grains feel stochastic turbulent fluctuations.
     pub turbulence: bool,
-    /// Factor on their standard deviations (`flow.turbulence_intensity`).
-    turbulence_intensity: f64,
+    /// Factors on their standard deviations, u, v and w
+    /// (`flow.turbulence_intensity`, times `flow.turbulence_vertical_share`
+    /// for w).
+    turbulence_intensity: [f64; 3],
     /// `numerics.random = keyed`: draws keyed by (seed, step, purpose, id).
     keyed_draws: bool,
     seed: u64,
@@ -158,7 +160,10 @@ impl<F: Flow> Simulation<F> {
             tally: SurfaceTally::default(),
             exited_mass: CompensatedSum::default(),
             turbulence,
-            turbulence_intensity: scene.flow.turbulence_intensity,
+            turbulence_intensity: {
+                let a = scene.flow.turbulence_intensity;
+                [a, a, a * scene.flow.turbulence_vertical_share]
+            },
             keyed_draws: scene.numerics.random == crate::scene::RandomDraws::Keyed,
             seed: scene.numerics.seed as u64,
             time: 0.0,

@@ -508,6 +508,17 @@ fn print_sweep_status(sweep: &saltation::sweep::Sweep, out: &std::path::Path) ->
         counts[2],
         counts[3]
     );
+    let times: Vec<_> = cases
+        .iter()
+        .zip(&sweep.cases)
+        .map(|((_, state), case)| state.time(case.scene.run.duration))
+        .collect();
+    if let Some(left) = saltation::sweep::dir::remaining_case_time(&times) {
+        say!(
+            "left: at most {:.1} h of case wall time at the finished cases' pace (shared by the sweep's parallel workers; less where cases stop when steady)",
+            left / 3600.0
+        );
+    }
     Ok(())
 }
 

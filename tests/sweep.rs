@@ -198,6 +198,8 @@ fn a_case_killed_mid_run_resumes_from_its_checkpoint_to_the_uninterrupted_row() 
     let t: f64 = fields[2].parse().unwrap();
     assert!(t > 0.0 && t < 30.0, "{line}");
     assert!(running.contains("0 done, 1 in progress"), "{running}");
+    // The time left, at the case's own pace while none is done.
+    assert!(running.contains("left: at most"), "{running}");
     assert!(!killed.join("cases").join("c0000.csv").exists());
     // Later in the run its record so far is long enough to average: the
     // status line then carries Q and u*,eq over its steady tail.

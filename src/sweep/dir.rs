@@ -794,3 +794,124 @@ fn run_case(dir: &Path, case: &super::Case) -> Result<crate::sim::RunOutput, sup
     };
     super::run_case(case, Some(checkpoints))
 }
+
+/// How far a case has got in time, for [`remaining_case_time`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CaseTime {
+    /// Finished, after `wall_s` of wall time for `simulated_s`.
+    Done { wall_s: f64, simulated_s: f64 },
+    /// In progress: `simulated_s` of its `duration_s` after `wall_s`.
+    Running {
+        wall_s: f64,
+        simulated_s: f64,
+        duration_s: f64,
+    },
+    /// Not started; it runs at most `duration_s`.
+    Pending { duration_s: f64 },
+    /// Failed: nothing left to run.
+    Failed,
+}
+
+impl CaseStatus {
+    /// This case's [`CaseTime`], with `duration_s` its `run.duration`.
+    pub fn time(&self, duration_s: f64) -> CaseTime {
+        match self {
+            CaseStatus::Done(o) => CaseTime::Done {
+                wall_s: o.wall_time_s,
+                simulated_s: o.simulated_s,
+            },
+            CaseStatus::Running(p) => CaseTime::Running {
+                wall_s: p.wall_time_s,
+                simulated_s: p.time_since_erosion,
+                duration_s,
+            },
+            CaseStatus::Pending => CaseTime::Pending { duration_s },
+            CaseStatus::Failed(_) => CaseTime::Failed,
+        }
+    }
+}
+
+/// The case wall time a sweep still needs, at most, judged from the cases
+/// done so far [s]: each case in progress its simulated time left, each
+/// pending case its whole duration, at the done cases' mean wall time per
+/// simulated second (that of the cases in progress while none is done). An
+/// upper bound where cases stop when steady, and a sum over cases, to be
+/// shared by the sweep's parallel workers. `None` with nothing to judge the
+/// rate by, or nothing left.
+pub fn remaining_case_time(cases: &[CaseTime]) -> Option<f64> {
+    let rate = |pick: &dyn Fn(&CaseTime) -> Option<(f64, f64)>| {
+        let (wall, simulated) = cases
+            .iter()
+            .filter_map(pick)
+            .fold((0.0, 0.0), |(w, s), (a, b)| (w + a, s + b));
+        (simulated > 0.0 && wall > 0.0).then(|| wall / simulated)
+    };
+    let rate = rate(&|c| match *c {
+        CaseTime::Done {
+            wall_s,
+            simulated_s,
+        } => Some((wall_s, simulated_s)),
+        _ => None,
+    })
+    .or_else(|| {
+        rate(&|c| match *c {
+            CaseTime::Running {
+                wall_s,
+                simulated_s,
+                ..
+            } => Some((wall_s, simulated_s)),
+            _ => None,
+        })
+    })?;
+    let left: f64 = cases
+        .iter()
+        .map(|c| match *c {
+            CaseTime::Running {
+                simulated_s,
+                duration_s,
+                ..
+            } => (duration_s - simulated_s).max(0.0),
+            CaseTime::Pending { duration_s } => duration_s,
+            CaseTime::Done { .. } | CaseTime::Failed => 0.0,
+        })
+        .sum();
+    (left > 0.0).then_some(left * rate)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_time_left_is_the_simulated_time_left_at_the_done_cases_rate() {
+        let done = |wall_s, simulated_s| CaseTime::Done {
+            wall_s,
+            simulated_s,
+        };
+        let running = |wall_s, simulated_s| CaseTime::Running {
+            wall_s,
+            simulated_s,
+            duration_s: 300.0,
+        };
+        let pending = CaseTime::Pending { duration_s: 300.0 };
+        let cases = [
+            done(600.0, 300.0),
+            done(1200.0, 300.0),
+            running(100.0, 100.0),
+            pending,
+            CaseTime::Failed,
+        ];
+        // 3 s of wall per simulated second; 200 s left of the running case,
+        // 300 s of the pending one.
+        let left = remaining_case_time(&cases).unwrap();
+        assert!((left - 3.0 * 500.0).abs() < 1e-9, "{left}");
+        // With none done, the running cases' own rate (1 s per s).
+        assert_eq!(
+            remaining_case_time(&[running(50.0, 50.0), pending]),
+            Some(550.0)
+        );
+        // Nothing to judge by, or nothing left.
+        assert_eq!(remaining_case_time(&[pending]), None);
+        assert_eq!(remaining_case_time(&[done(10.0, 5.0)]), None);
+    }
+}

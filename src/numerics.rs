@@ -50,6 +50,19 @@ impl CompensatedSum {
     }
 }
 
+/// Uniform values in [0, 1) from a 64-bit linear congruential generator
+/// seeded by `seed` (Knuth's MMIX constants), the same on every machine:
+/// test and bench input, never physics (that draws from `random`).
+pub fn lcg_uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 /// Fractional bits of [`FixedSum`]: its resolution is 2⁻⁷⁹ ≈ 1.7e-24.
 pub const FIXED_FRACTION_BITS: i32 = 79;
 
@@ -158,13 +171,7 @@ mod tests {
 
     #[test]
     fn a_fixed_sum_is_exact_and_the_same_in_any_order() {
-        let mut st = 7u64;
-        let mut rnd = move || {
-            st = st
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (st >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = lcg_uniform(7);
         // Terms over many scales, both signs.
         let terms: Vec<f64> = (0..5000)
             .map(|i| (rnd() - 0.5) * 10f64.powi((i % 19) - 12))

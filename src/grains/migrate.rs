@@ -236,13 +236,7 @@ mod tests {
     use crate::comm::Threads;
 
     fn random_parcels(seed: u64, n: usize) -> Parcels {
-        let mut st = seed;
-        let mut rnd = move || {
-            st = st
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (st >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::numerics::lcg_uniform(seed);
         let mut p = Parcels::default();
         for _ in 0..n {
             let fields = p.fields_mut();

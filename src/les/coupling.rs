@@ -630,13 +630,7 @@ mod tests {
     /// Parcels spread over the lowest levels and a few aloft, some exactly
     /// on the nodes, with forces of both signs.
     fn parcels(g: &Grid, n: usize) -> ([Vec<f64>; 3], [Vec<f64>; 3]) {
-        let mut st = 91u64;
-        let mut rnd = move || {
-            st = st
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (st >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::numerics::lcg_uniform(91u64);
         let mut z: Vec<f64> = (0..n)
             .map(|i| {
                 if i % 50 == 0 {

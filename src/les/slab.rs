@@ -552,13 +552,7 @@ mod tests {
     #[test]
     fn forces_spread_across_slab_edges_reach_their_owners() {
         let g = Grid::new(8, 6, 10, 1.0, 0.7, 1.3, 2.5);
-        let mut st = 55u64;
-        let mut rnd = move || {
-            st = st
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (st >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::numerics::lcg_uniform(55u64);
         // Parcels everywhere, and exactly on every face and centre (the
         // edges of the slabs and of the weights).
         let mut z: Vec<f64> = (0..400).map(|_| -0.01 + 1.4 * rnd()).collect();

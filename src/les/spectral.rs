@@ -256,13 +256,8 @@ pub fn zero_nyquist(g: &Grid, s: &mut [Complex64]) {
 /// every machine: test and bench input, not physics.
 pub fn random_spectral_field(g: &Grid, seed: u64, bed_face_zero: bool) -> Vec<Complex64> {
     let ns = g.splane();
-    let mut state = seed;
-    let mut uniform = move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
+    let mut lcg = crate::numerics::lcg_uniform(seed);
+    let mut uniform = move || lcg() - 0.5;
     let mut a = vec![Complex64::new(0.0, 0.0); g.nz * ns];
     for k in 0..g.nz {
         for ix in 0..g.nxh() {

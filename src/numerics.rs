@@ -66,6 +66,10 @@ pub fn lcg_uniform(seed: u64) -> impl FnMut() -> f64 {
 /// Fractional bits of [`FixedSum`]: its resolution is 2⁻⁷⁹ ≈ 1.7e-24.
 pub const FIXED_FRACTION_BITS: i32 = 79;
 
+/// The value of one unit of a [`FixedSum`], 2⁻⁷⁹ (built from its bits: a
+/// constant, not a library call per value).
+const FIXED_UNIT: f64 = f64::from_bits(((1023 - FIXED_FRACTION_BITS) as u64) << 52);
+
 /// Fractional bits of a term's high limb; the low limb holds the other 63.
 const FIXED_HIGH_FRACTION_BITS: i32 = FIXED_FRACTION_BITS - 63;
 
@@ -147,7 +151,7 @@ impl FixedSum {
         if self.0 == FIXED_POISON {
             return f64::NAN;
         }
-        self.0 as f64 * (-(FIXED_FRACTION_BITS as f64)).exp2()
+        self.0 as f64 * FIXED_UNIT
     }
 
     /// The sum as two reals that carry its bits (to send it where only
@@ -216,6 +220,7 @@ mod tests {
             s.add(x);
             assert_eq!(s.value(), x, "{x}");
         }
+        assert_eq!(FIXED_UNIT, 2f64.powi(-79));
         // A term below the grid's resolution truncates toward zero.
         assert_eq!(FixedSum::term(0.4 * 2f64.powi(-79)), 0);
         assert_eq!(FixedSum::term(-0.4 * 2f64.powi(-79)), 0);

@@ -536,7 +536,7 @@ pub const KEYS: &[KeySpec] = &[
         Str("float"),
         "-",
         Choice(&["float", "exact"]),
-        "how the grains' forces are summed onto the grid's nodes: float (floating-point sums in the order of the parcels in memory, serial) or exact (fixed-point sums of 2^-79 resolution, whose value does not depend on the order: the flow and the parcels are then the same bit for bit on any number of ranks, and the spreading runs on all threads; about 2.3 times the single-thread cost of float; docs/distributed.md)"
+        "how the grains' forces are summed onto the grid's nodes: float (floating-point sums in the order of the parcels in memory, serial) or exact (fixed-point sums of 2^-79 resolution, whose value does not depend on the order: the flow and the parcels are then the same bit for bit on any number of ranks, and the spreading runs on all threads; about twice the single-thread cost of float; docs/distributed.md)"
     ),
     // numerics
     key!(

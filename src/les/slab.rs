@@ -337,11 +337,20 @@ impl SlabForces {
                 .all(|&z| !z.is_finite() || (bottom..top).contains(&z)),
             "a parcel outside its rank's slab: migrate first"
         );
-        if self.exact.is_some() {
-            self.spread_exact(g, rho, comm, position, force, src, pending)
-        } else {
-            self.spread_float(g, rho, comm, position, force, src, pending)
-        }
+        let Some(ex) = self.exact.as_mut() else {
+            return self.spread_float(g, rho, comm, position, force, src, pending);
+        };
+        let any = ex.sums.spread_parallel(g, rho, pending, position, force);
+        // The plane below the slab goes down and is added to the lower
+        // rank's top plane; the plane above goes up, to the upper rank's
+        // bottom plane.
+        let (start, end) = (self.mine.start, self.mine.end);
+        let (below, above) = (self.below, self.above);
+        let halo = &mut self.halo;
+        ex.exchange(comm, below.map(|r| (start - 1, r)), above, end - 1, halo);
+        ex.exchange(comm, above.map(|r| (end, r)), below, start, halo);
+        ex.sums.settle(self.mine.clone(), src);
+        any
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -402,31 +411,6 @@ impl SlabForces {
                 *s += h;
             }
         }
-        any
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn spread_exact(
-        &mut self,
-        g: &Grid,
-        rho: f64,
-        comm: &dyn Comm,
-        position: [&[f64]; 3],
-        force: [&[f64]; 3],
-        src: &mut [f64],
-        pending: &mut [f64; 3],
-    ) -> bool {
-        let ex = self.exact.as_mut().expect("exact sums");
-        let any = ex.sums.spread_parallel(g, rho, pending, position, force);
-        // The plane below the slab goes down and is added to the lower
-        // rank's top plane; the plane above goes up, to the upper rank's
-        // bottom plane.
-        let (start, end) = (self.mine.start, self.mine.end);
-        let (below, above) = (self.below, self.above);
-        let halo = &mut self.halo;
-        ex.exchange(comm, below.map(|r| (start - 1, r)), above, end - 1, halo);
-        ex.exchange(comm, above.map(|r| (end, r)), below, start, halo);
-        ex.sums.settle(self.mine.clone(), src);
         any
     }
 }

@@ -50,6 +50,28 @@ impl CompensatedSum {
     }
 }
 
+/// ⌊x⌋, the same bits as `f64::floor` for every input (signed zeros, NaN and
+/// infinities included), without the library call that `f64::floor` becomes
+/// on x86-64 without SSE4.1's `roundsd` (the baseline target this crate is
+/// built for): a truncating conversion, exact below 2⁵², and one step down
+/// for negative non-integers. The grains locate their grid cell with it
+/// every step (IEEE 754-2008 §5.9, roundToIntegralTowardNegative).
+#[inline(always)]
+pub fn floor(x: f64) -> f64 {
+    // 2⁵²: from here on every f64 is an integer (and NaN fails the test).
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let toward_zero = (x as i64) as f64;
+        if toward_zero > x {
+            toward_zero - 1.0
+        } else {
+            // keeps −0.0 (and −3.0) negative, as floor does
+            toward_zero.copysign(x)
+        }
+    } else {
+        x.floor()
+    }
+}
+
 /// Uniform values in [0, 1) from a 64-bit linear congruential generator
 /// seeded by `seed` (Knuth's MMIX constants), the same on every machine:
 /// test and bench input, never physics (that draws from `random`).
@@ -172,6 +194,51 @@ impl FixedSum {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_is_the_library_floor_bit_for_bit() {
+        let mut rnd = lcg_uniform(3);
+        let mut special = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            -1.0 + f64::EPSILON,
+            1.0 - f64::EPSILON / 2.0,
+            -f64::MIN_POSITIVE,
+            f64::MIN_POSITIVE,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            -4_503_599_627_370_497.0,
+            9.3e18,
+            -9.3e18,
+            1e300,
+            -1e300,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        // Every scale from 1e-20 to 1e20, both signs, and the integers
+        // and their neighbours.
+        for i in 0..20_000 {
+            let x = (rnd() - 0.5) * 10f64.powi(i % 41 - 20);
+            special.push(x);
+            let n = (x * 1e3).round();
+            special.extend([
+                n,
+                f64::from_bits(n.to_bits() + 1),
+                f64::from_bits(n.to_bits() - 1),
+            ]);
+        }
+        for x in special {
+            assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "{x:e}");
+        }
+        assert!(floor(f64::NAN).is_nan());
+    }
 
     #[test]
     fn a_fixed_sum_is_exact_and_the_same_in_any_order() {

@@ -40,13 +40,13 @@ impl AirView<'_> {
                 self.bilinear(&self.wall.vf, 0, &c) * f,
             )
         } else {
-            let (k0, k1, t) = Grid::locate_clamped(&g.z_c, z);
+            let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_c, z);
             (
                 (1.0 - t) * self.bilinear(self.up, k0, &c) + t * self.bilinear(self.up, k1, &c),
                 (1.0 - t) * self.bilinear(self.vp, k0, &c) + t * self.bilinear(self.vp, k1, &c),
             )
         };
-        let (k0, k1, t) = Grid::locate_clamped(&g.z_w, z.clamp(0.0, g.lz));
+        let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_w, z.clamp(0.0, g.lz));
         let wat = |k: usize| {
             if k >= g.nz {
                 0.0
@@ -334,7 +334,7 @@ fn for_each_term(
             (c.i1 + nx * c.j1, c.tx * c.ty),
         ];
         let (mut lowest, mut highest) = (usize::MAX, 0);
-        let (k0, k1, t) = Grid::locate_clamped(&g.z_c, z[n]);
+        let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_c, z[n]);
         for (k, wz) in [(k0, 1.0 - t), (k1, t)] {
             if wz == 0.0 {
                 continue;
@@ -347,7 +347,7 @@ fn for_each_term(
             }
         }
         // w: the interior faces 1..nz−1 (bed and top faces are fixed)
-        let (a0, a1, t) = Grid::locate_clamped(&g.z_w[1..nz], z[n]);
+        let (a0, a1, t) = Grid::locate_clamped_near_bed(&g.z_w[1..nz], z[n]);
         for (k, wz) in [(a0 + 1, 1.0 - t), (a1 + 1, t)] {
             if wz == 0.0 {
                 continue;

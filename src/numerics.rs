@@ -49,6 +49,28 @@ impl CompensatedSum {
     }
 }
 
+/// ⌊x⌋, the same bits as `f64::floor` for every input (signed zeros, NaN and
+/// infinities included), without the library call that `f64::floor` becomes
+/// on x86-64 without SSE4.1's `roundsd` (the baseline target this crate is
+/// built for): a truncating conversion, exact below 2⁵², and one step down
+/// for negative non-integers. The grains locate their grid cell with it
+/// every step (IEEE 754-2008 §5.9, roundToIntegralTowardNegative).
+#[inline(always)]
+pub fn floor(x: f64) -> f64 {
+    // 2⁵²: from here on every f64 is an integer (and NaN fails the test).
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let toward_zero = (x as i64) as f64;
+        if toward_zero > x {
+            toward_zero - 1.0
+        } else {
+            // keeps −0.0 (and −3.0) negative, as floor does
+            toward_zero.copysign(x)
+        }
+    } else {
+        x.floor()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

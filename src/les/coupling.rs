@@ -24,13 +24,13 @@ impl LesFlow {
                 self.bilinear(&self.wall.vf, 0, &c) * f,
             )
         } else {
-            let (k0, k1, t) = Grid::locate_clamped(&g.z_c, z);
+            let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_c, z);
             (
                 (1.0 - t) * self.bilinear(&self.up, k0, &c) + t * self.bilinear(&self.up, k1, &c),
                 (1.0 - t) * self.bilinear(&self.vp, k0, &c) + t * self.bilinear(&self.vp, k1, &c),
             )
         };
-        let (k0, k1, t) = Grid::locate_clamped(&g.z_w, z.clamp(0.0, g.lz));
+        let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_w, z.clamp(0.0, g.lz));
         let wat = |k: usize| {
             if k >= g.nz {
                 0.0
@@ -241,7 +241,7 @@ pub(super) fn spread_forces(
             (c.i0 + nx * c.j1, (1.0 - c.tx) * c.ty),
             (c.i1 + nx * c.j1, c.tx * c.ty),
         ];
-        let (k0, k1, t) = Grid::locate_clamped(&g.z_c, z[n]);
+        let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_c, z[n]);
         for (k, wz) in [(k0, 1.0 - t), (k1, t)] {
             if wz == 0.0 {
                 continue;
@@ -253,7 +253,7 @@ pub(super) fn spread_forces(
             }
         }
         // w: the interior faces 1..nz−1 (bed and top faces are fixed)
-        let (a0, a1, t) = Grid::locate_clamped(&g.z_w[1..nz], z[n]);
+        let (a0, a1, t) = Grid::locate_clamped_near_bed(&g.z_w[1..nz], z[n]);
         for (k, wz) in [(a0 + 1, 1.0 - t), (a1 + 1, t)] {
             if wz == 0.0 {
                 continue;

@@ -68,6 +68,10 @@ pub struct Grid {
     pub first_level: usize,
 }
 
+/// Brackets that [`Grid::locate_clamped_near_bed`] tries one by one from the
+/// bed before it bisects.
+pub const NEAR_BED_SCAN: usize = 4;
+
 impl Grid {
     /// A grid of `nx × ny × nz` cells over `lx × ly × lz` with stretching `s`.
     pub fn new(nx: usize, ny: usize, nz: usize, lx: f64, ly: f64, lz: f64, s: f64) -> Grid {
@@ -246,7 +250,7 @@ impl Grid {
     #[inline]
     pub fn locate_periodic(x: f64, d: f64, n: usize) -> (usize, usize, f64) {
         let s = x / d - 0.5;
-        let f = s.floor();
+        let f = crate::numerics::floor(s);
         let t = s - f;
         let i0 = (f as i64).rem_euclid(n as i64) as usize;
         let i1 = if i0 + 1 == n { 0 } else { i0 + 1 };
@@ -257,6 +261,20 @@ impl Grid {
     /// returns (k0, k1, t) with f(z) ≈ (1 − t) f[k0] + t f[k1].
     #[inline]
     pub fn locate_clamped(zs: &[f64], z: f64) -> (usize, usize, f64) {
+        Self::bracket(zs, z, 0)
+    }
+
+    /// [`Grid::locate_clamped`], the same result, for heights that are
+    /// mostly in the lowest levels (the grains: nearly all their mass flies
+    /// below the first w-face): it looks at the lowest
+    /// [`NEAR_BED_SCAN`] brackets one by one before it bisects the rest.
+    #[inline]
+    pub fn locate_clamped_near_bed(zs: &[f64], z: f64) -> (usize, usize, f64) {
+        Self::bracket(zs, z, NEAR_BED_SCAN)
+    }
+
+    #[inline(always)]
+    fn bracket(zs: &[f64], z: f64, scan: usize) -> (usize, usize, f64) {
         let n = zs.len();
         if z.is_nan() || z <= zs[0] {
             return (0, 0, 0.0);
@@ -264,8 +282,17 @@ impl Grid {
         if z >= zs[n - 1] {
             return (n - 1, n - 1, 0.0);
         }
-        // first index with zs[i] > z, in 1..n-1
-        let k1 = zs.partition_point(|&zi| zi <= z);
+        // the first index with zs[i] > z, in 1..n-1: looked for one by one
+        // in 1..scan_end, then by bisection (zs[0] ≤ z, so with no scan
+        // this is the partition point of the whole slice)
+        let scan_end = (1 + scan).min(n - 1);
+        let mut k1 = 1;
+        while k1 < scan_end && zs[k1] <= z {
+            k1 += 1;
+        }
+        if k1 == scan_end {
+            k1 += zs[scan_end..].partition_point(|&zi| zi <= z);
+        }
         let k0 = k1 - 1;
         let t = (z - zs[k0]) / (zs[k1] - zs[k0]);
         (k0, k1, t)
@@ -306,6 +333,29 @@ mod tests {
         let (i0, i1, t) = Grid::locate_periodic(0.05, 0.1, 10);
         assert_eq!((i0, i1), (0, 1));
         assert!(t.abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_near_bed_bracket_is_the_bisection_bracket() {
+        let g = Grid::new(8, 8, 64, 6.4, 6.4, 6.4, 1.5);
+        for zs in [
+            &g.z_c[..],
+            &g.z_w[..],
+            &g.z_w[1..g.nz],
+            &g.z_c[..3],
+            &g.z_c[..2],
+        ] {
+            let mut heights: Vec<f64> = zs.to_vec();
+            for w in zs.windows(2) {
+                heights.extend([0.5 * (w[0] + w[1]), w[0].next_up(), w[1].next_down()]);
+            }
+            heights.extend([-1.0, 0.0, 1e-9, 7.0, f64::NAN, f64::INFINITY]);
+            for z in heights {
+                let (a, b, t) = Grid::locate_clamped(zs, z);
+                let (c, d, u) = Grid::locate_clamped_near_bed(zs, z);
+                assert_eq!((a, b, t.to_bits()), (c, d, u.to_bits()), "z = {z}");
+            }
+        }
     }
 
     #[test]

@@ -524,11 +524,11 @@ impl Sgs {
     fn upstream(&self, g: &Grid, xi: f64, yj: f64, z: f64) -> [f64; 4] {
         let (nx, ny) = (g.nx, g.ny);
         let pp = g.plane();
-        let fxi = xi.floor();
+        let fxi = crate::numerics::floor(xi);
         let tx = xi - fxi;
         let i0 = (fxi as i64).rem_euclid(nx as i64) as usize;
         let i1 = if i0 + 1 == nx { 0 } else { i0 + 1 };
-        let fyj = yj.floor();
+        let fyj = crate::numerics::floor(yj);
         let ty = yj - fyj;
         let j0 = (fyj as i64).rem_euclid(ny as i64) as usize;
         let j1 = if j0 + 1 == ny { 0 } else { j0 + 1 };

@@ -470,15 +470,42 @@ impl Sgs {
             f4.apply(st, spare, ny);
             fx.inv(&sp.fft, spare, gh, f4.ncols);
             let wgt = WEIGHT[c];
-            for i in 0..pp {
-                let l = fb[i] - vbar[ci][i] * vbar[cj][i];
-                let q = fh[i] - vhat[ci][i] * vhat[cj][i];
-                let m = d2 * (gb[i] - 4.0 * sbar_abs[i] * sbar[c][i]);
-                let n = d2 * (gh[i] - 16.0 * shat_abs[i] * shat[c][i]);
-                acc[0][i] += wgt * l * m;
-                acc[1][i] += wgt * m * m;
-                acc[2][i] += wgt * q * n;
-                acc[3][i] += wgt * n * n;
+            // Two passes, each over operands bound to slices of length pp
+            // (no bounds checks, few enough streams to stay in registers):
+            // the same operations per point in the same order, so the same
+            // bits as one pass, and each vectorises.
+            let [a_lm, a_mm, a_qn, a_nn] = &mut acc;
+            for (bar, f, gf, abs, s_c, scale, a_x, a_xx) in [
+                (
+                    &vbar,
+                    &*fb,
+                    &*gb,
+                    &*sbar_abs,
+                    &sbar[c],
+                    4.0,
+                    &mut **a_lm,
+                    &mut **a_mm,
+                ),
+                (
+                    &vhat,
+                    &*fh,
+                    &*gh,
+                    &*shat_abs,
+                    &shat[c],
+                    16.0,
+                    &mut **a_qn,
+                    &mut **a_nn,
+                ),
+            ] {
+                let (vi, vj) = (&bar[ci][..pp], &bar[cj][..pp]);
+                let (f, gf, abs, s_c) = (&f[..pp], &gf[..pp], &abs[..pp], &s_c[..pp]);
+                let (a_x, a_xx) = (&mut a_x[..pp], &mut a_xx[..pp]);
+                for i in 0..pp {
+                    let l = f[i] - vi[i] * vj[i];
+                    let m = d2 * (gf[i] - scale * abs[i] * s_c[i]);
+                    a_x[i] += wgt * l * m;
+                    a_xx[i] += wgt * m * m;
+                }
             }
         }
 

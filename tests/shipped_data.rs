@@ -207,3 +207,67 @@ fn check_shipped_calibration(name: &str, args: &[&str], key: &str) {
         format!("{:e}", s.summary.u_star_eq)
     );
 }
+
+/// The shipped LES table (data/les-table, run by its pinned binary) is what
+/// this code computes: the first half second of a shipped case (about 180
+/// steps), rerun from its sweep file, gives the samples of its committed
+/// series bit for bit. The
+/// case is a cohesive, poly-disperse bed (S4: σ_d = 100 µm, φ = 1e-10 J,
+/// u* = 0.4), so sampling, spreading, the LASD closure, the size draws and
+/// the cohesive splash all take part. A change of the LES's numerics that
+/// is meant to change its bits fails here: the table then belongs to its
+/// pinned commit only, which the change must say (data/README.md), and this
+/// test moves to a case that the new code made.
+#[test]
+fn the_start_of_a_shipped_les_case_is_reproduced_bit_for_bit() {
+    let dir = root().join("validation/sweeps");
+    let file = "les-table.toml";
+    let text = std::fs::read_to_string(dir.join(file)).unwrap();
+    let sweep = Sweep::parse(&text, &format!("validation/sweeps/{file}"), &dir, &[]).unwrap();
+    let case = sweep.cases.iter().find(|c| c.id == "c0003").unwrap();
+    let scene = case
+        .scene
+        .with_overrides(&[
+            "run.duration=0.55".to_string(),
+            "run.window=0.5".to_string(),
+            "run.checkpoint_interval=0".to_string(),
+            "run.stop_when_steady=false".to_string(),
+        ])
+        .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let scene_file = tmp.path().join("scene.toml");
+    std::fs::write(&scene_file, scene.to_toml()).unwrap();
+    let out = tmp.path().join("run");
+    let o = Command::new(env!("CARGO_BIN_EXE_saltation"))
+        .current_dir(root())
+        .env("CI", "1")
+        .arg("run")
+        .arg(&scene_file)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let made = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let shipped = std::fs::read_to_string(root().join("data/les-table/series/c0003.csv")).unwrap();
+    let (mut made_lines, mut shipped_lines) = (made.lines(), shipped.lines());
+    assert_eq!(made_lines.next(), shipped_lines.next(), "series header");
+    let made_rows: Vec<&str> = made_lines.collect();
+    // The shipped series is the record every 0.5 s: its samples up to the
+    // rerun's end are rows of the rerun's full series, each the same text.
+    let mut compared = 0;
+    for row in shipped_lines {
+        let t: f64 = row.split(',').next().unwrap().parse().unwrap();
+        if t > 0.55 {
+            break;
+        }
+        let time = row.split(',').next().unwrap();
+        let mine = made_rows
+            .iter()
+            .find(|r| r.split(',').next() == Some(time))
+            .unwrap_or_else(|| panic!("no sample at t = {time} s in the rerun"));
+        assert_eq!(*mine, row, "the sample at t = {time} s");
+        compared += 1;
+    }
+    assert!(compared >= 2, "compared {compared} samples");
+}

@@ -470,10 +470,11 @@ impl Sgs {
             f4.apply(st, spare, ny);
             fx.inv(&sp.fft, spare, gh, f4.ncols);
             let wgt = WEIGHT[c];
-            // Two passes, each over operands bound to slices of length pp
-            // (no bounds checks, few enough streams to stay in registers):
-            // the same operations per point in the same order, so the same
-            // bits as one pass, and each vectorises.
+            // Two passes, (L, M) then (Q, N), each over operands bound to
+            // slices of length pp: no bounds checks, and few enough streams
+            // that every pointer stays in a register (in one pass of 14
+            // streams they were reloaded from the stack at every point).
+            // The same operations per point in the same order: the same bits.
             let [a_lm, a_mm, a_qn, a_nn] = &mut acc;
             for (bar, f, gf, abs, s_c, scale, a_x, a_xx) in [
                 (

@@ -211,10 +211,9 @@ fn check_shipped_calibration(name: &str, args: &[&str], key: &str) {
 /// The shipped LES table (data/les-table, run by its pinned binary) is what
 /// this code computes: the first half second of a shipped case (about 180
 /// steps), rerun from its sweep file, gives the samples of its committed
-/// series bit for bit. The
-/// case is a cohesive, poly-disperse bed (S4: σ_d = 100 µm, φ = 1e-10 J,
-/// u* = 0.4), so sampling, spreading, the LASD closure, the size draws and
-/// the cohesive splash all take part. A change of the LES's numerics that
+/// series bit for bit. The case is a cohesive, poly-disperse bed (S4:
+/// σ_d = 100 µm, φ = 1e-10 J, u* = 0.4), so sampling, spreading, the LASD
+/// closure, the size draws and the cohesive splash all take part. A change of the LES's numerics that
 /// is meant to change its bits fails here: the table then belongs to its
 /// pinned commit only, which the change must say (data/README.md), and this
 /// test moves to a case that the new code made.

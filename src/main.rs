@@ -1016,6 +1016,12 @@ struct CalibrateArgs {
     /// Override a key of every column case.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     set: Vec<String>,
+    /// Which u*,eq is compared: surface, each model's own (u_star_eq_m_s;
+    /// in the LES the wall model's, which counts the resolved fluctuations
+    /// at z1), or log-law, that of the mean wind at the reference height
+    /// (u_star_eq_log_m_s, the same definition in both models).
+    #[arg(long, default_value = "surface", value_parser = ["surface", "log-law"])]
+    friction: String,
     #[arg(long, default_value = "out/calibration")]
     out: PathBuf,
 }
@@ -1067,6 +1073,11 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
         set: a.set,
         key: a.key,
         out: a.out.clone(),
+        friction: if a.friction == "log-law" {
+            calibrate::Friction::LogLaw
+        } else {
+            calibrate::Friction::Surface
+        },
     };
     let settings = SearchSettings {
         lower: bounds[0],

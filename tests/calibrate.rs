@@ -30,6 +30,7 @@ fn runner(dir: &Path, out: &str) -> SweepRunner {
         set: vec![],
         key: "flow.turbulence_intensity".into(),
         out: dir.join(out),
+        friction: calibrate::Friction::Surface,
     }
 }
 
@@ -150,6 +151,93 @@ fn calibrating_against_the_columns_own_output_recovers_its_value_and_resumes() {
     assert_eq!(
         case_files.iter().map(|p| stamp(p)).collect::<Vec<_>>(),
         before
+    );
+}
+
+/// With `Friction::LogLaw` the fit compares the log-law friction velocity
+/// (`u_star_eq_log_m_s`) and ignores `u_star_eq_m_s`: against a synthetic
+/// LES whose u*,eq,log is the column's own at 0.5 and whose u*,eq is twice
+/// it, the fit still finds 0.5 exactly, and says which it compared. A table
+/// without the column is refused, naming it.
+#[test]
+fn a_log_law_calibration_compares_the_log_law_friction_velocity() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut truth = runner(tmp.path(), "truth");
+    truth.friction = calibrate::Friction::LogLaw;
+    let sweep = truth.sweep(None).unwrap();
+    let ids: Vec<&str> = sweep.cases.iter().map(|c| c.id.as_str()).collect();
+    let at_half = truth.run(0.5, &ids).unwrap();
+    let doubled: Vec<calibrate::CaseResult> = at_half
+        .iter()
+        .map(|r| calibrate::CaseResult {
+            u_star_eq: 2.0 * r.u_star_eq,
+            ..*r
+        })
+        .collect();
+    let surface_only = les_table(&sweep, &doubled, "les");
+    let mut text = String::new();
+    for (i, line) in surface_only.lines().enumerate() {
+        let extra = if i == 0 {
+            "u_star_eq_log_m_s".to_string()
+        } else {
+            format!("{:e}", at_half[i - 1].u_star_eq)
+        };
+        text.push_str(&format!("{line},{extra}\n"));
+    }
+    let table = parse_table(&text, "synthetic LES").unwrap();
+    let mut r = runner(tmp.path(), "cal");
+    r.friction = calibrate::Friction::LogLaw;
+    let c = calibrate::calibrate(
+        &r,
+        &table,
+        &settings(),
+        &calibrate::default_train_filters(),
+        &[],
+        &mut |_, _| {},
+    )
+    .unwrap();
+    assert_eq!(c.value, 0.5);
+    assert_eq!(c.train.objective, 0.0);
+    calibrate::write(&r.out, &c).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(r.out.join("calibration.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["friction"], "log-law");
+    let cases = std::fs::read_to_string(r.out.join("cases.csv")).unwrap();
+    let header = cases.lines().next().unwrap();
+    assert!(
+        header.contains(",u_star_eq_log_les_m_s,") && !header.contains(",u_star_eq_les_m_s,"),
+        "{header}"
+    );
+    // The same fit on the surface definition sees the doubled u*,eq.
+    let mut s = runner(tmp.path(), "cal-surface");
+    s.friction = calibrate::Friction::Surface;
+    let on_surface = calibrate::calibrate(
+        &s,
+        &table,
+        &settings(),
+        &calibrate::default_train_filters(),
+        &[],
+        &mut |_, _| {},
+    )
+    .unwrap();
+    assert!(
+        on_surface.train.rms_u_star_eq > 0.3,
+        "{:?}",
+        on_surface.train
+    );
+    // No u_star_eq_log_m_s: refused, with the column named.
+    let bare = parse_table(&surface_only, "bare LES").unwrap();
+    let e = error_of(calibrate::targets_for(
+        &bare,
+        &sweep,
+        &calibrate::default_train_filters(),
+        &[],
+        calibrate::Friction::LogLaw,
+    ));
+    assert!(
+        e.contains("u_star_eq_log_m_s") && e.contains("bare LES"),
+        "{e}"
     );
 }
 

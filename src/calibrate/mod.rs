@@ -18,6 +18,15 @@
 //! window standard deviations would hand the fit to u\*,eq, whose spread is
 //! a tenth of Q's, whatever the parameter does to Q.
 //!
+//! **Which u\*,eq.** By default ([`Friction::Surface`]) each model's own
+//! u\*,eq: the column's air stress at the bed on its grid, the LES's
+//! plane mean of its wall model's local stresses at z₁. The latter also
+//! counts the resolved fluctuations of the wind at z₁, which the column
+//! cannot have (docs/model.md (7.2a)). [`Friction::LogLaw`] compares the
+//! log-law friction velocity of the mean wind at the reference height
+//! instead (`u_star_eq_log_m_s`, docs/model.md (7.2)), the same definition
+//! in both models.
+//!
 //! **Search.** [`search::minimise`]: a uniform scan of the bounds, then
 //! argmin's Brent method on the bracket of the best scanned point.
 //!
@@ -126,6 +135,36 @@ pub fn default_train_filters() -> Vec<Filter> {
     ]
 }
 
+/// Which equilibrium friction velocity the calibration compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Friction {
+    /// Each model's own u\*,eq (`u_star_eq_m_s`): the window mean of u\*,s.
+    #[default]
+    Surface,
+    /// The log-law friction velocity of the mean wind at the reference
+    /// height (`u_star_eq_log_m_s`, docs/model.md (7.2)).
+    LogLaw,
+}
+
+impl Friction {
+    /// The table column that holds it.
+    pub fn column(self) -> &'static str {
+        match self {
+            Friction::Surface => crate::fit::U_STAR_EQ,
+            Friction::LogLaw => crate::fit::U_STAR_EQ_LOG,
+        }
+    }
+
+    /// The stem of its names in `cases.csv` (`u_star_eq_les_m_s`, ...).
+    fn stem(self) -> &'static str {
+        match self {
+            Friction::Surface => "u_star_eq",
+            Friction::LogLaw => "u_star_eq_log",
+        }
+    }
+}
+
 /// One LES case and the column case that stands for it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Target {
@@ -140,6 +179,8 @@ pub struct Target {
     pub cohesion_energy: f64,
     pub q_les: f64,
     pub q_sd_les: Option<f64>,
+    /// The LES's equilibrium friction velocity of the calibration's
+    /// [`Friction`] [m s⁻¹].
     pub u_star_eq_les: f64,
 }
 
@@ -147,6 +188,8 @@ pub struct Target {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct CaseResult {
     pub q: f64,
+    /// The column's equilibrium friction velocity of the calibration's
+    /// [`Friction`] [m s⁻¹].
     pub u_star_eq: f64,
     /// The case's own wall time when it ran (its row's `wall_time_s`) [s].
     pub wall_time_s: f64,
@@ -285,6 +328,18 @@ pub fn targets(
     train: &[Filter],
     exclude: &[String],
 ) -> Result<Vec<Target>, CalibrateError> {
+    targets_for(les, sweep, train, exclude, Friction::Surface)
+}
+
+/// [`targets`] comparing the friction velocity `friction`; refuses an LES
+/// row without it.
+pub fn targets_for(
+    les: &Table,
+    sweep: &Sweep,
+    train: &[Filter],
+    exclude: &[String],
+    friction: Friction,
+) -> Result<Vec<Target>, CalibrateError> {
     let invalid = |m: String| CalibrateError::Invalid(m);
     if les.rows.is_empty() {
         return Err(invalid(format!(
@@ -396,7 +451,17 @@ pub fn targets(
             cohesion_energy: row_value(les, row, "bed.cohesion_energy").unwrap_or(0.0),
             q_les: row.q,
             q_sd_les: row.q_sd,
-            u_star_eq_les: row.u_star_eq,
+            u_star_eq_les: match friction {
+                Friction::Surface => row.u_star_eq,
+                Friction::LogLaw => row.u_star_eq_log.ok_or_else(|| {
+                    invalid(format!(
+                        "{}: case {} has no {} (needed to compare the log-law friction velocity); calibrate on u_star_eq_m_s with --friction surface",
+                        les.source,
+                        les_id(row),
+                        crate::fit::U_STAR_EQ_LOG
+                    ))
+                })?,
+            },
         });
     }
     if !out.iter().any(|t| t.role == Role::Train) {
@@ -429,6 +494,8 @@ pub struct SweepRunner {
     pub key: String,
     /// The calibration's output directory.
     pub out: PathBuf,
+    /// Which u\*,eq the column's runs give the calibration.
+    pub friction: Friction,
 }
 
 impl SweepRunner {
@@ -493,7 +560,7 @@ impl SweepRunner {
         };
         let (iq, iu, iw) = (
             column(crate::fit::Q)?,
-            column(crate::fit::U_STAR_EQ)?,
+            column(self.friction.column())?,
             column("wall_time_s")?,
         );
         ids.iter()
@@ -548,6 +615,8 @@ pub struct Calibration {
     pub column_set: Vec<String>,
     pub train_filters: Vec<Filter>,
     pub excluded: Vec<String>,
+    /// Which u\*,eq the column and the LES were compared on.
+    pub friction: Friction,
     /// The calibrated value: the best of every evaluation.
     pub value: f64,
     /// The key's value before the fit (the sweep's), when it has one.
@@ -593,7 +662,7 @@ pub fn calibrate(
     runner.sweep(Some(settings.lower))?;
     runner.sweep(Some(settings.upper))?;
     let base = runner.sweep(None)?;
-    let targets = targets(les, &base, train, exclude)?;
+    let targets = targets_for(les, &base, train, exclude, runner.friction)?;
     let ids = |roles: &[Role]| -> Vec<&str> {
         targets
             .iter()
@@ -677,6 +746,7 @@ pub fn calibrate(
         column_set: runner.set.clone(),
         train_filters: train.to_vec(),
         excluded: exclude.to_vec(),
+        friction: runner.friction,
         value,
         reference_value: reference,
         train: score(&targets, &at_value, Role::Train).expect("training cases exist"),
@@ -704,6 +774,8 @@ pub fn write(out: &Path, c: &Calibration) -> Result<(), IoError> {
         &out.join("calibration.json"),
         format!("{json}\n").as_bytes(),
     )?;
+    let stem = c.friction.stem();
+    let named = |h: &str| h.replacen("u_star_eq", stem, 1);
     let header = [
         "les_case",
         "column_case",
@@ -723,7 +795,8 @@ pub fn write(out: &Path, c: &Calibration) -> Result<(), IoError> {
         "Q_rel_error_reference",
         "u_star_eq_column_reference_m_s",
         "u_star_eq_rel_error_reference",
-    ];
+    ]
+    .map(named);
     let rows = c.targets.iter().enumerate().map(|(i, t)| {
         let r = c.at_value[i];
         let reference = c.at_reference.as_ref().map(|v| v[i]);
@@ -749,6 +822,7 @@ pub fn write(out: &Path, c: &Calibration) -> Result<(), IoError> {
             opt(reference.map(|r| relative_error(r.u_star_eq, t.u_star_eq_les))),
         ]
     });
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
     write_atomic(&out.join("cases.csv"), csv_text(&header, rows).as_bytes())?;
     let header = [
         "evaluation",
@@ -759,7 +833,9 @@ pub fn write(out: &Path, c: &Calibration) -> Result<(), IoError> {
         "u_star_eq_rms_rel_error",
         "Q_max_abs_rel_error",
         "u_star_eq_max_abs_rel_error",
-    ];
+    ]
+    .map(named);
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
     let rows = c
         .search
         .evaluations

@@ -56,6 +56,7 @@ pub use lsq::{
 pub use output::{coefficients_csv, coefficients_json};
 pub use table::{
     parse_table, read_table, sweep_grid, KeyValue, Table, TableRow, Q, U_STAR, U_STAR_EQ,
+    U_STAR_EQ_LOG,
 };
 
 use serde::Serialize;

@@ -22,6 +22,9 @@ pub const Q: &str = "Q_kg_m_s";
 pub const Q_SD: &str = "Q_sd_kg_m_s";
 /// Column of the equilibrium surface friction velocity u\*,eq [m s⁻¹].
 pub const U_STAR_EQ: &str = "u_star_eq_m_s";
+/// The log-law friction velocity of the mean wind at the reference height
+/// (docs/model.md (7.2)): optional.
+pub const U_STAR_EQ_LOG: &str = "u_star_eq_log_m_s";
 /// Column of the mean grain diameter ⟨d⟩ \[m\].
 pub const DIAMETER: &str = "bed.mean_diameter";
 /// Column of the grain-diameter standard deviation σ_d \[m\].
@@ -70,6 +73,10 @@ pub struct TableRow {
     pub q_sd: Option<f64>,
     /// u\*,eq [m s⁻¹] (≥ 0).
     pub u_star_eq: f64,
+    /// u\*,eq,log, the log-law friction velocity of the mean wind at the
+    /// reference height [m s⁻¹] (≥ 0), when the table has the column and
+    /// the field is not empty.
+    pub u_star_eq_log: Option<f64>,
     /// ⟨d⟩ \[m\] (> 0).
     pub diameter: f64,
     /// σ_d \[m\] (≥ 0; 0 when the table has no such column).
@@ -121,6 +128,7 @@ struct Columns {
     q: usize,
     q_sd: Option<usize>,
     u_star_eq: usize,
+    u_star_eq_log: Option<usize>,
     diameter: usize,
     diameter_sd: Option<usize>,
     air_density: Option<usize>,
@@ -168,6 +176,7 @@ pub fn parse_table(text: &str, source: &str) -> Result<Table, FitError> {
         q: need(Q, "the mass flux Q that is fitted")?,
         q_sd: find(Q_SD),
         u_star_eq: need(U_STAR_EQ, "the threshold u*,it = u*,eq at u* = 0.4 m s-1")?,
+        u_star_eq_log: find(U_STAR_EQ_LOG),
         diameter: need(DIAMETER, "the grain diameter of Bagnold's law")?,
         diameter_sd: find(DIAMETER_SD),
         air_density: find(AIR_DENSITY),
@@ -324,6 +333,10 @@ fn parse_row(
             _ => None,
         },
         u_star_eq: num(cols.u_star_eq, Range::NonNegative)?,
+        u_star_eq_log: match cols.u_star_eq_log {
+            Some(i) if !record.get(i).unwrap_or("").is_empty() => Some(num(i, Range::NonNegative)?),
+            _ => None,
+        },
         diameter: num(cols.diameter, Range::Positive)?,
         diameter_sd: opt_num(cols.diameter_sd, Range::NonNegative, 0.0)?,
         air_density: opt_num(cols.air_density, Range::Positive, DEFAULT_AIR_DENSITY)?,

@@ -119,8 +119,9 @@ fn parameterise_on_the_shipped_table_reproduces_the_shipped_constants() {
 /// The shipped calibrations are what `calibrate` makes of their shipped LES
 /// tables and column runs (found on disk: a rerun runs nothing new), and one
 /// of each one's column runs at the calibrated value is what the code
-/// computes today: the heavy-parcel fit of the isotropic intensity, and the
-/// light-parcel fit of the vertical share.
+/// computes today: the heavy-parcel fit of the isotropic intensity, the
+/// light-parcel fit of the vertical share, and the light-parcel fit of the
+/// isotropic intensity on the log-law friction velocity.
 #[test]
 fn the_shipped_calibration_is_reproduced_by_the_search_and_its_runs() {
     check_shipped_calibration(
@@ -132,6 +133,11 @@ fn the_shipped_calibration_is_reproduced_by_the_search_and_its_runs() {
         "column-calibration-light-vertical",
         &["--key", "flow.turbulence_vertical_share"],
         "flow.turbulence_vertical_share",
+    );
+    check_shipped_calibration(
+        "column-calibration-light-log",
+        &["--friction", "log-law"],
+        "flow.turbulence_intensity",
     );
 }
 
@@ -202,10 +208,13 @@ fn check_shipped_calibration(name: &str, args: &[&str], key: &str) {
         .unwrap();
     let s = saltation::sim::run_scene(&case.scene, &mut |_| {}).unwrap();
     assert_eq!(row[col("Q_column_kg_m_s")], format!("{:e}", s.summary.q));
-    assert_eq!(
-        row[col("u_star_eq_column_m_s")],
-        format!("{:e}", s.summary.u_star_eq)
-    );
+    // A log-law calibration names its friction columns u_star_eq_log_*.
+    let (header_u, u_star_eq) = if args.contains(&"log-law") {
+        ("u_star_eq_log_column_m_s", s.summary.u_star_eq_log)
+    } else {
+        ("u_star_eq_column_m_s", s.summary.u_star_eq)
+    };
+    assert_eq!(row[col(header_u)], format!("{u_star_eq:e}"));
 }
 
 /// The shipped LES table (data/les-table, run by its pinned binary) is what

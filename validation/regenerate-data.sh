@@ -34,8 +34,9 @@ $bin calibrate data/column-calibration-with-c0000/les-table.csv \
   --sweep validation/sweeps/column-on-les-grid.toml --out data/column-calibration-with-c0000
 # The same against the light-parcel LES table (its cases landed by then,
 # each dir's les-table.csv a copy of data/les-table-long/table.csv): the
-# isotropic intensity, and the vertical share alone (minutes each).
-for cal in column-calibration-light column-calibration-light-vertical; do
+# isotropic intensity, the vertical share alone, and the isotropic intensity
+# on the log-law friction velocity at z1 (minutes each).
+for cal in column-calibration-light column-calibration-light-vertical column-calibration-light-log; do
   cp data/$cal/les-table.csv out/$cal-les-table.csv
   rm -rf data/$cal && mkdir -p data/$cal
   mv out/$cal-les-table.csv data/$cal/les-table.csv
@@ -45,6 +46,9 @@ $bin calibrate data/column-calibration-light/les-table.csv \
 $bin calibrate data/column-calibration-light-vertical/les-table.csv \
   --sweep validation/sweeps/column-on-les-grid.toml --key flow.turbulence_vertical_share \
   --out data/column-calibration-light-vertical
+$bin calibrate data/column-calibration-light-log/les-table.csv \
+  --sweep validation/sweeps/column-on-les-grid.toml --friction log-law \
+  --out data/column-calibration-light-log
 # The LES table's finished cases re-averaged over the long part of their
 # records (seconds; data/les-table itself grows in the background sweep,
 # validation/les-sweep-background.sh).

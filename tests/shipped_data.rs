@@ -120,8 +120,9 @@ fn parameterise_on_the_shipped_table_reproduces_the_shipped_constants() {
 /// tables and column runs (found on disk: a rerun runs nothing new), and one
 /// of each one's column runs at the calibrated value is what the code
 /// computes today: the heavy-parcel fit of the isotropic intensity, the
-/// light-parcel fit of the vertical share, and the light-parcel fit of the
-/// isotropic intensity on the log-law friction velocity.
+/// light-parcel fit of the vertical share, and the light-parcel fits of the
+/// isotropic intensity on the log-law friction velocity (LES windows from
+/// their `auto` start, and from 150 s).
 #[test]
 fn the_shipped_calibration_is_reproduced_by_the_search_and_its_runs() {
     check_shipped_calibration(
@@ -136,6 +137,11 @@ fn the_shipped_calibration_is_reproduced_by_the_search_and_its_runs() {
     );
     check_shipped_calibration(
         "column-calibration-light-log",
+        &["--friction", "log-law"],
+        "flow.turbulence_intensity",
+    );
+    check_shipped_calibration(
+        "column-calibration-light-late",
         &["--friction", "log-law"],
         "flow.turbulence_intensity",
     );

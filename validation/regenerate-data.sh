@@ -36,7 +36,8 @@ $bin calibrate data/column-calibration-with-c0000/les-table.csv \
 # each dir's les-table.csv a copy of data/les-table-long/table.csv): the
 # isotropic intensity, the vertical share alone, and the isotropic intensity
 # on the log-law friction velocity at z1 (minutes each).
-for cal in column-calibration-light column-calibration-light-vertical column-calibration-light-log; do
+for cal in column-calibration-light column-calibration-light-vertical column-calibration-light-log \
+  column-calibration-light-late; do
   cp data/$cal/les-table.csv out/$cal-les-table.csv
   rm -rf data/$cal && mkdir -p data/$cal
   mv out/$cal-les-table.csv data/$cal/les-table.csv
@@ -49,6 +50,11 @@ $bin calibrate data/column-calibration-light-vertical/les-table.csv \
 $bin calibrate data/column-calibration-light-log/les-table.csv \
   --sweep validation/sweeps/column-on-les-grid.toml --friction log-law \
   --out data/column-calibration-light-log
+# Its les-table.csv: the LES table averaged from 150 s after erosion
+# (saltation merge data/les-table --out DIR --partial --window 150).
+$bin calibrate data/column-calibration-light-late/les-table.csv \
+  --sweep validation/sweeps/column-on-les-grid.toml --friction log-law \
+  --out data/column-calibration-light-late
 # The LES table's finished cases re-averaged over the long part of their
 # records (seconds; data/les-table itself grows in the background sweep,
 # validation/les-sweep-background.sh).

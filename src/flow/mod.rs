@@ -195,6 +195,17 @@ pub trait Flow: Sync {
     /// its turbulence; the prescribed log law is a fixed test flow.
     fn needs_grain_turbulence_model(&self) -> bool;
 
+    /// The standard deviations (u, v, w) [m s⁻¹], about the horizontal mean,
+    /// of the velocity that [`Flow::sample_velocity`] gives at height `z`: the
+    /// part of the turbulence the flow resolves there. `None` for a flow that
+    /// resolves none (the column's mean wind: the grain-turbulence model
+    /// then supplies all of it); an LES that gives grains a sub-grid velocity
+    /// (`les.grain_subgrid_turbulence`) answers, and the model supplies the
+    /// rest (`grains::turbulence::update_fluctuations`).
+    fn resolved_velocity_sd(&self, _z: f64) -> Option<[f64; 3]> {
+        None
+    }
+
     /// The resolved 3-D velocity now, for snapshots; `None` for a flow that
     /// has none (the column's and the prescribed wind are horizontal means).
     fn velocity_field(&self) -> Option<VelocityField> {

@@ -1,5 +1,6 @@
 //! Stochastic turbulent velocity fluctuations seen by grains, for flows that do
-//! not resolve turbulence (the column model).
+//! not resolve turbulence (the column model), and for the part an LES does
+//! not resolve at the grains' heights (`les.grain_subgrid_turbulence`).
 //!
 //! Each parcel carries a fluctuation (u′, v′, w′) that follows an
 //! Ornstein–Uhlenbeck process with the exact update
@@ -9,6 +10,16 @@
 //! Dutton 1984; docs/model.md §2.7); Lagrangian time scale T_L = κ z u*,loc / σ_w²,
 //! shortened for crossing trajectories T = T_L / √(1 + (V_rel/σ_w)²)
 //! (Csanady 1963).
+//!
+//! Where the flow resolves part of the turbulence ([`Flow::resolved_velocity_sd`]:
+//! the LES), a parcel gets the rest: σ_sub² = max(0, σ² − σ_res²) per
+//! component, so that the resolved and the modelled fluctuation together have
+//! the surface layer's variance (the sub-grid velocity of Lagrangian
+//! dispersion in an LES, split by variance as in Weil, Sullivan & Moeng 2004,
+//! with the surface layer's σ in place of their sub-grid energy, which this
+//! LES's first cell, thicker than the whole saltation layer, cannot give).
+//! The time scale stays the surface layer's T_L: at the grains' heights,
+//! far below the first grid node, the energetic eddies are of size κz.
 
 use super::Parcels;
 use crate::flow::{Flow, KARMAN};
@@ -59,10 +70,23 @@ pub fn update_fluctuations<F: Flow>(
             rng.sample(StandardNormal),
             rng.sample(StandardNormal),
         );
-        let [au, av, aw] = intensity.map(|a| a * kick);
-        parcels.turb_u[i] = parcels.turb_u[i] * decay + su * au * xu;
-        parcels.turb_v[i] = parcels.turb_v[i] * decay + sv * av * xv;
-        parcels.turb_w[i] = parcels.turb_w[i] * decay + sw * aw * xw;
+        match flow.resolved_velocity_sd(z) {
+            None => {
+                let [au, av, aw] = intensity.map(|a| a * kick);
+                parcels.turb_u[i] = parcels.turb_u[i] * decay + su * au * xu;
+                parcels.turb_v[i] = parcels.turb_v[i] * decay + sv * av * xv;
+                parcels.turb_w[i] = parcels.turb_w[i] * decay + sw * aw * xw;
+            }
+            Some([ru, rv, rw]) => {
+                let rest = |sigma: f64, a: f64, resolved: f64| {
+                    ((a * sigma).powi(2) - resolved * resolved).max(0.0).sqrt() * kick
+                };
+                let [au, av, aw] = intensity;
+                parcels.turb_u[i] = parcels.turb_u[i] * decay + rest(su, au, ru) * xu;
+                parcels.turb_v[i] = parcels.turb_v[i] * decay + rest(sv, av, rv) * xv;
+                parcels.turb_w[i] = parcels.turb_w[i] * decay + rest(sw, aw, rw) * xw;
+            }
+        }
     }
 }
 

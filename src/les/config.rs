@@ -30,6 +30,9 @@ pub struct LesConfig {
     pub seed: u64,
     /// Spread the grains' forces as exact sums (`les.force_sums = "exact"`).
     pub exact_force_sums: bool,
+    /// Grains get the unresolved part of the surface layer's turbulence as
+    /// a stochastic velocity (`les.grain_subgrid_turbulence`).
+    pub grain_subgrid_turbulence: bool,
 }
 
 fn range_err(key: &str, value: impl std::fmt::Display, expected: &str) -> SceneError {
@@ -117,6 +120,7 @@ impl LesConfig {
                 s.numerics.seed as u64
             },
             exact_force_sums: l.force_sums == crate::scene::ForceSumMode::Exact,
+            grain_subgrid_turbulence: l.grain_subgrid_turbulence,
         };
         let g = Grid::new(c.nx, c.ny, c.nz, c.lx, c.ly, c.lz, c.stretching);
         let z1 = g.z_c[0];

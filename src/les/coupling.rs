@@ -237,7 +237,13 @@ impl Flow for LesFlow {
     }
 
     fn needs_grain_turbulence_model(&self) -> bool {
-        false
+        self.cfg.grain_subgrid_turbulence
+    }
+
+    fn resolved_velocity_sd(&self, z: f64) -> Option<[f64; 3]> {
+        self.seen
+            .as_ref()
+            .map(|seen| seen.sd_at(&self.grid, &self.wall, z))
     }
 
     fn flow_profile(&self) -> Option<crate::flow::FlowProfile> {

@@ -55,6 +55,7 @@ mod diagnostics;
 pub mod grid;
 pub mod precursor;
 pub mod pressure;
+mod seen;
 pub mod sgs;
 pub mod slab;
 pub mod slab_flow;

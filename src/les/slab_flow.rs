@@ -738,7 +738,13 @@ impl Flow for RankLes<'_> {
     }
 
     fn needs_grain_turbulence_model(&self) -> bool {
-        false
+        self.slab.flow.needs_grain_turbulence_model()
+    }
+
+    /// The spread of the velocity this rank's parcels sample: its slab's
+    /// levels, halo planes included, hold every plane they read.
+    fn resolved_velocity_sd(&self, z: f64) -> Option<[f64; 3]> {
+        self.slab.flow.resolved_velocity_sd(z)
     }
 
     /// The whole LES's profile on every rank. Collective: the driver asks

@@ -71,6 +71,10 @@ pub struct LesFlow {
     /// level of a whole grid; a slab's own levels, without its halo planes
     /// (les::slab_flow), whose values the step's reductions must not see.
     pub(super) owned: std::ops::Range<usize>,
+    /// The spread of the sampled velocity by height, kept up to date after
+    /// each step when the grains get a sub-grid velocity
+    /// (`les.grain_subgrid_turbulence`).
+    pub(super) seen: Option<super::seen::SeenMoments>,
     // profiling
     pub(super) profiling: bool,
     pub(super) times: PhaseTimes,
@@ -168,6 +172,9 @@ impl LesFlow {
             pending: [0.0; 3],
             has_src: false,
             owned: 0..nz,
+            seen: cfg
+                .grain_subgrid_turbulence
+                .then(super::seen::SeenMoments::default),
             profiling: false,
             times: PhaseTimes::default(),
             cfg,
@@ -339,6 +346,9 @@ impl LesFlow {
         });
         let s2: f64 = self.wall.ustar.iter().map(|x| x * x).sum();
         self.mean_ustar = (s2 / pp as f64).sqrt();
+        if let Some(seen) = self.seen.as_mut() {
+            seen.compute(&self.grid, &self.up, &self.vp, &self.wp, &self.wall);
+        }
         if g.starts_at_bed() && !self.mean_ustar.is_finite() && bad.is_none() {
             bad = Some(format!(
                 "non-finite surface friction velocity after step {}",

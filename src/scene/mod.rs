@@ -265,6 +265,8 @@ pub struct LesSection {
     /// (`grains::share`).
     pub share_grain_work: bool,
     pub force_sums: ForceSumMode,
+    /// Grains get a stochastic sub-grid velocity (`grains::turbulence`).
+    pub grain_subgrid_turbulence: bool,
 }
 
 /// How the grains' forces are summed onto the LES's nodes (`les.force_sums`).

@@ -121,7 +121,7 @@ pub const KEYS: &[KeySpec] = &[
         Str("auto"),
         "-",
         Choice(&["off", "on", "auto"]),
-        "stochastic (Ornstein-Uhlenbeck) velocity fluctuations seen by grains in the column model; auto: on when grains are light enough to feel them"
+        "stochastic (Ornstein-Uhlenbeck) velocity fluctuations seen by grains in the column model (in the LES their sub-grid part, with les.grain_subgrid_turbulence); auto: on when grains are light enough to feel them"
     ),
     key!(
         "flow.turbulence_intensity",
@@ -537,6 +537,13 @@ pub const KEYS: &[KeySpec] = &[
         "-",
         Choice(&["float", "exact"]),
         "how the grains' forces are summed onto the grid's nodes: float (floating-point sums in the order of the parcels in memory, serial) or exact (fixed-point sums of 2^-79 resolution, whose value does not depend on the order: the flow and the parcels are then the same bit for bit on any number of ranks, and the spreading runs on all threads; about twice the single-thread cost of float; docs/distributed.md)"
+    ),
+    key!(
+        "les.grain_subgrid_turbulence",
+        Bool(false),
+        "-",
+        Flag,
+        "grains feel a stochastic sub-grid velocity: the column's Ornstein-Uhlenbeck fluctuations (flow.turbulence decides whether grains feel turbulence, flow.turbulence_intensity scales them) with each component's variance the surface layer's less that of the resolved velocity the grains sample at their height, so that the two together have the surface layer's spread; for the near-bed vertical motion that a grid whose first cell holds the whole saltation layer cannot resolve (docs/model.md §5.8a); false: the grains see the resolved velocity only"
     ),
     // numerics
     key!(

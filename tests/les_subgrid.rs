@@ -1,0 +1,211 @@
+//! The grains' sub-grid velocity in the LES (`les.grain_subgrid_turbulence`):
+//! the spread of the resolved velocity the grains sample, height by height,
+//! and the stochastic velocity that tops it up to the surface layer's.
+
+use rand::SeedableRng;
+use saltation::flow::Flow;
+use saltation::grains::turbulence::{update_fluctuations, SIGMA_U, SIGMA_V, SIGMA_W};
+use saltation::grains::{DragParams, Launch, Parcels};
+use saltation::les::LesFlow;
+use saltation::random::{placed_id, Draws};
+use saltation::scene::Scene;
+
+mod common;
+use common::{scene, STRETCHED_TEST_LES};
+
+fn small(extra: &[&str]) -> Scene {
+    let mut o = STRETCHED_TEST_LES.to_vec();
+    o.extend_from_slice(&["les.cfl=0.2", "flow.model=les"]);
+    o.extend_from_slice(extra);
+    scene(&o)
+}
+
+/// A noisy LES a few steps on, with the sub-grid velocity on.
+fn developed() -> LesFlow {
+    let mut f = LesFlow::from_scene(&small(&["les.grain_subgrid_turbulence=true"])).unwrap();
+    for _ in 0..4 {
+        let dt = f.max_stable_dt().min(5e-3);
+        f.step(dt).unwrap();
+    }
+    f
+}
+
+/// Plane variance of `x` about its mean.
+fn variance(x: &[f64]) -> f64 {
+    let m = x.iter().sum::<f64>() / x.len() as f64;
+    x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / x.len() as f64
+}
+
+/// At the horizontal nodes the grains' sampling is the nodes' values
+/// interpolated in z only, so the plane variance of what they sample at a
+/// height is the flow's answer exactly: below the first centre (the wall
+/// model's wind times the log factor), at a centre and a face, between
+/// levels (where the covariance of the two levels enters), above the last
+/// centre, and at the bed (w = 0 there).
+#[test]
+fn the_resolved_spread_is_that_of_the_velocity_the_grains_sample() {
+    let f = developed();
+    let g = f.grid().clone();
+    let heights = [
+        0.0,
+        0.3 * g.z_c[0],
+        g.z_c[0],
+        0.5 * (g.z_w[1] + g.z_c[1]),
+        g.z_w[2],
+        0.37 * g.z_c[4] + 0.63 * g.z_c[5],
+        0.5 * (g.z_c[g.nz - 1] + g.lz),
+    ];
+    let n = g.nx * g.ny;
+    let (mut x, mut y) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for j in 0..g.ny {
+        for i in 0..g.nx {
+            x.push((i as f64 + 0.5) * g.dx);
+            y.push((j as f64 + 0.5) * g.dy);
+        }
+    }
+    let mut some_w = false;
+    for z in heights {
+        let zs = vec![z; n];
+        let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        f.sample_velocity(&x, &y, &zs, &mut u, &mut v, &mut w);
+        let sd = f
+            .resolved_velocity_sd(z)
+            .expect("the sub-grid velocity is on");
+        for (name, field, s) in [("u", &u, sd[0]), ("v", &v, sd[1]), ("w", &w, sd[2])] {
+            let want = variance(field);
+            let got = s * s;
+            assert!(
+                (got - want).abs() <= 1e-10 * want.max(1e-12),
+                "z = {z}: {name}: the flow says variance {got:e}, the samples have {want:e}"
+            );
+        }
+        some_w |= sd[2] > 0.0;
+        if z == 0.0 {
+            assert_eq!(sd[2], 0.0, "w is zero at the bed");
+        }
+    }
+    assert!(some_w, "the noisy field has a resolved w somewhere");
+    // Off, the flow resolves everything it is asked about: no answer, and
+    // the grains get no model.
+    let off = LesFlow::from_scene(&small(&[])).unwrap();
+    assert!(off.resolved_velocity_sd(0.01).is_none());
+    assert!(!off.needs_grain_turbulence_model());
+    assert!(f.needs_grain_turbulence_model());
+}
+
+/// Parcels held at one height with the LES frozen: after a burn-in of many
+/// Lagrangian times each component of their stochastic velocity has the
+/// surface layer's variance (σ_u, σ_v, σ_w = 2.5, 1.9, 1.4 u*,loc, times the
+/// intensities) less the resolved variance at that height, and a resolved
+/// spread beyond the surface layer's leaves that component at zero.
+#[test]
+fn the_sub_grid_velocity_tops_the_resolved_spread_up_to_the_surface_layers() {
+    let f = developed();
+    let g = f.grid().clone();
+    let s = small(&["les.grain_subgrid_turbulence=true"]);
+    let drag = DragParams::from_scene(&s);
+    // Below the first face, where the resolved w is a fraction of its value there.
+    let z = 0.4 * g.z_w[1];
+    let n = 20_000;
+    let mut p = Parcels::default();
+    for i in 0..n {
+        let l = Launch {
+            position: [
+                (i as f64 * 0.618_033_988_7).fract() * g.lx,
+                (i as f64 * 0.414_213_562_4).fract() * g.ly,
+                z,
+            ],
+            velocity: [0.0; 3],
+            diameter: 200e-6,
+            count: 1.0,
+            id: placed_id(i as u64),
+        };
+        p.push(&l, 1e-9, &drag);
+    }
+    let u_loc = f.local_friction_velocity(z);
+    let resolved = f.resolved_velocity_sd(z).unwrap();
+    // Intensities that make the resolved share large in u and v, and larger
+    // than the whole in w (the young noisy field's stress makes u*,loc big).
+    let intensity = [0.2, 0.3, 0.03];
+    let full = [
+        intensity[0] * SIGMA_U * u_loc,
+        intensity[1] * SIGMA_V * u_loc,
+        intensity[2] * SIGMA_W * u_loc,
+    ];
+    assert!(resolved[2] > full[2], "{resolved:?} {full:?}");
+    let t_l = 0.41 * z * u_loc / (SIGMA_W * u_loc).powi(2);
+    let h = t_l;
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+    for step in 0..20 {
+        // Each parcel moves with the air it is given: no crossing trajectory.
+        p.w.clone_from(&p.turb_w);
+        let mut draws = Draws::keyed(&mut rng, 5, step);
+        update_fluctuations(&f, &mut p, h, intensity, &mut draws);
+    }
+    println!("u*,loc {u_loc:.4}, resolved {resolved:?}, surface layer {full:?}");
+    let mut taken_off = 0;
+    for (c, (name, x)) in [("u", &p.turb_u), ("v", &p.turb_v), ("w", &p.turb_w)]
+        .into_iter()
+        .enumerate()
+    {
+        let want = (full[c] * full[c] - resolved[c] * resolved[c]).max(0.0);
+        let got = variance(x);
+        if want == 0.0 {
+            assert_eq!(got, 0.0, "{name}: the grid resolves all of it");
+        } else {
+            // n Gaussian draws: relative SE of the variance √(2/n) = 1 %.
+            assert!(
+                (got / want - 1.0).abs() < 0.05,
+                "{name}: variance {got:e}, want {want:e} (full {:e}, resolved {:e})",
+                full[c] * full[c],
+                resolved[c] * resolved[c]
+            );
+            // Where the grid resolves a tenth of the variance or more, the
+            // model's share is measurably less than the whole.
+            if resolved[c] * resolved[c] > 0.1 * full[c] * full[c] {
+                taken_off += 1;
+                assert!(
+                    got < 0.95 * full[c] * full[c],
+                    "{name}: the resolved part was not taken off"
+                );
+            }
+        }
+    }
+    assert!(taken_off > 0, "no component tested with a resolved share");
+}
+
+/// A short saltation LES with the sub-grid velocity gives the same bits on
+/// one thread and on three, and its grains do get a vertical sub-grid
+/// velocity.
+#[test]
+fn a_saltation_les_with_the_sub_grid_velocity_does_not_depend_on_the_thread_count() {
+    let s = small(&[
+        "les.grain_subgrid_turbulence=true",
+        "flow.turbulence=on",
+        "forcing.u_star=0.5",
+        "run.spinup=0",
+        "numerics.parcel_mass=2e-6",
+    ]);
+    let go = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut sim =
+                    saltation::sim::Simulation::new(&s, LesFlow::from_scene(&s).unwrap()).unwrap();
+                for _ in 0..150 {
+                    sim.step().unwrap();
+                }
+                (
+                    sim.parcels.len(),
+                    sim.parcels.turb_w.clone(),
+                    sim.flow.save_state(),
+                )
+            })
+    };
+    let (a, b) = (go(1), go(3));
+    assert!(a.0 > 100, "grains were entrained: {}", a.0);
+    assert!(a.1.iter().any(|&w| w != 0.0), "no sub-grid velocity");
+    assert!(a == b, "1 and 3 threads differ");
+}

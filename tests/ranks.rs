@@ -373,3 +373,54 @@ fn with_exact_force_sums_a_split_les_is_the_whole_les_bit_for_bit() {
         }
     }
 }
+
+/// With the grains' sub-grid velocity on (`les.grain_subgrid_turbulence`,
+/// keyed draws, exact force sums) a split LES is still the whole LES bit for
+/// bit: each slab holds the planes its parcels sample, so the resolved
+/// spread they are given is the whole grid's, and the draws follow the
+/// parcels' ids.
+#[test]
+fn with_the_grains_sub_grid_velocity_a_split_les_is_the_whole_les_bit_for_bit() {
+    let s = small_les(&[
+        "les.force_sums=exact",
+        "les.grain_subgrid_turbulence=true",
+        "flow.turbulence=on",
+    ]);
+    let whole = snapshots_of(|callbacks| {
+        sim::run_scene_with_callbacks(&s, callbacks, None).unwrap();
+    });
+    let parcels = |p: &sim::Snapshot| {
+        let mut rows: Vec<Vec<u64>> = (0..p.x.len())
+            .map(|i| {
+                [p.x[i], p.y[i], p.z[i], p.u[i], p.v[i], p.w[i], p.mass[i]]
+                    .map(f64::to_bits)
+                    .to_vec()
+            })
+            .collect();
+        rows.sort();
+        rows
+    };
+    // The sub-grid velocity changes the run: the same scene without it
+    // ends elsewhere.
+    let plain = snapshots_of(|callbacks| {
+        let off = small_les(&["les.force_sums=exact", "flow.turbulence=on"]);
+        sim::run_scene_with_callbacks(&off, callbacks, None).unwrap();
+    });
+    assert_ne!(
+        parcels(whole.last().unwrap()),
+        parcels(plain.last().unwrap())
+    );
+    for ranks in [2, 8] {
+        let split = snapshots_on_ranks(&s, ranks);
+        assert_eq!(split[0].len(), whole.len());
+        for (a, b) in split[0].iter().zip(&whole) {
+            assert!(b.x.len() > 100, "grains aloft");
+            assert_eq!(
+                parcels(a),
+                parcels(b),
+                "{ranks} ranks: the parcels at {} s",
+                b.time
+            );
+        }
+    }
+}

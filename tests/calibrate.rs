@@ -4,7 +4,7 @@
 //! value exactly with zero error, and must not when the key does nothing.
 
 use saltation::calibrate::{self, search::SearchSettings, Role, SweepRunner};
-use saltation::fit::parse_table;
+use saltation::fit::{parse_table, Table};
 use saltation::sweep::Sweep;
 use std::path::Path;
 
@@ -136,15 +136,7 @@ fn calibrating_against_the_columns_own_output_recovers_its_value_and_resumes() {
     let stamp = |p: &Path| std::fs::metadata(p).unwrap().modified().unwrap();
     let case_files: Vec<_> = walk(&r.out.join("evaluations"));
     let before: Vec<_> = case_files.iter().map(|p| stamp(p)).collect();
-    let again = calibrate::calibrate(
-        &r,
-        &table,
-        &settings(),
-        &calibrate::default_train_filters(),
-        &[],
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let again = fit_by_default(&r, &table);
     assert_eq!(again.search, c.search);
     assert_eq!(again.at_value, c.at_value);
     assert_eq!(walk(&r.out.join("evaluations")), case_files);
@@ -187,15 +179,7 @@ fn a_log_law_calibration_compares_the_log_law_friction_velocity() {
     let table = parse_table(&text, "synthetic LES").unwrap();
     let mut r = runner(tmp.path(), "cal");
     r.friction = calibrate::Friction::LogLaw;
-    let c = calibrate::calibrate(
-        &r,
-        &table,
-        &settings(),
-        &calibrate::default_train_filters(),
-        &[],
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let c = fit_by_default(&r, &table);
     assert_eq!(c.value, 0.5);
     assert_eq!(c.train.objective, 0.0);
     calibrate::write(&r.out, &c).unwrap();
@@ -212,15 +196,7 @@ fn a_log_law_calibration_compares_the_log_law_friction_velocity() {
     // The same fit on the surface definition sees the doubled u*,eq.
     let mut s = runner(tmp.path(), "cal-surface");
     s.friction = calibrate::Friction::Surface;
-    let on_surface = calibrate::calibrate(
-        &s,
-        &table,
-        &settings(),
-        &calibrate::default_train_filters(),
-        &[],
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let on_surface = fit_by_default(&s, &table);
     assert!(
         on_surface.train.rms_u_star_eq > 0.3,
         "{:?}",
@@ -239,6 +215,20 @@ fn a_log_law_calibration_compares_the_log_law_friction_velocity() {
         e.contains("u_star_eq_log_m_s") && e.contains("bare LES"),
         "{e}"
     );
+}
+
+/// The calibration of `table` by `runner` with the default search, training
+/// cases and nothing excluded.
+fn fit_by_default(runner: &SweepRunner, table: &Table) -> calibrate::Calibration {
+    calibrate::calibrate(
+        runner,
+        table,
+        &settings(),
+        &calibrate::default_train_filters(),
+        &[],
+        &mut |_, _| {},
+    )
+    .unwrap()
 }
 
 /// The `wall_time_s` of a finished case file.

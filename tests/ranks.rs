@@ -319,6 +319,20 @@ fn a_split_runs_snapshots_are_the_whole_les_gathered_to_the_lowest_rank() {
 /// edges the grains cross) every snapshot holds the same field and the same
 /// parcels, in another order; only the statistics, summed over the ranks in
 /// rank order, may differ in their last bits.
+/// Every parcel of a snapshot as the bits of its fields, sorted: the set of
+/// parcels, whichever rank or slot holds each.
+fn parcel_set(p: &sim::Snapshot) -> Vec<Vec<u64>> {
+    let mut rows: Vec<Vec<u64>> = (0..p.x.len())
+        .map(|i| {
+            [p.x[i], p.y[i], p.z[i], p.u[i], p.v[i], p.w[i], p.mass[i]]
+                .map(f64::to_bits)
+                .to_vec()
+        })
+        .collect();
+    rows.sort();
+    rows
+}
+
 #[test]
 fn with_exact_force_sums_a_split_les_is_the_whole_les_bit_for_bit() {
     let s = small_les(&["les.force_sums=exact"]);
@@ -327,18 +341,6 @@ fn with_exact_force_sums_a_split_les_is_the_whole_les_bit_for_bit() {
     });
     assert_eq!(whole.len(), 4);
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    // Every parcel as the bits of its fields, sorted: the set of parcels.
-    let parcels = |p: &sim::Snapshot| {
-        let mut rows: Vec<Vec<u64>> = (0..p.x.len())
-            .map(|i| {
-                [p.x[i], p.y[i], p.z[i], p.u[i], p.v[i], p.w[i], p.mass[i]]
-                    .map(f64::to_bits)
-                    .to_vec()
-            })
-            .collect();
-        rows.sort();
-        rows
-    };
     for ranks in [2, 8] {
         let split = snapshots_on_ranks(&s, ranks);
         for (a, b) in split[0].iter().zip(&whole) {
@@ -349,8 +351,8 @@ fn with_exact_force_sums_a_split_les_is_the_whole_les_bit_for_bit() {
             }
             assert!(b.x.len() > 100, "grains aloft");
             assert_eq!(
-                parcels(a),
-                parcels(b),
+                parcel_set(a),
+                parcel_set(b),
                 "{ranks} ranks: the parcels at {} s",
                 b.time
             );
@@ -389,17 +391,6 @@ fn with_the_grains_sub_grid_velocity_a_split_les_is_the_whole_les_bit_for_bit() 
     let whole = snapshots_of(|callbacks| {
         sim::run_scene_with_callbacks(&s, callbacks, None).unwrap();
     });
-    let parcels = |p: &sim::Snapshot| {
-        let mut rows: Vec<Vec<u64>> = (0..p.x.len())
-            .map(|i| {
-                [p.x[i], p.y[i], p.z[i], p.u[i], p.v[i], p.w[i], p.mass[i]]
-                    .map(f64::to_bits)
-                    .to_vec()
-            })
-            .collect();
-        rows.sort();
-        rows
-    };
     // The sub-grid velocity changes the run: the same scene without it
     // ends elsewhere.
     let plain = snapshots_of(|callbacks| {
@@ -407,8 +398,8 @@ fn with_the_grains_sub_grid_velocity_a_split_les_is_the_whole_les_bit_for_bit() 
         sim::run_scene_with_callbacks(&off, callbacks, None).unwrap();
     });
     assert_ne!(
-        parcels(whole.last().unwrap()),
-        parcels(plain.last().unwrap())
+        parcel_set(whole.last().unwrap()),
+        parcel_set(plain.last().unwrap())
     );
     for ranks in [2, 8] {
         let split = snapshots_on_ranks(&s, ranks);
@@ -416,8 +407,8 @@ fn with_the_grains_sub_grid_velocity_a_split_les_is_the_whole_les_bit_for_bit() 
         for (a, b) in split[0].iter().zip(&whole) {
             assert!(b.x.len() > 100, "grains aloft");
             assert_eq!(
-                parcels(a),
-                parcels(b),
+                parcel_set(a),
+                parcel_set(b),
                 "{ranks} ranks: the parcels at {} s",
                 b.time
             );

@@ -176,13 +176,13 @@ fn the_sub_grid_velocity_tops_the_resolved_spread_up_to_the_surface_layers() {
 
 /// A short saltation LES with the sub-grid velocity gives the same bits on
 /// one thread and on three, and its grains do get a vertical sub-grid
-/// velocity.
+/// velocity, with `flow.turbulence = "auto"` (whose rule would keep the
+/// column's 200 µm grains at u* = 0.45 without turbulence): the key asks for it.
 #[test]
 fn a_saltation_les_with_the_sub_grid_velocity_does_not_depend_on_the_thread_count() {
     let s = small(&[
         "les.grain_subgrid_turbulence=true",
-        "flow.turbulence=on",
-        "forcing.u_star=0.5",
+        "forcing.u_star=0.45",
         "run.spinup=0",
         "numerics.parcel_mass=2e-6",
     ]);
@@ -194,6 +194,7 @@ fn a_saltation_les_with_the_sub_grid_velocity_does_not_depend_on_the_thread_coun
             .install(|| {
                 let mut sim =
                     saltation::sim::Simulation::new(&s, LesFlow::from_scene(&s).unwrap()).unwrap();
+                assert!(sim.turbulence);
                 for _ in 0..150 {
                     sim.step().unwrap();
                 }

@@ -740,6 +740,27 @@ fn auto_turbulence_is_resolved_once_per_sweep() {
         .cases
         .iter()
         .all(|c| !saltation::sweep::turbulence_in_run(&c.scene)));
+    // An LES asked to give its grains a sub-grid velocity gives it at every
+    // u* (`auto` does not veto it), unless turbulence is off.
+    let subgrid = "set = [\"flow.model=les\", \"les.grain_subgrid_turbulence=true\"]\n";
+    let s = parse(&format!(
+        "{subgrid}[axes]\n\"forcing.u_star\" = [0.3, 0.8]\n"
+    ))
+    .unwrap();
+    assert!(s.resolution.is_none());
+    assert!(s
+        .cases
+        .iter()
+        .all(|c| saltation::sweep::turbulence_in_run(&c.scene)));
+    let s = parse(&format!(
+        "{}[axes]\n\"forcing.u_star\" = [0.3, 0.8]\n",
+        subgrid.replace("]\n", ", \"flow.turbulence=off\"]\n")
+    ))
+    .unwrap();
+    assert!(s
+        .cases
+        .iter()
+        .all(|c| !saltation::sweep::turbulence_in_run(&c.scene)));
     // The resolved scenes are the cases' scenes: the same sweep as one that
     // names flow.turbulence = on itself.
     let a = parse("[axes]\n\"forcing.u_star\" = [0.3, 0.8]\n").unwrap();

@@ -543,7 +543,7 @@ pub const KEYS: &[KeySpec] = &[
         Bool(false),
         "-",
         Flag,
-        "grains feel a stochastic sub-grid velocity: the column's Ornstein-Uhlenbeck fluctuations (flow.turbulence decides whether grains feel turbulence, flow.turbulence_intensity scales them) with each component's variance the surface layer's less that of the resolved velocity the grains sample at their height, so that the two together have the surface layer's spread; for the near-bed vertical motion that a grid whose first cell holds the whole saltation layer cannot resolve (docs/model.md §5.8a); false: the grains see the resolved velocity only"
+        "grains feel a stochastic sub-grid velocity: the column's Ornstein-Uhlenbeck fluctuations (on unless flow.turbulence = off; flow.turbulence_intensity scales them) with each component's variance the surface layer's less that of the resolved velocity the grains sample at their height, so that the two together have the surface layer's spread; for the near-bed vertical motion that a grid whose first cell holds the whole saltation layer cannot resolve (docs/model.md §5.8a); false: the grains see the resolved velocity only"
     ),
     // numerics
     key!(

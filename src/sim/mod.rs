@@ -141,10 +141,15 @@ impl<F: Flow> Simulation<F> {
         let bed = Bed::from_scene(scene)?;
         let surface = Surface::from_scene(scene, &bed)?;
         let drag = DragParams::from_scene(scene);
+        // A flow that resolves part of the turbulence and answers for it
+        // (the LES with `les.grain_subgrid_turbulence`) was asked to give
+        // the grains the rest: `auto` does not veto that (its rule is the
+        // column's, for whether grains feel turbulence at all).
+        let subgrid = flow.resolved_velocity_sd(0.0).is_some();
         let turbulence = match scene.flow.turbulence {
             Switch::On => true,
             Switch::Off => false,
-            Switch::Auto => turbulence_needed(scene, &drag),
+            Switch::Auto => subgrid || turbulence_needed(scene, &drag),
         } && flow.needs_grain_turbulence_model();
         Ok(Simulation {
             flow,

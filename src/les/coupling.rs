@@ -160,7 +160,8 @@ impl Flow for LesFlow {
 
     fn local_friction_velocity(&self, z: f64) -> f64 {
         let g = &self.grid;
-        let (k0, k1, t) = Grid::locate_clamped(&g.z_w, z);
+        // The grains ask, nearly all of them below the first faces.
+        let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_w, z);
         let at = |k: usize| {
             let (r, s) = (self.stress.resolved[k], self.stress.sgs[k]);
             ((r[0] + s[0]).powi(2) + (r[1] + s[1]).powi(2))

@@ -17,18 +17,19 @@ use counting_alloc::allocations;
 static MEASURING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Heap allocations made by `steps` LES steps after a warm-up, on a pool of
-/// `threads`. The steps run inside one `install`, so the pool's job injection
+/// `threads`, with `les.grain_subgrid_turbulence = subgrid`. The steps run inside one `install`, so the pool's job injection
 /// is not counted, and the warm-up of 12 steps also absorbs the few
 /// allocations made once in the first steps on a fresh pool (1–4 of them,
 /// seen at steps 0–8 of 100 over 28 fresh pools, never later: a one-time
 /// cost, not one per step).
-fn allocations_in_steps(threads: usize, steps: usize) -> u64 {
+fn allocations_in_steps(threads: usize, steps: usize, subgrid: bool) -> u64 {
     let overrides: Vec<String> = [
         "les.nx=16",
         "les.ny=16",
         "les.nz=16",
         "les.closure=lasd",
         "les.closure_interval=3",
+        &format!("les.grain_subgrid_turbulence={subgrid}"),
     ]
     .iter()
     .map(|s| s.to_string())
@@ -57,9 +58,20 @@ fn allocations_in_steps(threads: usize, steps: usize) -> u64 {
 #[test]
 fn an_les_step_allocates_nothing() {
     let _one_at_a_time = MEASURING.lock().unwrap();
-    // Nine steps hold three closure updates.
-    assert_eq!(allocations_in_steps(1, 9), 0, "on one thread");
-    assert_eq!(allocations_in_steps(2, 9), 0, "on two threads");
+    // Nine steps hold three closure updates; with the grains' sub-grid
+    // velocity on, each step also takes the plane moments of what they sample.
+    for subgrid in [false, true] {
+        assert_eq!(
+            allocations_in_steps(1, 9, subgrid),
+            0,
+            "on one thread, {subgrid}"
+        );
+        assert_eq!(
+            allocations_in_steps(2, 9, subgrid),
+            0,
+            "on two threads, {subgrid}"
+        );
+    }
 }
 
 /// Heap allocations made by `calls` spreads of 10 000 parcels' forces onto a

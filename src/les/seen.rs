@@ -22,6 +22,9 @@ use rayon::prelude::*;
 /// Plane moments of the velocity the grains sample (module doc).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(super) struct SeenMoments {
+    /// Plane means of u, v at each centre level and of w at each face
+    /// (scratch of [`SeenMoments::compute`]) [m s⁻¹].
+    means: Vec<[f64; 3]>,
     /// Plane variance of u and v at each centre level, and of w at each
     /// face (w's face k; face 0, the bed, has none) [m² s⁻²].
     var: Vec<[f64; 3]>,
@@ -60,40 +63,32 @@ impl SeenMoments {
     /// The moments of the physical velocities `up`, `vp`, `wp` (levels ×
     /// planes of grid `g`) and of the wall model's filtered wind. Each level
     /// is summed in plane order on one thread, so the values do not depend
-    /// on the thread count.
+    /// on the thread count. Allocates only at the first call.
     pub fn compute(&mut self, g: &Grid, up: &[f64], vp: &[f64], wp: &[f64], wall: &Wall) {
         let (nz, pp) = (g.nz, g.plane());
-        let means: Vec<[f64; 3]> = (0..nz)
-            .into_par_iter()
-            .map(|k| {
-                [
-                    plane_mean(up, k, pp),
-                    plane_mean(vp, k, pp),
-                    plane_mean(wp, k, pp),
-                ]
-            })
-            .collect();
+        for v in [&mut self.means, &mut self.var, &mut self.cov] {
+            v.resize(nz, [0.0; 3]);
+        }
         let fields = [up, vp, wp];
-        let moments: Vec<([f64; 3], [f64; 3])> = (0..nz)
+        self.means
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(k, m)| *m = fields.map(|f| plane_mean(f, k, pp)));
+        let means = &self.means;
+        (self.var.par_iter_mut(), self.cov.par_iter_mut())
             .into_par_iter()
-            .map(|k| {
-                let (mut var, mut cov) = ([0.0; 3], [0.0; 3]);
+            .enumerate()
+            .for_each(|(k, (var, cov))| {
                 for c in 0..3 {
                     let f = fields[c];
                     var[c] = plane_covariance(f, k, means[k][c], f, k, means[k][c], pp);
-                    if k + 1 < nz {
-                        cov[c] = plane_covariance(f, k, means[k][c], f, k + 1, means[k + 1][c], pp);
-                    }
+                    cov[c] = if k + 1 < nz {
+                        plane_covariance(f, k, means[k][c], f, k + 1, means[k + 1][c], pp)
+                    } else {
+                        0.0
+                    };
                 }
-                (var, cov)
-            })
-            .collect();
-        self.var.clear();
-        self.cov.clear();
-        for (v, c) in moments {
-            self.var.push(v);
-            self.cov.push(c);
-        }
+            });
         let wall_var = |f: &[f64]| {
             let m = plane_mean(f, 0, pp);
             plane_covariance(f, 0, m, f, 0, m, pp)

@@ -11,7 +11,7 @@ use saltation::scene::Scene;
 use std::f64::consts::PI;
 
 mod common;
-use common::{scene, STRETCHED_TEST_LES};
+use common::{on_threads, scene, STRETCHED_TEST_LES};
 
 /// A small stretched LES scene: 16 × 12 × 20 cells over 2 × 1.5 × 1 m.
 fn small(extra: &[&str]) -> Scene {
@@ -360,15 +360,11 @@ fn checkpoint_restore_continues_bit_identically() {
 fn results_do_not_depend_on_the_number_of_threads() {
     let s = small(&["les.closure_interval=2"]);
     let go = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| {
-                let mut f = LesFlow::from_scene(&s).unwrap();
-                run(&mut f, 4);
-                f.save_state()
-            })
+        on_threads(threads, || {
+            let mut f = LesFlow::from_scene(&s).unwrap();
+            run(&mut f, 4);
+            f.save_state()
+        })
     };
     assert!(go(1) == go(3));
 }

@@ -11,7 +11,7 @@ use saltation::random::{placed_id, Draws};
 use saltation::scene::Scene;
 
 mod common;
-use common::{scene, STRETCHED_TEST_LES};
+use common::{on_threads, scene, STRETCHED_TEST_LES};
 
 fn small(extra: &[&str]) -> Scene {
     let mut o = STRETCHED_TEST_LES.to_vec();
@@ -187,23 +187,19 @@ fn a_saltation_les_with_the_sub_grid_velocity_does_not_depend_on_the_thread_coun
         "numerics.parcel_mass=2e-6",
     ]);
     let go = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| {
-                let mut sim =
-                    saltation::sim::Simulation::new(&s, LesFlow::from_scene(&s).unwrap()).unwrap();
-                assert!(sim.turbulence);
-                for _ in 0..150 {
-                    sim.step().unwrap();
-                }
-                (
-                    sim.parcels.len(),
-                    sim.parcels.turb_w.clone(),
-                    sim.flow.save_state(),
-                )
-            })
+        on_threads(threads, || {
+            let mut sim =
+                saltation::sim::Simulation::new(&s, LesFlow::from_scene(&s).unwrap()).unwrap();
+            assert!(sim.turbulence);
+            for _ in 0..150 {
+                sim.step().unwrap();
+            }
+            (
+                sim.parcels.len(),
+                sim.parcels.turb_w.clone(),
+                sim.flow.save_state(),
+            )
+        })
     };
     let (a, b) = (go(1), go(3));
     assert!(a.0 > 100, "grains were entrained: {}", a.0);

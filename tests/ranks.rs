@@ -319,6 +319,18 @@ fn a_split_runs_snapshots_are_the_whole_les_gathered_to_the_lowest_rank() {
 /// edges the grains cross) every snapshot holds the same field and the same
 /// parcels, in another order; only the statistics, summed over the ranks in
 /// rank order, may differ in their last bits.
+/// The split run's snapshot `a` on `ranks` ranks holds the parcels of the
+/// whole run's `b` (which has grains aloft), bit for bit.
+fn assert_same_parcels(a: &sim::Snapshot, b: &sim::Snapshot, ranks: usize) {
+    assert!(b.x.len() > 100, "grains aloft");
+    assert_eq!(
+        parcel_set(a),
+        parcel_set(b),
+        "{ranks} ranks: the parcels at {} s",
+        b.time
+    );
+}
+
 /// Every parcel of a snapshot as the bits of its fields, sorted: the set of
 /// parcels, whichever rank or slot holds each.
 fn parcel_set(p: &sim::Snapshot) -> Vec<Vec<u64>> {
@@ -349,13 +361,7 @@ fn with_exact_force_sums_a_split_les_is_the_whole_les_bit_for_bit() {
             for (x, y) in [(&fa.u, &fb.u), (&fa.v, &fb.v), (&fa.w, &fb.w)] {
                 assert_eq!(bits(x), bits(y), "{ranks} ranks: the field at {} s", b.time);
             }
-            assert!(b.x.len() > 100, "grains aloft");
-            assert_eq!(
-                parcel_set(a),
-                parcel_set(b),
-                "{ranks} ranks: the parcels at {} s",
-                b.time
-            );
+            assert_same_parcels(a, b, ranks);
         }
     }
     let whole_run = sim::run_scene(&s, &mut |_| {}).unwrap();
@@ -405,13 +411,7 @@ fn with_the_grains_sub_grid_velocity_a_split_les_is_the_whole_les_bit_for_bit() 
         let split = snapshots_on_ranks(&s, ranks);
         assert_eq!(split[0].len(), whole.len());
         for (a, b) in split[0].iter().zip(&whole) {
-            assert!(b.x.len() > 100, "grains aloft");
-            assert_eq!(
-                parcel_set(a),
-                parcel_set(b),
-                "{ranks} ranks: the parcels at {} s",
-                b.time
-            );
+            assert_same_parcels(a, b, ranks);
         }
     }
 }

@@ -10,12 +10,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rounds=${1:-8}
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 RAYON_NUM_THREADS=1
-export LES_BENCH_STEPS=${LES_BENCH_STEPS:-30}
-bench=$(ls -t target/release/deps/slab_scaling-* | grep -v '\.d$' | grep -v '\.rmeta$' | head -1)
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-ms() { grep -o '[0-9.]* ms per step' "$1" | head -1 | cut -d' ' -f1; }
+export RAYON_NUM_THREADS=1
+source validation/slab-bench-setup.sh
 echo "round,alone_ms,two_at_once_core0_ms,two_at_once_core1_ms,two_ranks_ms"
 for round in $(seq 1 "$rounds"); do
   mpirun -np 1 "$bench" --bench > "$tmp/alone" 2>&1

@@ -11,12 +11,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rounds=${1:-3}
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-export LES_BENCH_STEPS=${LES_BENCH_STEPS:-30}
-bench=$(ls -t target/release/deps/slab_scaling-* | grep -v '\.d$' | grep -v '\.rmeta$' | head -1)
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-ms() { grep -o '[0-9.]* ms per step' "$1" | head -1 | cut -d' ' -f1; }
+source validation/slab-bench-setup.sh
 echo "round,one_process,two_ranks_bound,two_ranks_x2_unbound_yield,two_ranks_x2_unbound,two_ranks_unbound"
 for r in $(seq 1 "$rounds"); do
   RAYON_NUM_THREADS=1 mpirun -np 1 "$bench" --bench > "$tmp/1" 2>&1

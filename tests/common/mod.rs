@@ -48,3 +48,14 @@ pub fn table_without_wall_time(table: &std::path::Path) -> Vec<Vec<String>> {
         .chain(r.records().map(|rec| keep(&rec.unwrap())))
         .collect()
 }
+
+/// `f` run on a fresh pool of `threads` threads (for the tests that results
+/// do not depend on the thread count).
+#[allow(dead_code)]
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}

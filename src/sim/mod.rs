@@ -142,15 +142,10 @@ impl<F: Flow> Simulation<F> {
         let surface = Surface::from_scene(scene, &bed)?;
         let drag = DragParams::from_scene(scene);
         // A flow that resolves part of the turbulence and answers for it
-        // (the LES with `les.grain_subgrid_turbulence`) was asked to give
-        // the grains the rest: `auto` does not veto that (its rule is the
-        // column's, for whether grains feel turbulence at all).
+        // (the LES with `les.grain_subgrid_turbulence`) gives the grains the rest.
         let subgrid = flow.resolved_velocity_sd(0.0).is_some();
-        let turbulence = match scene.flow.turbulence {
-            Switch::On => true,
-            Switch::Off => false,
-            Switch::Auto => subgrid || turbulence_needed(scene, &drag),
-        } && flow.needs_grain_turbulence_model();
+        let turbulence =
+            grain_turbulence_switch(scene, &drag, subgrid) && flow.needs_grain_turbulence_model();
         Ok(Simulation {
             flow,
             parcels: Parcels::default(),
@@ -381,6 +376,21 @@ impl<F: Flow> Simulation<F> {
         self.time = s.time;
         self.last_dt = s.last_dt;
         self.steps = s.steps;
+    }
+}
+
+/// What `flow.turbulence` says for a run of `scene` on a flow that models
+/// the grains' turbulence: on, off, or by `auto`, which is on where the
+/// flow gives a sub-grid velocity (`subgrid`: asked for by
+/// `les.grain_subgrid_turbulence`, which `auto` does not veto) and
+/// otherwise by [`turbulence_needed`], the column's rule for whether grains
+/// feel turbulence at all. One rule for runs (`Simulation::new`) and sweeps
+/// (`sweep::turbulence_in_run`).
+pub fn grain_turbulence_switch(scene: &Scene, drag: &DragParams, subgrid: bool) -> bool {
+    match scene.flow.turbulence {
+        Switch::On => true,
+        Switch::Off => false,
+        Switch::Auto => subgrid || turbulence_needed(scene, drag),
     }
 }
 

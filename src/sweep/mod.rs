@@ -159,26 +159,19 @@ pub(crate) fn scene_value(scene: &Scene, key: &str) -> String {
 }
 
 /// The stochastic turbulence a case's run will use, decided as
-/// `Simulation::new` decides it: `flow.turbulence` (`auto` by
-/// [`crate::sim::turbulence_needed`]), and only ever on in the column model
-/// and in an LES that gives its grains a sub-grid velocity
-/// (`les.grain_subgrid_turbulence`; otherwise the LES resolves its
-/// turbulence; the prescribed flow has none).
+/// `Simulation::new` decides it ([`crate::sim::grain_turbulence_switch`]),
+/// and only ever on in the column model and in an LES that gives its grains
+/// a sub-grid velocity (`les.grain_subgrid_turbulence`; otherwise the LES
+/// resolves its turbulence; the prescribed flow has none).
 pub fn turbulence_in_run(scene: &Scene) -> bool {
-    match resolve_model(scene) {
-        FlowModel::Column => match scene.flow.turbulence {
-            Switch::On => true,
-            Switch::Off => false,
-            Switch::Auto => {
-                crate::sim::turbulence_needed(scene, &crate::grains::DragParams::from_scene(scene))
-            }
-        },
-        // Asked for by the key; `auto` does not veto it (Simulation::new).
-        FlowModel::Les => {
-            scene.les.grain_subgrid_turbulence && scene.flow.turbulence != Switch::Off
-        }
-        _ => false,
-    }
+    let model = resolve_model(scene);
+    let subgrid = model == FlowModel::Les && scene.les.grain_subgrid_turbulence;
+    (model == FlowModel::Column || subgrid)
+        && crate::sim::grain_turbulence_switch(
+            scene,
+            &crate::grains::DragParams::from_scene(scene),
+            subgrid,
+        )
 }
 
 /// The cases of one side of a switch, for a message: at most four, as

@@ -1207,7 +1207,7 @@ fn cmd_parameterise(
         }
     );
     say!(
-        "{:<20} {:<44} {:>12} {:>12} {:>12} {:>7}",
+        "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7}",
         "form",
         "constants",
         "fit RMSE",
@@ -1218,7 +1218,7 @@ fn cmd_parameterise(
     for c in &p.candidates {
         let Some(fit) = &c.fit else {
             say!(
-                "{:<20} not fitted: {}",
+                "{:<29} not fitted: {}",
                 c.candidate.name,
                 c.failure.clone().unwrap_or_default()
             );
@@ -1236,7 +1236,7 @@ fn cmd_parameterise(
         let num = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.5}"));
         let l = c.lobo.as_ref();
         say!(
-            "{:<20} {:<44} {:>12} {:>12} {:>12} {:>7}",
+            "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7}",
             c.candidate.name,
             k.join(" "),
             num(Some(fit.rmse_kg_m_s)),

@@ -62,8 +62,8 @@ fn synthetic_table(truth: &ClosedForm, beds: &[(f64, f64, f64)], model: &str) ->
     t
 }
 
-/// Constants near the shipped column fit: A, b, c, C, γ.
-const TRUTH: [f64; 5] = [0.13, 0.19, 1.2e-3, 6.5, 3.7e-4];
+/// Constants near the shipped column fit: A, b, c, C, γ (and e = 0).
+const TRUTH: [f64; 6] = [0.13, 0.19, 1.2e-3, 6.5, 3.7e-4, 0.0];
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
@@ -131,6 +131,51 @@ fn a_table_made_from_known_constants_is_recovered() {
     assert!(rel(b.fit.as_ref().unwrap().form.k[3], 6.5) < 1e-9);
 }
 
+/// A table whose flux coefficient grows with the bonds (Durán's law times
+/// 1 + e √(φ/(ρ_p g⟨d⟩⁴))) is recovered, e included, by the cohesive
+/// candidate, which is then chosen; the candidates without e cannot follow
+/// the cohesive beds and cross-validate worse. A table without the raise
+/// (e = 0) is fitted exactly by both Shao & Lu candidates, and the one with
+/// fewer constants is chosen.
+#[test]
+fn a_flux_coefficient_raised_by_bonds_is_recovered_and_chosen() {
+    let mut k = TRUTH;
+    k[5] = 0.03;
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::DuranCohesive,
+        k,
+    });
+    let c = &p.candidates[p.chosen];
+    assert_eq!(c.candidate.name, "duran_joint_shao_lu_cohesive");
+    let fit = p.chosen_fit();
+    for (got, want) in fit.form.k.iter().zip(k) {
+        assert!(rel(*got, want) < 1e-7, "{:?} against {k:?}", fit.form.k);
+    }
+    let names: Vec<&str> = fit.constants.iter().map(|k| k.name).collect();
+    assert_eq!(names, ["A", "b", "c", "gamma", "C", "e"]);
+    let best = c.lobo.as_ref().unwrap().rmse_kg_m_s;
+    let plain = p
+        .candidates
+        .iter()
+        .find(|c| c.candidate.name == "duran_joint_shao_lu")
+        .unwrap();
+    assert!(plain.lobo.as_ref().unwrap().rmse_kg_m_s > 1e3 * best);
+    // e = 0: both Shao & Lu forms are exact; the simpler is chosen, and the
+    // cohesive one finds e = 0 to round-off.
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::Duran,
+        k: TRUTH,
+    });
+    assert_eq!(p.candidates[p.chosen].candidate.name, "duran_joint_shao_lu");
+    let cohesive = p
+        .candidates
+        .iter()
+        .find(|c| c.candidate.name == "duran_joint_shao_lu_cohesive")
+        .unwrap();
+    let e = cohesive.fit.as_ref().unwrap().form.k[5];
+    assert!(e.abs() < 1e-8, "e = {e}");
+}
+
 /// A partial table, as an LES sweep in progress leaves it: every bed but the
 /// first only at u* >= 0.6. The definition (u*,eq at 0.4) refuses it, naming
 /// the way out; `ThresholdRule::Nearest` reads those beds' u*,it at 0.6 (here
@@ -183,9 +228,33 @@ fn a_partial_table_is_parameterised_with_the_nearest_threshold_only_when_asked()
 /// bond strength (made from c < 0) is fitted with c fixed at 0, each form
 /// that has c says why, and every fold of the cross-validation still
 /// predicts every bed (a negative c would leave √(1 + c φ/(ρ_p g⟨d⟩⁴))
-/// undefined for strong bonds).
+/// undefined for strong bonds). A flux that falls with the bonds (e < 0)
+/// gets e fixed at 0 in the cohesive forms, said so.
 #[test]
 fn a_cohesion_coefficient_below_zero_is_fixed_at_zero() {
+    let mut k = TRUTH;
+    k[5] = -0.01;
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::DuranCohesive,
+        k,
+    });
+    for c in p
+        .candidates
+        .iter()
+        .filter(|c| c.candidate.name.ends_with("_cohesive"))
+    {
+        let fit = c.fit.as_ref().unwrap();
+        assert_eq!(fit.form.k[5], 0.0, "{}", c.candidate.name);
+        assert!(
+            fit.notes
+                .iter()
+                .any(|n| n.starts_with("e fixed at 0: fitted freely it was -")),
+            "{}: {:?}",
+            c.candidate.name,
+            fit.notes
+        );
+        assert!(c.lobo.as_ref().unwrap().rmse_kg_m_s.is_finite());
+    }
     let mut k = TRUTH;
     k[2] = -1e-3;
     let p = run_synthetic(ClosedForm {
@@ -217,7 +286,7 @@ fn leave_one_bed_out_predicts_each_bed_from_the_others() {
     // that error and every fold must be the fit to the other two beds.
     let truth = ClosedForm {
         flux: FluxForm::Duran,
-        k: [0.12, 0.0, 0.0, 6.0, 0.0],
+        k: [0.12, 0.0, 0.0, 6.0, 0.0, 0.0],
     };
     let beds = [(1e-4, 0.0, 0.0), (2e-4, 0.0, 0.0), (4e-4, 0.0, 0.0)];
     let text = synthetic_table(&truth, &beds, "column");
@@ -483,6 +552,15 @@ fn exports_compile_run_and_match_rust_to_1e_12() {
         .position(|c| c.candidate.name == "bagnold")
         .unwrap();
     forms.push(bag);
+    // The cohesive flux coefficient's branch (chosen on its own table).
+    let mut k = TRUTH;
+    k[5] = 0.03;
+    let cohesive = run_synthetic(ClosedForm {
+        flux: FluxForm::DuranCohesive,
+        k,
+    });
+    assert_eq!(cohesive.chosen_form().flux, FluxForm::DuranCohesive);
+    forms.push(cohesive);
     let fortran = match Command::new("gfortran").arg("--version").output() {
         Ok(o) if o.status.success() => true,
         _ => {

@@ -150,14 +150,31 @@ pub fn fortran(p: &Parameterisation) -> String {
     let k = ctx.form.k;
     let d = defaults();
     let r = ctx.range;
+    let dp = |x: f64| format!("{}_dp", lit(x));
+    let cohesive = ctx.form.flux == FluxForm::DuranCohesive;
     let flux = match ctx.form.flux {
         FluxForm::Duran => "q = coef_cflux * k * ut * (u_star * u_star - ut * ut)".to_string(),
         FluxForm::Bagnold => {
             "q = coef_cflux * sqrt(mean_diameter / reference_diameter) * k * (u_star * u_star * u_star)"
                 .to_string()
         }
+        FluxForm::DuranCohesive => "rho_p = default_particle_density
+    if (present(particle_density)) rho_p = particle_density
+    x = cohesion_energy / (rho_p * g * mean_diameter * mean_diameter * mean_diameter * mean_diameter)
+    q = coef_cflux * (1.0_dp + coef_e * sqrt(x)) * k * ut * (u_star * u_star - ut * ut)"
+            .to_string(),
     };
-    let dp = |x: f64| format!("{}_dp", lit(x));
+    let (coef_e, flux_locals) = if cohesive {
+        (
+            format!(
+                "\n  real(dp), parameter :: coef_e = {}",
+                dp(ctx.form.k[super::form::E])
+            ),
+            "real(dp) :: rho_a, g, ut, k, rho_p, x",
+        )
+    } else {
+        (String::new(), "real(dp) :: rho_a, g, ut, k")
+    };
     format!(
         r#"! saltation_flux.f90: saltation mass flux for host models.
 {comment}!
@@ -174,7 +191,7 @@ module saltation_flux_mod
   real(dp), parameter :: coef_b = {b}
   real(dp), parameter :: coef_c = {c}
   real(dp), parameter :: coef_cflux = {cf}
-  real(dp), parameter :: coef_gamma = {gm} ! kg s-2
+  real(dp), parameter :: coef_gamma = {gm} ! kg s-2{coef_e}
   real(dp), parameter :: reference_diameter = {dr} ! m (Bagnold's d_R)
   real(dp), parameter :: default_air_density = {rho_a} ! kg m-3
   real(dp), parameter :: default_particle_density = {rho_p} ! kg m-3
@@ -222,7 +239,7 @@ contains
     real(dp), intent(in) :: u_star, mean_diameter, diameter_sd, cohesion_energy
     real(dp), intent(in), optional :: air_density, particle_density, gravity
     real(dp) :: q
-    real(dp) :: rho_a, g, ut, k
+    {flux_locals}
     rho_a = default_air_density
     g = default_gravity
     if (present(air_density)) rho_a = air_density
@@ -323,6 +340,17 @@ pub fn c_source(p: &Parameterisation) -> String {
         FluxForm::Bagnold => {
             "return COEF_CFLUX * sqrt(mean_diameter / REFERENCE_DIAMETER) * k * (u_star * u_star * u_star);"
         }
+        FluxForm::DuranCohesive => "x = cohesion_energy / (particle_density * gravity * mean_diameter * mean_diameter *
+                           mean_diameter * mean_diameter);
+    return COEF_CFLUX * (1.0 + COEF_E * sqrt(x)) * k * ut * (u_star * u_star - ut * ut);",
+    };
+    let (coef_e, flux_locals) = if ctx.form.flux == FluxForm::DuranCohesive {
+        (
+            format!("\n#define COEF_E {}", lit(k[super::form::E])),
+            "double ut, k, x;",
+        )
+    } else {
+        (String::new(), "double ut, k;")
     };
     format!(
         r#"/* saltation_flux.c: saltation mass flux for host models (C99; compile without -ffast-math).
@@ -334,7 +362,7 @@ pub fn c_source(p: &Parameterisation) -> String {
 #define COEF_B {b}
 #define COEF_C {c}
 #define COEF_CFLUX {cf}
-#define COEF_GAMMA {gm} /* kg s-2 */
+#define COEF_GAMMA {gm} /* kg s-2 */{coef_e}
 #define REFERENCE_DIAMETER {dr} /* m (Bagnold's d_R) */
 #define FIT_D_MIN {d0}
 #define FIT_D_MAX {d1}
@@ -375,7 +403,7 @@ double saltation_flux(double u_star, double mean_diameter, double diameter_sd,
                       double cohesion_energy, double air_density, double particle_density,
                       double gravity)
 {{
-    double ut, k;
+    {flux_locals}
     ut = saltation_threshold(mean_diameter, diameter_sd, cohesion_energy, air_density,
                              particle_density, gravity);
     if (!(isfinite(u_star) && u_star >= 0.0))
@@ -422,6 +450,15 @@ pub fn python(p: &Parameterisation) -> String {
         FluxForm::Bagnold => {
             "return COEF_CFLUX * math.sqrt(mean_diameter / REFERENCE_DIAMETER) * k * (u_star * u_star * u_star)"
         }
+        // The threshold was valid, so the denominator is not 0 here.
+        FluxForm::DuranCohesive => "d = float(mean_diameter)
+    x = cohesion_energy / (particle_density * gravity * d * d * d * d)
+    return COEF_CFLUX * (1.0 + COEF_E * math.sqrt(x)) * k * ut * (u_star * u_star - ut * ut)",
+    };
+    let coef_e = if ctx.form.flux == FluxForm::DuranCohesive {
+        format!("\nCOEF_E = {}", lit(k[super::form::E]))
+    } else {
+        String::new()
     };
     format!(
         r#""""saltation_flux.py: saltation mass flux for host models (scalar arguments).
@@ -433,7 +470,7 @@ COEF_A = {a}
 COEF_B = {b}
 COEF_C = {c}
 COEF_CFLUX = {cf}
-COEF_GAMMA = {gm}  # kg s-2
+COEF_GAMMA = {gm}  # kg s-2{coef_e}
 REFERENCE_DIAMETER = {dr}  # m (Bagnold's d_R)
 DEFAULT_AIR_DENSITY = {rho_a}  # kg m-3
 DEFAULT_PARTICLE_DENSITY = {rho_p}  # kg m-3

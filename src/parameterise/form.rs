@@ -27,7 +27,19 @@
 //!
 //! **Flux.** With u\* > u\*,it (else Q = 0), K = ρ_a/g:
 //! - Bagnold (1941): Q = C √(⟨d⟩/d_R) K u\*³, d_R = 250 µm (cut at the threshold);
-//! - Durán, Claudin & Andreotti (2011, Aeolian Res. 3, 243): Q = C K u\*,it (u\*² − u\*,it²).
+//! - Durán, Claudin & Andreotti (2011, Aeolian Res. 3, 243): Q = C K u\*,it (u\*² − u\*,it²);
+//! - the same with a flux coefficient that grows with the bonds,
+//!   Q = C (1 + e √x) K u\*,it (u\*² − u\*,it²), x = φ/(ρ_p g ⟨d⟩⁴), e
+//!   dimensionless. Comola, Gaume, Kok & Lehning (2019, Geophys. Res. Lett. 46,
+//!   5566) report that cohesion *raises* the saltation flux; in our LES and
+//!   column tables the strongly bonded bed (x ≈ 350) carries 12–26 % more
+//!   flux, relative to the loose bed of the same sizes, than Durán's law
+//!   gives at the two beds' own thresholds (u\*,eq), which no threshold
+//!   correction can produce (at u\* = 0.4 m s⁻¹ the law's Q falls once
+//!   u\*,it passes u\*/√3). The term is ours and empirical: √x because
+//!   it grows like the threshold's own bond term √(1 + c x) at strong bonds,
+//!   and because it cross-validated better than a term linear in x on the
+//!   three tables tried (docs/model.md §7.7).
 //!
 //! **Out-of-range inputs.** Invalid inputs give NaN: any non-finite input,
 //! u\* < 0, ⟨d⟩ ≤ 0, σ_d < 0, φ < 0, ρ_a ≤ 0, ρ_p ≤ ρ_a, g ≤ 0, or a threshold
@@ -61,6 +73,9 @@ pub enum FluxForm {
     Bagnold,
     /// Q = C (ρ_a/g) u\*,it (u\*² − u\*,it²) above the threshold.
     Duran,
+    /// Q = C (1 + e √(φ/(ρ_p g⟨d⟩⁴))) (ρ_a/g) u\*,it (u\*² − u\*,it²) above
+    /// the threshold: Durán's law with a flux coefficient raised by the bonds.
+    DuranCohesive,
 }
 
 impl FluxForm {
@@ -72,6 +87,11 @@ impl FluxForm {
             }
             FluxForm::Duran => {
                 "Q = C (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 (Duran, Claudin & Andreotti 2011)"
+            }
+            FluxForm::DuranCohesive => {
+                "Q = C (1 + e sqrt(phi/(rho_p g d^4))) (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 \
+                 (Duran, Claudin & Andreotti 2011, with a flux coefficient raised by the bonds: e empirical, \
+                 after the cohesion-enhanced flux of Comola et al. 2019)"
             }
         }
     }
@@ -178,19 +198,26 @@ pub const C_FLUX: usize = 3;
 /// Index of Shao & Lu's γ [kg s⁻²].
 pub const G: usize = 4;
 
+/// Index of e, the bonds' raise of the flux coefficient ([`FluxForm::DuranCohesive`]).
+pub const E: usize = 5;
+
+/// How many constants a closed form holds.
+pub const N_CONSTANTS: usize = 6;
+
 /// Names of the constants, in the order of [`ClosedForm::k`].
-pub const NAMES: [&str; 5] = ["A", "b", "c", "C", "gamma"];
+pub const NAMES: [&str; N_CONSTANTS] = ["A", "b", "c", "C", "gamma", "e"];
 
 /// Units of the constants.
-pub const UNITS: [&str; 5] = ["", "", "", "", "kg s-2"];
+pub const UNITS: [&str; N_CONSTANTS] = ["", "", "", "", "kg s-2", ""];
 
 /// A parameterisation ready to evaluate: forms and constants.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ClosedForm {
     /// The flux form.
     pub flux: FluxForm,
-    /// A, b, c (threshold), C (flux), all dimensionless, and γ [kg s⁻²] (threshold).
-    pub k: [f64; 5],
+    /// A, b, c (threshold), C (flux), all dimensionless, γ [kg s⁻²]
+    /// (threshold) and e (flux; used by [`FluxForm::DuranCohesive`] only).
+    pub k: [f64; N_CONSTANTS],
 }
 
 impl ClosedForm {
@@ -220,7 +247,7 @@ impl ClosedForm {
         if u_star <= ut {
             return 0.0;
         }
-        flux_above(self.flux, self.k[C_FLUX], u_star, ut, bed)
+        flux_above(self.flux, &self.k, u_star, ut, bed)
     }
 
     /// Whether ⟨d⟩, σ_d and φ lie within the fitted range (bounds included).
@@ -233,15 +260,15 @@ impl ClosedForm {
 }
 
 /// A S (1 + b s) √(1 + c x), unchecked.
-pub(crate) fn threshold_value(k: &[f64; 5], bed: &BedInputs) -> f64 {
+pub(crate) fn threshold_value(k: &[f64; N_CONSTANTS], bed: &BedInputs) -> f64 {
     let s = bed.scale2(k[G]).sqrt();
     let p = 1.0 + k[B] * bed.sorting();
     let r = (1.0 + k[CC] * bed.bond()).sqrt();
     k[A] * s * p * r
 }
 
-/// ∂u\*,it/∂(A, b, c, -, γ) (entry 3, C, is 0).
-pub(crate) fn threshold_gradient(k: &[f64; 5], bed: &BedInputs) -> [f64; 5] {
+/// ∂u\*,it/∂(A, b, c, -, γ, -) (entries 3 and 5, C and e, are 0).
+pub(crate) fn threshold_gradient(k: &[f64; N_CONSTANTS], bed: &BedInputs) -> [f64; N_CONSTANTS] {
     let s = bed.scale2(k[G]).sqrt();
     let sort = bed.sorting();
     let x = bed.bond();
@@ -254,45 +281,157 @@ pub(crate) fn threshold_gradient(k: &[f64; 5], bed: &BedInputs) -> [f64; 5] {
         k[A] * s * p * x / (2.0 * r),
         0.0,
         k[A] * ds_dg * p * r,
+        0.0,
     ]
 }
 
-/// Q above the threshold `ut` (u\* > ut), unchecked.
-pub(crate) fn flux_above(form: FluxForm, c: f64, u: f64, ut: f64, bed: &BedInputs) -> f64 {
-    let k = bed.air_density / bed.gravity;
+/// Q above the threshold `ut` (u\* > ut) with the constants `k`, unchecked.
+pub(crate) fn flux_above(
+    form: FluxForm,
+    k: &[f64; N_CONSTANTS],
+    u: f64,
+    ut: f64,
+    bed: &BedInputs,
+) -> f64 {
+    let c = k[C_FLUX];
+    let air = bed.air_density / bed.gravity;
     match form {
-        FluxForm::Bagnold => c * (bed.mean_diameter / REFERENCE_DIAMETER).sqrt() * k * (u * u * u),
-        FluxForm::Duran => c * k * ut * (u * u - ut * ut),
+        FluxForm::Bagnold => {
+            c * (bed.mean_diameter / REFERENCE_DIAMETER).sqrt() * air * (u * u * u)
+        }
+        FluxForm::Duran => c * air * ut * (u * u - ut * ut),
+        FluxForm::DuranCohesive => {
+            c * (1.0 + k[E] * bed.bond().sqrt()) * air * ut * (u * u - ut * ut)
+        }
     }
 }
 
-/// Q and ∂Q/∂(A, b, c, C) of the unchecked form (0 and zeros at or below the
-/// threshold; Bagnold's Q depends on the threshold only through its cut).
+/// Q and ∂Q/∂(A, b, c, C, γ, e) of the unchecked form (0 and zeros at or
+/// below the threshold; Bagnold's Q depends on the threshold only through its
+/// cut).
 pub(crate) fn flux_and_gradient(
     form: FluxForm,
-    k: &[f64; 5],
+    k: &[f64; N_CONSTANTS],
     u: f64,
     bed: &BedInputs,
-) -> (f64, [f64; 5]) {
+) -> (f64, [f64; N_CONSTANTS]) {
     let ut = threshold_value(k, bed);
     if u <= ut {
-        return (0.0, [0.0; 5]);
+        return (0.0, [0.0; N_CONSTANTS]);
     }
-    let q = flux_above(form, k[C_FLUX], u, ut, bed);
-    let dq_dc = flux_above(form, 1.0, u, ut, bed);
+    let q = flux_above(form, k, u, ut, bed);
+    let air = bed.air_density / bed.gravity;
+    // The coefficient C (1 + e √x) of the cohesive form, C otherwise.
+    let (raise, root_x) = match form {
+        FluxForm::DuranCohesive => {
+            let root_x = bed.bond().sqrt();
+            (1.0 + k[E] * root_x, root_x)
+        }
+        _ => (1.0, 0.0),
+    };
+    let dq_dc = match form {
+        FluxForm::Bagnold => (bed.mean_diameter / REFERENCE_DIAMETER).sqrt() * air * (u * u * u),
+        FluxForm::Duran | FluxForm::DuranCohesive => raise * air * ut * (u * u - ut * ut),
+    };
+    let dq_de = match form {
+        FluxForm::DuranCohesive => k[C_FLUX] * root_x * air * ut * (u * u - ut * ut),
+        _ => 0.0,
+    };
     let dq_dut = match form {
         FluxForm::Bagnold => 0.0,
+        // Durán's written as before the cohesive form existed (same bits).
         FluxForm::Duran => k[C_FLUX] * bed.air_density / bed.gravity * (u * u - 3.0 * ut * ut),
+        FluxForm::DuranCohesive => k[C_FLUX] * raise * air * (u * u - 3.0 * ut * ut),
     };
     let g = threshold_gradient(k, bed);
     (
         q,
         [
-            dq_dut * g[0],
-            dq_dut * g[1],
-            dq_dut * g[2],
+            dq_dut * g[A],
+            dq_dut * g[B],
+            dq_dut * g[CC],
             dq_dc,
-            dq_dut * g[4],
+            dq_dut * g[G],
+            dq_de,
         ],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The analytic ∂Q/∂k of every flux form (what Gauss–Newton steps on)
+    /// against central differences, at a cohesive, sorted bed above its
+    /// threshold.
+    #[test]
+    fn flux_gradient_matches_central_differences() {
+        let bed = BedInputs {
+            mean_diameter: 2e-4,
+            diameter_sd: 1e-4,
+            cohesion_energy: 5e-10,
+            air_density: 1.34,
+            particle_density: 918.4,
+            gravity: 9.81,
+        };
+        let k = [0.13, 0.2, 1.2e-3, 6.0, 3e-4, 0.02];
+        for form in [FluxForm::Bagnold, FluxForm::Duran, FluxForm::DuranCohesive] {
+            let (q, g) = flux_and_gradient(form, &k, 0.5, &bed);
+            assert!(q > 0.0);
+            for i in 0..N_CONSTANTS {
+                let h = 1e-6 * k[i].abs().max(1e-6);
+                let (mut up, mut down) = (k, k);
+                up[i] += h;
+                down[i] -= h;
+                let fd = (flux_and_gradient(form, &up, 0.5, &bed).0
+                    - flux_and_gradient(form, &down, 0.5, &bed).0)
+                    / (2.0 * h);
+                assert!(
+                    (g[i] - fd).abs() <= 1e-6 * q / k[i].abs().max(1e-6),
+                    "{form:?} d/d{}: {} against {fd}",
+                    NAMES[i],
+                    g[i]
+                );
+            }
+            // e enters the cohesive form only.
+            assert_eq!(g[E] == 0.0, form != FluxForm::DuranCohesive, "{form:?}");
+        }
+    }
+
+    /// With e = 0 the cohesive form is Durán's, bit for bit; with bonds it
+    /// multiplies Q by 1 + e √(φ/(ρ_p g⟨d⟩⁴)) at a fixed threshold.
+    #[test]
+    fn the_cohesive_flux_coefficient_reduces_to_duran_without_e() {
+        let mut bed = BedInputs {
+            mean_diameter: 2e-4,
+            diameter_sd: 1e-4,
+            cohesion_energy: 5e-9,
+            air_density: 1.34,
+            particle_density: 918.4,
+            gravity: 9.81,
+        };
+        let mut k = [0.13, 0.2, 1.2e-3, 6.0, 0.0, 0.0];
+        let duran = ClosedForm {
+            flux: FluxForm::Duran,
+            k,
+        };
+        let cohesive = ClosedForm {
+            flux: FluxForm::DuranCohesive,
+            k,
+        };
+        for u in [0.3, 0.4, 0.8] {
+            assert_eq!(duran.flux(u, &bed), cohesive.flux(u, &bed));
+        }
+        k[E] = 0.02;
+        let raised = ClosedForm {
+            flux: FluxForm::DuranCohesive,
+            k,
+        };
+        let x: f64 = 5e-9 / (918.4 * 9.81 * 2e-4f64.powi(4));
+        let ratio = raised.flux(0.8, &bed) / duran.flux(0.8, &bed);
+        assert!((ratio - (1.0 + 0.02 * x.sqrt())).abs() < 1e-14, "{ratio}");
+        // A loose bed is not raised.
+        bed.cohesion_energy = 0.0;
+        assert_eq!(raised.flux(0.8, &bed), duran.flux(0.8, &bed));
+    }
 }

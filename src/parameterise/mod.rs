@@ -15,6 +15,9 @@
 //! | `duran` | corrected | Durán C | staged |
 //! | `duran_joint_scaling` | scaling (A only) | Durán C | jointly |
 //! | `duran_joint` | corrected | Durán C | jointly |
+//! | `duran_joint_shao_lu` | Shao & Lu | Durán C | jointly |
+//! | `duran_joint_cohesive` | corrected | Durán C (1 + e √x) | jointly |
+//! | `duran_joint_shao_lu_cohesive` | Shao & Lu | Durán C (1 + e √x) | jointly |
 //!
 //! *Staged*: A, b, c by unweighted least squares of the form against the beds'
 //! observed u\*,it, then C by weighted least squares of Q with that threshold;
@@ -40,7 +43,15 @@
 //! residuals over all rows. It is compared with the pooled RMSE of the per-bed
 //! fits of the same law ([`crate::fit`]: `bagnold`, `duran`, `duran_joint`);
 //! the target is LOBO RMSE ≤ 1.15 × per-bed RMSE. The chosen candidate has the
-//! smallest LOBO RMSE.
+//! smallest LOBO RMSE, except that a candidate within [`PARSIMONY`] of it
+//! with fewer free constants wins (a constant that does not improve the
+//! prediction of unseen beds only adds risk outside the table); on exact
+//! data (LOBO RMSE below 10⁻⁶ of the RMS of Q) every such candidate ties.
+//!
+//! **e**, the bonds' raise of the flux coefficient, is free only in the
+//! `_cohesive` candidates and only when φ/(ρ_p g⟨d⟩⁴) takes two values or
+//! more; it is fixed at 0 when a free fit puts it below 0 (the coefficient
+//! would turn negative for strong bonds), as c is.
 //!
 //! Refused, in one line each: a table with one bed, a table whose `model`
 //! column mixes flow models, a bed whose rows mix `turbulence` on and off.
@@ -62,7 +73,7 @@ use crate::fit::{
     ThresholdSource,
 };
 use crate::models::FluxConditions;
-use form::{A, B, CC, C_FLUX, G, NAMES, UNITS};
+use form::{A, B, CC, C_FLUX, E, G, NAMES, N_CONSTANTS, UNITS};
 
 /// Shao & Lu's (2000) γ [kg s⁻²] (the middle of their 1.65–5 × 10⁻⁴), the
 /// start of the `shao_lu` threshold fits.
@@ -70,6 +81,11 @@ pub const SHAO_LU_GAMMA: f64 = 3e-4;
 
 /// The LOBO target: LOBO RMSE within this factor of the per-bed fits' RMSE.
 pub const TARGET_RATIO: f64 = 1.15;
+
+/// A candidate whose LOBO RMSE is within this fraction of the smallest, and
+/// which has fewer free constants, is chosen instead (1 %: well inside the
+/// fold-to-fold scatter of every table so far).
+pub const PARSIMONY: f64 = 0.01;
 
 /// Column of the cohesive bond energy φ \[J\] (0 when absent).
 pub const COHESION: &str = "bed.cohesion_energy";
@@ -174,7 +190,7 @@ pub struct Candidate {
 }
 
 /// The candidates compared, in output order.
-pub const CANDIDATES: [Candidate; 5] = [
+pub const CANDIDATES: [Candidate; 7] = [
     Candidate {
         name: "bagnold",
         threshold: ThresholdForm::Corrected,
@@ -207,6 +223,20 @@ pub const CANDIDATES: [Candidate; 5] = [
         name: "duran_joint_shao_lu",
         threshold: ThresholdForm::ShaoLu,
         flux: FluxForm::Duran,
+        method: Method::Joint,
+        per_bed_law: FitLaw::DuranJoint,
+    },
+    Candidate {
+        name: "duran_joint_cohesive",
+        threshold: ThresholdForm::Corrected,
+        flux: FluxForm::DuranCohesive,
+        method: Method::Joint,
+        per_bed_law: FitLaw::DuranJoint,
+    },
+    Candidate {
+        name: "duran_joint_shao_lu_cohesive",
+        threshold: ThresholdForm::ShaoLu,
+        flux: FluxForm::DuranCohesive,
         method: Method::Joint,
         per_bed_law: FitLaw::DuranJoint,
     },
@@ -272,7 +302,7 @@ impl Bed {
 /// A fitted constant.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Constant {
-    /// `A`, `b`, `c`, `C` or `gamma`.
+    /// `A`, `b`, `c`, `C`, `gamma` or `e`.
     pub name: &'static str,
     /// Unit (empty: dimensionless).
     pub unit: &'static str,
@@ -325,8 +355,8 @@ pub struct LoboFold {
     pub rmse_kg_m_s: f64,
     /// u\*,it predicted for it [m s⁻¹].
     pub u_star_it_m_s: f64,
-    /// A, b, c, C, γ of the fold.
-    pub constants: [f64; 5],
+    /// A, b, c, C, γ, e of the fold.
+    pub constants: [f64; N_CONSTANTS],
     /// Coefficients fixed in this fold.
     pub notes: Vec<String>,
     /// Predicted Q of each of its rows.
@@ -620,13 +650,27 @@ fn bond(b: &BedInputs) -> f64 {
     b.cohesion_energy / (b.particle_density * b.gravity * d * d * d * d)
 }
 
-/// Which constants are free for `form` on `beds`, with the reasons for those fixed.
-fn free_constants(form: ThresholdForm, beds: &[&Bed]) -> ([bool; 5], Vec<(usize, String)>) {
-    let mut free = [true; 5];
+/// Which constants are free for `cand` on `beds`, with the reasons for those fixed.
+fn free_constants(cand: &Candidate, beds: &[&Bed]) -> ([bool; N_CONSTANTS], Vec<(usize, String)>) {
+    let form = cand.threshold;
+    let mut free = [true; N_CONSTANTS];
     let mut notes = Vec::new();
     let n = beds.len();
     if form != ThresholdForm::ShaoLu {
         free[G] = false;
+    }
+    let one = |f: fn(&BedInputs) -> f64| distinct_count(beds.iter().map(|b| f(&b.inputs))) < 2;
+    if cand.flux != FluxForm::DuranCohesive {
+        free[E] = false;
+    } else if one(bond) {
+        free[E] = false;
+        notes.push((
+            E,
+            format!(
+                "e fixed at 0: bed.cohesion_energy / (rho_p g d^4) takes one value ({:e}) in all {n} bed(s), so the bonds' raise of the flux coefficient cannot be fitted",
+                bond(&beds[0].inputs)
+            ),
+        ));
     }
     if form == ThresholdForm::Scaling {
         free[B] = false;
@@ -643,7 +687,6 @@ fn free_constants(form: ThresholdForm, beds: &[&Bed]) -> ([bool; 5], Vec<(usize,
             ),
         ));
     }
-    let one = |f: fn(&BedInputs) -> f64| distinct_count(beds.iter().map(|b| f(&b.inputs))) < 2;
     if one(sorting) {
         free[B] = false;
         notes.push((
@@ -680,7 +723,12 @@ fn free_constants(form: ThresholdForm, beds: &[&Bed]) -> ([bool; 5], Vec<(usize,
     (free, notes)
 }
 
-fn expand(free: &[bool; 5], base: &[f64; 5], z: &[f64], which: &[usize]) -> [f64; 5] {
+fn expand(
+    free: &[bool; N_CONSTANTS],
+    base: &[f64; N_CONSTANTS],
+    z: &[f64],
+    which: &[usize],
+) -> [f64; N_CONSTANTS] {
     let mut k = *base;
     for (i, &w) in which.iter().enumerate() {
         if free[w] {
@@ -730,23 +778,34 @@ pub enum CandidateError {
 /// √(1 + c φ/(ρ_p g⟨d⟩⁴)) undefined for strong bonds) is redone with c
 /// fixed at 0, and its notes say so.
 pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, CandidateError> {
-    let (free, fixed) = free_constants(cand.threshold, beds);
-    let fit = fit_with(cand, beds, free, fixed.clone());
-    match &fit {
-        Ok(f) if free[CC] && f.form.k[CC] < 0.0 => {
-            let mut free = free;
-            free[CC] = false;
-            let mut fixed = fixed;
-            fixed.push((
+    let (mut free, mut fixed) = free_constants(cand, beds);
+    // c first (the threshold), then e: each refit may move the other.
+    loop {
+        let fit = fit_with(cand, beds, free, fixed.clone());
+        let negative = match &fit {
+            Ok(f) if free[CC] && f.form.k[CC] < 0.0 => Some((
                 CC,
                 format!(
                     "c fixed at 0: fitted freely it was {:e} < 0, which would let cohesion lower the threshold (bonds only hold grains down)",
                     f.form.k[CC]
                 ),
-            ));
-            fit_with(cand, beds, free, fixed)
+            )),
+            Ok(f) if free[E] && f.form.k[E] < 0.0 => Some((
+                E,
+                format!(
+                    "e fixed at 0: fitted freely it was {:e} < 0, which would turn the flux coefficient negative for strong bonds",
+                    f.form.k[E]
+                ),
+            )),
+            _ => None,
+        };
+        match negative {
+            Some((k, why)) => {
+                free[k] = false;
+                fixed.push((k, why));
+            }
+            None => return fit,
         }
-        _ => fit,
     }
 }
 
@@ -754,10 +813,10 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, Ca
 fn fit_with(
     cand: &Candidate,
     beds: &[&Bed],
-    free: [bool; 5],
+    free: [bool; N_CONSTANTS],
     fixed: Vec<(usize, String)>,
 ) -> Result<CandidateFit, CandidateError> {
-    let mut k = [0.0; 5];
+    let mut k = [0.0; N_CONSTANTS];
     // Shao & Lu's (2000) gamma as the start where it is free.
     if free[G] {
         k[G] = SHAO_LU_GAMMA;
@@ -766,7 +825,9 @@ fn fit_with(
     let tparams: Vec<usize> = [A, B, CC, G].into_iter().filter(|&i| free[i]).collect();
     k[A] = beds
         .iter()
-        .map(|b| b.u_star_it_m_s / form::threshold_value(&[1.0, 0.0, 0.0, 0.0, k[G]], &b.inputs))
+        .map(|b| {
+            b.u_star_it_m_s / form::threshold_value(&[1.0, 0.0, 0.0, 0.0, k[G], 0.0], &b.inputs)
+        })
         .sum::<f64>()
         / beds.len() as f64;
     let base = k;
@@ -802,7 +863,7 @@ fn fit_with(
     let qscale = rms_scale(pts.iter().map(|(_, p)| p.weight.sqrt() * p.q));
     let qparams: Vec<usize> = match cand.method {
         Method::Staged => vec![C_FLUX],
-        Method::Joint => [A, B, CC, G, C_FLUX]
+        Method::Joint => [A, B, CC, G, C_FLUX, E]
             .into_iter()
             .filter(|&i| free[i])
             .collect(),
@@ -822,7 +883,7 @@ fn fit_with(
     k[C_FLUX] = num / den;
     let base = k;
     let flux_model = |z: &[f64]| -> Option<(Vec<f64>, DMatrix<f64>)> {
-        let kk = expand(&[true; 5], &base, z, &qparams);
+        let kk = expand(&[true; N_CONSTANTS], &base, z, &qparams);
         let mut r = Vec::with_capacity(pts.len());
         let mut j = DMatrix::zeros(pts.len(), qparams.len());
         for (i, (b, p)) in pts.iter().enumerate() {
@@ -841,7 +902,7 @@ fn fit_with(
     };
     let z0: Vec<f64> = qparams.iter().map(|&p| k[p]).collect();
     let f = solve::least_squares(&flux_model, qscale, &z0).ok_or(CandidateError::Flux)?;
-    k = expand(&[true; 5], &base, &f.p, &qparams);
+    k = expand(&[true; N_CONSTANTS], &base, &f.p, &qparams);
     solver.push(f.solver);
     if k[C_FLUX].is_nan() || k[C_FLUX] <= 0.0 {
         return Err(CandidateError::NonPositiveC { c: k[C_FLUX] });
@@ -849,8 +910,8 @@ fn fit_with(
     let fcov = solve::covariance(&flux_model, &f.p);
 
     // Covariance of the free constants: block diagonal when staged.
-    // Matrix order: the threshold constants, then C.
-    let names: Vec<usize> = [A, B, CC, G, C_FLUX]
+    // Matrix order: the threshold constants, then C (and e).
+    let names: Vec<usize> = [A, B, CC, G, C_FLUX, E]
         .into_iter()
         .filter(|&i| free[i])
         .collect();
@@ -879,9 +940,14 @@ fn fit_with(
         let pos = names.iter().position(|&n| n == i)?;
         matrix.as_ref().map(|m| m[pos][pos].sqrt())
     };
-    let constants = [A, B, CC, G, C_FLUX]
-        .into_iter()
-        .map(|i| Constant {
+    // e only where the flux form has it.
+    let listed: &[usize] = match cand.flux {
+        FluxForm::DuranCohesive => &[A, B, CC, G, C_FLUX, E],
+        _ => &[A, B, CC, G, C_FLUX],
+    };
+    let constants = listed
+        .iter()
+        .map(|&i| Constant {
             name: NAMES[i],
             unit: UNITS[i],
             value: k[i],
@@ -990,9 +1056,34 @@ pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
     })
 }
 
+/// The candidate with the smallest LOBO RMSE, or, among those within
+/// [`PARSIMONY`] of it (or, on exact data, below 10⁻⁶ of the RMS of Q), the
+/// one with the fewest free constants (then the smaller LOBO RMSE).
+fn choose(candidates: &[CandidateResult], beds: &[Bed]) -> Option<usize> {
+    let scored: Vec<(usize, f64, usize)> = candidates
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| {
+            let l = c.lobo.as_ref()?;
+            let free = c.fit.as_ref()?.covariance.parameters.len();
+            l.rmse_kg_m_s
+                .is_finite()
+                .then_some((i, l.rmse_kg_m_s, free))
+        })
+        .collect();
+    let best = scored.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
+    let rms_q = rms_scale(beds.iter().flat_map(|b| b.points.iter().map(|p| p.q)));
+    let tie = (best * (1.0 + PARSIMONY)).max(1e-6 * rms_q);
+    scored
+        .iter()
+        .filter(|s| s.1 <= tie)
+        .min_by(|a, b| a.2.cmp(&b.2).then(a.1.total_cmp(&b.1)))
+        .map(|s| s.0)
+}
+
 /// Parameterise `table` (named `source` in errors and provenance): every
 /// candidate fitted to all beds and cross-validated; the chosen one has the
-/// smallest LOBO RMSE of Q. Each bed's u\*,it is its u\*,eq at 0.4 m s⁻¹
+/// smallest LOBO RMSE of Q, unless a simpler one is within [`PARSIMONY`]. Each bed's u\*,it is its u\*,eq at 0.4 m s⁻¹
 /// ([`ThresholdRule::Reference`]); see [`parameterise_with`].
 pub fn parameterise(table: &Table, source: &str) -> Result<Parameterisation, ParamError> {
     parameterise_with(table, source, ThresholdRule::Reference)
@@ -1026,14 +1117,8 @@ pub fn parameterise_with(
             }
         })
         .collect();
-    let chosen = candidates
-        .iter()
-        .enumerate()
-        .filter_map(|(i, c)| c.lobo.as_ref().map(|l| (i, l.rmse_kg_m_s)))
-        .filter(|(_, r)| r.is_finite())
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
-        .or_else(|| candidates.iter().position(|c| c.fit.is_some()));
+    let chosen =
+        choose(&candidates, &beds).or_else(|| candidates.iter().position(|c| c.fit.is_some()));
     let Some(chosen) = chosen else {
         return Err(ParamError::NoFit {
             path: source.to_string(),

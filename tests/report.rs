@@ -96,6 +96,7 @@ fn report_from_runs_and_a_sweep_has_every_plot_and_the_reference_checks() {
     for f in [
         "parameterisation_threshold_0.svg",
         "parameterisation_lobo_0.svg",
+        "parameterisation_coefficient_0.svg",
     ] {
         let svg = std::fs::read_to_string(dir.path().join("report2/plots").join(f)).unwrap();
         assert!(svg.contains("<svg") && !svg.contains("NaN"), "{f}");

@@ -250,6 +250,18 @@ impl ClosedForm {
         flux_above(self.flux, &self.k, u_star, ut, bed)
     }
 
+    /// The flux coefficient the form gives a bed: C, or C (1 + e √x) for
+    /// [`FluxForm::DuranCohesive`] (NaN for invalid inputs).
+    pub fn coefficient(&self, bed: &BedInputs) -> f64 {
+        if !bed.valid() {
+            return f64::NAN;
+        }
+        match self.flux {
+            FluxForm::DuranCohesive => self.k[C_FLUX] * (1.0 + self.k[E] * bed.bond().sqrt()),
+            FluxForm::Bagnold | FluxForm::Duran => self.k[C_FLUX],
+        }
+    }
+
     /// Whether ⟨d⟩, σ_d and φ lie within the fitted range (bounds included).
     pub fn in_range(range: &FittedRange, bed: &BedInputs) -> bool {
         let within = |x: f64, r: [f64; 2]| x >= r[0] && x <= r[1];

@@ -986,6 +986,24 @@ fn fit_with(
     })
 }
 
+/// A bed's own flux coefficient under `form`'s threshold: the weighted
+/// least-squares C of the bed's Q alone, with u\*,it from the closed form
+/// and no raise by the bonds (what [`ClosedForm::coefficient`] predicts for
+/// it). `None` when no row lies above that threshold.
+pub fn own_coefficient(form: &ClosedForm, bed: &Bed) -> Option<f64> {
+    let ut = form.threshold(&bed.inputs);
+    let mut unit = form.k;
+    unit[C_FLUX] = 1.0;
+    unit[E] = 0.0;
+    let (mut num, mut den) = (0.0, 0.0);
+    for p in bed.points.iter().filter(|p| p.u_star > ut) {
+        let g = form::flux_above(form.flux, &unit, p.u_star, ut, &bed.inputs);
+        num += p.weight * g * p.q;
+        den += p.weight * g * g;
+    }
+    (den > 0.0 && den.is_finite()).then(|| num / den)
+}
+
 /// Leave-one-bed-out cross-validation of `cand` on `beds`.
 pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
     let mut folds = Vec::new();

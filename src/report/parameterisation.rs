@@ -40,6 +40,7 @@ pub fn section(sweeps: &[SweepData]) -> (String, Vec<(String, String, String)>) 
         write_section(&mut md, &s.name, &p);
         plots.push(threshold_plot(n, &s.name, &p));
         plots.push(lobo_plot(n, &s.name, &p));
+        plots.push(coefficient_plot(n, &s.name, &p));
     }
     (md, plots)
 }
@@ -82,7 +83,7 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
     if let Some(l) = &chosen.lobo {
         let _ = writeln!(
             md,
-            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|",
+            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\nThe flux coefficient of a bed is the closed form's (C, or C (1 + e √x) for a `_cohesive` form); the bed's own is the C that fits its Q alone with the closed form's threshold.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | flux coefficient: closed form / bed's own | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|---|",
             l.rmse_kg_m_s,
             100.0 * l.relative_rmse,
             l.per_bed_fit_rmse_kg_m_s
@@ -93,15 +94,18 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
         );
         for (i, (bed, fold)) in p.beds.iter().zip(&l.folds).enumerate() {
             let b = &bed.inputs;
+            let own = parameterise::own_coefficient(&form, bed)
+                .map_or("-".to_string(), |c| format!("{c:.3}"));
             let _ = writeln!(
                 md,
-                "| {} | {:.0} | {:.0} | {:.1e} | {:.4} | {:.4} | {:.3e} |",
+                "| {} | {:.0} | {:.0} | {:.1e} | {:.4} | {:.4} | {:.3} / {own} | {:.3e} |",
                 i + 1,
                 b.mean_diameter * 1e6,
                 b.diameter_sd * 1e6,
                 b.cohesion_energy,
                 bed.u_star_it_m_s,
                 form.threshold(b),
+                form.coefficient(b),
                 fold.rmse_kg_m_s
             );
         }
@@ -230,6 +234,73 @@ fn lobo_plot(n: usize, name: &str, p: &Parameterisation) -> (String, String, Str
     (
         format!("parameterisation_lobo_{n}.svg"),
         format!("Q of every row of {name} against the chosen closed form fitted to the other beds only (leave-one-bed-out), one colour per bed; the dashed line is 1:1."),
+        svg,
+    )
+}
+
+/// Each bed's own flux coefficient (crosses, numbered) and the closed form's
+/// against √(φ/(ρ_p g⟨d⟩⁴)), the bond number's root that the `_cohesive`
+/// forms raise it by: where the bonds' effect on the flux shows.
+fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, String, String) {
+    let form = p.chosen_form();
+    let root_bond = |b: &parameterise::BedInputs| {
+        let d = b.mean_diameter;
+        (b.cohesion_energy / (b.particle_density * b.gravity * d * d * d * d)).sqrt()
+    };
+    let marks: Vec<(f64, f64, String)> = p
+        .beds
+        .iter()
+        .enumerate()
+        .filter_map(|(i, b)| {
+            parameterise::own_coefficient(&form, b)
+                .map(|c| (root_bond(&b.inputs), c, format!("{}", i + 1)))
+        })
+        .collect();
+    let hi = p
+        .beds
+        .iter()
+        .map(|b| root_bond(&b.inputs))
+        .fold(0.0f64, f64::max)
+        .max(1.0);
+    let template = p.beds[0].inputs;
+    let curve: Vec<(f64, f64)> = (0..=40)
+        .map(|i| {
+            let s = 1.1 * hi * i as f64 / 40.0;
+            // A bed whose bond number is s²: only the number enters the coefficient.
+            let d = template.mean_diameter;
+            let b = parameterise::BedInputs {
+                cohesion_energy: s
+                    * s
+                    * template.particle_density
+                    * template.gravity
+                    * d
+                    * d
+                    * d
+                    * d,
+                ..template
+            };
+            (s, form.coefficient(&b))
+        })
+        .collect();
+    let lines = vec![Line {
+        label: "closed form".into(),
+        points: curve,
+        dashed: false,
+        markers: false,
+        colour: Some(0),
+    }];
+    let svg = chart(
+        &format!("Flux coefficient across beds ({name})"),
+        "sqrt(phi / (rho_p g d^4))",
+        "flux coefficient",
+        &lines,
+        false,
+        false,
+        &marks,
+    );
+    (
+        format!("parameterisation_coefficient_{n}.svg"),
+        format!("The flux coefficient of the chosen closed form of {name} (line: C, or C (1 + e sqrt(x)) for a `_cohesive` form) and each bed's own (crosses, numbered as in the table: the C that fits the bed's Q alone with the closed form's threshold), against the root of the bond number x = phi/(rho_p g d^4)."),
         svg,
     )
 }

@@ -64,12 +64,19 @@ pub(super) fn chart(
     let result = (|| -> Result<(), Box<dyn std::error::Error + '_>> {
         let root = SVGBackend::with_string(&mut svg, (720, 440)).into_drawing_area();
         root.fill(&WHITE)?;
+        // The marks count towards the range, so none falls off the plot.
         let (x0, x1) = range(
-            lines.iter().flat_map(|l| l.points.iter().map(|p| p.0)),
+            lines
+                .iter()
+                .flat_map(|l| l.points.iter().map(|p| p.0))
+                .chain(marks.iter().map(|m| m.0)),
             log_x,
         );
         let (y0, y1) = range(
-            lines.iter().flat_map(|l| l.points.iter().map(|p| p.1)),
+            lines
+                .iter()
+                .flat_map(|l| l.points.iter().map(|p| p.1))
+                .chain(marks.iter().map(|m| m.1)),
             log_y,
         );
         let mut builder = ChartBuilder::on(&root);

@@ -62,8 +62,8 @@ fn synthetic_table(truth: &ClosedForm, beds: &[(f64, f64, f64)], model: &str) ->
     t
 }
 
-/// Constants near the shipped column fit: A, b, c, C, γ (and e = 0).
-const TRUTH: [f64; 6] = [0.13, 0.19, 1.2e-3, 6.5, 3.7e-4, 0.0];
+/// Constants near the shipped column fit: A, b, c, C, γ (and e = s = 0).
+const TRUTH: [f64; 7] = [0.13, 0.19, 1.2e-3, 6.5, 3.7e-4, 0.0, 0.0];
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
@@ -176,6 +176,53 @@ fn a_flux_coefficient_raised_by_bonds_is_recovered_and_chosen() {
     assert!(e.abs() < 1e-8, "e = {e}");
 }
 
+/// The same for a flux coefficient raised by the sorting,
+/// C (1 + s σ_d/⟨d⟩) (Bagnold 1941: his C rises for poorly sorted sand).
+#[test]
+fn a_flux_coefficient_raised_by_sorting_is_recovered_and_chosen() {
+    let mut k = TRUTH;
+    k[6] = 0.4;
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::DuranSorted,
+        k,
+    });
+    let c = &p.candidates[p.chosen];
+    assert_eq!(c.candidate.name, "duran_joint_shao_lu_sorted");
+    let fit = p.chosen_fit();
+    for (got, want) in fit.form.k.iter().zip(k) {
+        assert!(
+            (got - want).abs() <= 1e-7 * want.abs().max(1e-12),
+            "{:?} against {k:?}",
+            fit.form.k
+        );
+    }
+    let names: Vec<&str> = fit.constants.iter().map(|k| k.name).collect();
+    assert_eq!(names, ["A", "b", "c", "gamma", "C", "s"]);
+    // The coefficient a bed is given is C (1 + s σ_d/⟨d⟩).
+    let wide = inputs(2e-4, 2e-4, 0.0);
+    assert!(rel(fit.form.coefficient(&wide), 6.5 * 1.4) < 1e-7);
+    // A coefficient falling with the sorting (s < 0) is fixed at 0, said so.
+    k[6] = -0.2;
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::DuranSorted,
+        k,
+    });
+    let sorted = p
+        .candidates
+        .iter()
+        .find(|c| c.candidate.name == "duran_joint_shao_lu_sorted")
+        .unwrap();
+    let fit = sorted.fit.as_ref().unwrap();
+    assert_eq!(fit.form.k[6], 0.0);
+    assert!(
+        fit.notes
+            .iter()
+            .any(|n| n.starts_with("s fixed at 0: fitted freely it was -")),
+        "{:?}",
+        fit.notes
+    );
+}
+
 /// A partial table, as an LES sweep in progress leaves it: every bed but the
 /// first only at u* >= 0.6. The definition (u*,eq at 0.4) refuses it, naming
 /// the way out; `ThresholdRule::Nearest` reads those beds' u*,it at 0.6 (here
@@ -286,7 +333,7 @@ fn leave_one_bed_out_predicts_each_bed_from_the_others() {
     // that error and every fold must be the fit to the other two beds.
     let truth = ClosedForm {
         flux: FluxForm::Duran,
-        k: [0.12, 0.0, 0.0, 6.0, 0.0, 0.0],
+        k: [0.12, 0.0, 0.0, 6.0, 0.0, 0.0, 0.0],
     };
     let beds = [(1e-4, 0.0, 0.0), (2e-4, 0.0, 0.0), (4e-4, 0.0, 0.0)];
     let text = synthetic_table(&truth, &beds, "column");
@@ -561,6 +608,15 @@ fn exports_compile_run_and_match_rust_to_1e_12() {
     });
     assert_eq!(cohesive.chosen_form().flux, FluxForm::DuranCohesive);
     forms.push(cohesive);
+    // And the sorted one's.
+    let mut k = TRUTH;
+    k[6] = 0.4;
+    let sorted = run_synthetic(ClosedForm {
+        flux: FluxForm::DuranSorted,
+        k,
+    });
+    assert_eq!(sorted.chosen_form().flux, FluxForm::DuranSorted);
+    forms.push(sorted);
     let fortran = match Command::new("gfortran").arg("--version").output() {
         Ok(o) if o.status.success() => true,
         _ => {

@@ -17,6 +17,7 @@
 //! extrapolation flagged only by `saltation_in_range`). Constants are written
 //! with 17 significant digits (`{:.16e}`), which round-trip any f64.
 
+use super::form::{E, S};
 use super::{ClosedForm, FittedRange, FluxForm, Parameterisation};
 use crate::models::REFERENCE_DIAMETER;
 
@@ -151,7 +152,6 @@ pub fn fortran(p: &Parameterisation) -> String {
     let d = defaults();
     let r = ctx.range;
     let dp = |x: f64| format!("{}_dp", lit(x));
-    let cohesive = ctx.form.flux == FluxForm::DuranCohesive;
     let flux = match ctx.form.flux {
         FluxForm::Duran => "q = coef_cflux * k * ut * (u_star * u_star - ut * ut)".to_string(),
         FluxForm::Bagnold => {
@@ -163,17 +163,19 @@ pub fn fortran(p: &Parameterisation) -> String {
     x = cohesion_energy / (rho_p * g * mean_diameter * mean_diameter * mean_diameter * mean_diameter)
     q = coef_cflux * (1.0_dp + coef_e * sqrt(x)) * k * ut * (u_star * u_star - ut * ut)"
             .to_string(),
+        FluxForm::DuranSorted => "q = coef_cflux * (1.0_dp + coef_s * (diameter_sd / mean_diameter)) * k * ut * (u_star * u_star - ut * ut)"
+            .to_string(),
     };
-    let (coef_e, flux_locals) = if cohesive {
-        (
-            format!(
-                "\n  real(dp), parameter :: coef_e = {}",
-                dp(ctx.form.k[super::form::E])
-            ),
+    let (coef_e, flux_locals) = match ctx.form.flux {
+        FluxForm::DuranCohesive => (
+            format!("\n  real(dp), parameter :: coef_e = {}", dp(k[E])),
             "real(dp) :: rho_a, g, ut, k, rho_p, x",
-        )
-    } else {
-        (String::new(), "real(dp) :: rho_a, g, ut, k")
+        ),
+        FluxForm::DuranSorted => (
+            format!("\n  real(dp), parameter :: coef_s = {}", dp(k[S])),
+            "real(dp) :: rho_a, g, ut, k",
+        ),
+        FluxForm::Bagnold | FluxForm::Duran => (String::new(), "real(dp) :: rho_a, g, ut, k"),
     };
     format!(
         r#"! saltation_flux.f90: saltation mass flux for host models.
@@ -343,14 +345,16 @@ pub fn c_source(p: &Parameterisation) -> String {
         FluxForm::DuranCohesive => "x = cohesion_energy / (particle_density * gravity * mean_diameter * mean_diameter *
                            mean_diameter * mean_diameter);
     return COEF_CFLUX * (1.0 + COEF_E * sqrt(x)) * k * ut * (u_star * u_star - ut * ut);",
+        FluxForm::DuranSorted => "return COEF_CFLUX * (1.0 + COEF_S * (diameter_sd / mean_diameter)) * k * ut *
+           (u_star * u_star - ut * ut);",
     };
-    let (coef_e, flux_locals) = if ctx.form.flux == FluxForm::DuranCohesive {
-        (
-            format!("\n#define COEF_E {}", lit(k[super::form::E])),
+    let (coef_e, flux_locals) = match ctx.form.flux {
+        FluxForm::DuranCohesive => (
+            format!("\n#define COEF_E {}", lit(k[E])),
             "double ut, k, x;",
-        )
-    } else {
-        (String::new(), "double ut, k;")
+        ),
+        FluxForm::DuranSorted => (format!("\n#define COEF_S {}", lit(k[S])), "double ut, k;"),
+        FluxForm::Bagnold | FluxForm::Duran => (String::new(), "double ut, k;"),
     };
     format!(
         r#"/* saltation_flux.c: saltation mass flux for host models (C99; compile without -ffast-math).
@@ -454,11 +458,13 @@ pub fn python(p: &Parameterisation) -> String {
         FluxForm::DuranCohesive => "d = float(mean_diameter)
     x = cohesion_energy / (particle_density * gravity * d * d * d * d)
     return COEF_CFLUX * (1.0 + COEF_E * math.sqrt(x)) * k * ut * (u_star * u_star - ut * ut)",
+        FluxForm::DuranSorted => "d = float(mean_diameter)
+    return COEF_CFLUX * (1.0 + COEF_S * (diameter_sd / d)) * k * ut * (u_star * u_star - ut * ut)",
     };
-    let coef_e = if ctx.form.flux == FluxForm::DuranCohesive {
-        format!("\nCOEF_E = {}", lit(k[super::form::E]))
-    } else {
-        String::new()
+    let coef_e = match ctx.form.flux {
+        FluxForm::DuranCohesive => format!("\nCOEF_E = {}", lit(k[E])),
+        FluxForm::DuranSorted => format!("\nCOEF_S = {}", lit(k[S])),
+        FluxForm::Bagnold | FluxForm::Duran => String::new(),
     };
     format!(
         r#""""saltation_flux.py: saltation mass flux for host models (scalar arguments).

@@ -39,7 +39,11 @@
 //!   u\*,it passes u\*/√3). The term is ours and empirical: √x because
 //!   it grows like the threshold's own bond term √(1 + c x) at strong bonds,
 //!   and because it cross-validated better than a term linear in x on the
-//!   three tables tried (docs/model.md §7.7).
+//!   three tables tried (docs/model.md §7.7);
+//! - the same with a flux coefficient that grows with the sorting,
+//!   Q = C (1 + s σ_d/⟨d⟩) K u\*,it (u\*² − u\*,it²), s dimensionless:
+//!   Bagnold (1941, ch. 7) found his flux coefficient rising from 1.5 for
+//!   nearly uniform sand to 2.8 for poorly sorted sand, at a given u\*.
 //!
 //! **Out-of-range inputs.** Invalid inputs give NaN: any non-finite input,
 //! u\* < 0, ⟨d⟩ ≤ 0, σ_d < 0, φ < 0, ρ_a ≤ 0, ρ_p ≤ ρ_a, g ≤ 0, or a threshold
@@ -76,6 +80,9 @@ pub enum FluxForm {
     /// Q = C (1 + e √(φ/(ρ_p g⟨d⟩⁴))) (ρ_a/g) u\*,it (u\*² − u\*,it²) above
     /// the threshold: Durán's law with a flux coefficient raised by the bonds.
     DuranCohesive,
+    /// Q = C (1 + s σ_d/⟨d⟩) (ρ_a/g) u\*,it (u\*² − u\*,it²) above the
+    /// threshold: Durán's law with a flux coefficient raised by the sorting.
+    DuranSorted,
 }
 
 impl FluxForm {
@@ -92,6 +99,11 @@ impl FluxForm {
                 "Q = C (1 + e sqrt(phi/(rho_p g d^4))) (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 \
                  (Duran, Claudin & Andreotti 2011, with a flux coefficient raised by the bonds: e empirical, \
                  after the cohesion-enhanced flux of Comola et al. 2019)"
+            }
+            FluxForm::DuranSorted => {
+                "Q = C (1 + s sd/d) (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 \
+                 (Duran, Claudin & Andreotti 2011, with a flux coefficient raised by the sorting, \
+                 as Bagnold's 1941 coefficient rises for poorly sorted sand)"
             }
         }
     }
@@ -201,14 +213,17 @@ pub const G: usize = 4;
 /// Index of e, the bonds' raise of the flux coefficient ([`FluxForm::DuranCohesive`]).
 pub const E: usize = 5;
 
+/// Index of s, the sorting's raise of the flux coefficient ([`FluxForm::DuranSorted`]).
+pub const S: usize = 6;
+
 /// How many constants a closed form holds.
-pub const N_CONSTANTS: usize = 6;
+pub const N_CONSTANTS: usize = 7;
 
 /// Names of the constants, in the order of [`ClosedForm::k`].
-pub const NAMES: [&str; N_CONSTANTS] = ["A", "b", "c", "C", "gamma", "e"];
+pub const NAMES: [&str; N_CONSTANTS] = ["A", "b", "c", "C", "gamma", "e", "s"];
 
 /// Units of the constants.
-pub const UNITS: [&str; N_CONSTANTS] = ["", "", "", "", "kg s-2", ""];
+pub const UNITS: [&str; N_CONSTANTS] = ["", "", "", "", "kg s-2", "", ""];
 
 /// A parameterisation ready to evaluate: forms and constants.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -216,7 +231,8 @@ pub struct ClosedForm {
     /// The flux form.
     pub flux: FluxForm,
     /// A, b, c (threshold), C (flux), all dimensionless, γ [kg s⁻²]
-    /// (threshold) and e (flux; used by [`FluxForm::DuranCohesive`] only).
+    /// (threshold), e (flux; used by [`FluxForm::DuranCohesive`] only) and s
+    /// (flux; used by [`FluxForm::DuranSorted`] only).
     pub k: [f64; N_CONSTANTS],
 }
 
@@ -250,16 +266,14 @@ impl ClosedForm {
         flux_above(self.flux, &self.k, u_star, ut, bed)
     }
 
-    /// The flux coefficient the form gives a bed: C, or C (1 + e √x) for
-    /// [`FluxForm::DuranCohesive`] (NaN for invalid inputs).
+    /// The flux coefficient the form gives a bed: C, C (1 + e √x) for
+    /// [`FluxForm::DuranCohesive`] or C (1 + s σ_d/⟨d⟩) for
+    /// [`FluxForm::DuranSorted`] (NaN for invalid inputs).
     pub fn coefficient(&self, bed: &BedInputs) -> f64 {
         if !bed.valid() {
             return f64::NAN;
         }
-        match self.flux {
-            FluxForm::DuranCohesive => self.k[C_FLUX] * (1.0 + self.k[E] * bed.bond().sqrt()),
-            FluxForm::Bagnold | FluxForm::Duran => self.k[C_FLUX],
-        }
+        self.k[C_FLUX] * raise(self.flux, &self.k, bed).0
     }
 
     /// Whether ⟨d⟩, σ_d and φ lie within the fitted range (bounds included).
@@ -279,7 +293,7 @@ pub(crate) fn threshold_value(k: &[f64; N_CONSTANTS], bed: &BedInputs) -> f64 {
     k[A] * s * p * r
 }
 
-/// ∂u\*,it/∂(A, b, c, -, γ, -) (entries 3 and 5, C and e, are 0).
+/// ∂u\*,it/∂(A, b, c, -, γ, -, -) (entries 3, 5 and 6, C, e and s, are 0).
 pub(crate) fn threshold_gradient(k: &[f64; N_CONSTANTS], bed: &BedInputs) -> [f64; N_CONSTANTS] {
     let s = bed.scale2(k[G]).sqrt();
     let sort = bed.sorting();
@@ -294,7 +308,24 @@ pub(crate) fn threshold_gradient(k: &[f64; N_CONSTANTS], bed: &BedInputs) -> [f6
         0.0,
         k[A] * ds_dg * p * r,
         0.0,
+        0.0,
     ]
+}
+
+/// The factor that raises the flux coefficient, and its derivatives by e
+/// and s: 1 + e √x (cohesive), 1 + s σ_d/⟨d⟩ (sorted), 1 otherwise.
+fn raise(form: FluxForm, k: &[f64; N_CONSTANTS], bed: &BedInputs) -> (f64, f64, f64) {
+    match form {
+        FluxForm::DuranCohesive => {
+            let root_x = bed.bond().sqrt();
+            (1.0 + k[E] * root_x, root_x, 0.0)
+        }
+        FluxForm::DuranSorted => {
+            let sorting = bed.sorting();
+            (1.0 + k[S] * sorting, 0.0, sorting)
+        }
+        FluxForm::Bagnold | FluxForm::Duran => (1.0, 0.0, 0.0),
+    }
 }
 
 /// Q above the threshold `ut` (u\* > ut) with the constants `k`, unchecked.
@@ -312,8 +343,8 @@ pub(crate) fn flux_above(
             c * (bed.mean_diameter / REFERENCE_DIAMETER).sqrt() * air * (u * u * u)
         }
         FluxForm::Duran => c * air * ut * (u * u - ut * ut),
-        FluxForm::DuranCohesive => {
-            c * (1.0 + k[E] * bed.bond().sqrt()) * air * ut * (u * u - ut * ut)
+        FluxForm::DuranCohesive | FluxForm::DuranSorted => {
+            c * raise(form, k, bed).0 * air * ut * (u * u - ut * ut)
         }
     }
 }
@@ -333,27 +364,24 @@ pub(crate) fn flux_and_gradient(
     }
     let q = flux_above(form, k, u, ut, bed);
     let air = bed.air_density / bed.gravity;
-    // The coefficient C (1 + e √x) of the cohesive form, C otherwise.
-    let (raise, root_x) = match form {
-        FluxForm::DuranCohesive => {
-            let root_x = bed.bond().sqrt();
-            (1.0 + k[E] * root_x, root_x)
-        }
-        _ => (1.0, 0.0),
-    };
+    // The coefficient is C times this factor (1 for Bagnold and Durán).
+    let (factor, dfactor_de, dfactor_ds) = raise(form, k, bed);
+    let shape = air * ut * (u * u - ut * ut);
     let dq_dc = match form {
         FluxForm::Bagnold => (bed.mean_diameter / REFERENCE_DIAMETER).sqrt() * air * (u * u * u),
-        FluxForm::Duran | FluxForm::DuranCohesive => raise * air * ut * (u * u - ut * ut),
+        _ => factor * shape,
     };
-    let dq_de = match form {
-        FluxForm::DuranCohesive => k[C_FLUX] * root_x * air * ut * (u * u - ut * ut),
-        _ => 0.0,
-    };
+    let (dq_de, dq_ds) = (
+        k[C_FLUX] * dfactor_de * shape,
+        k[C_FLUX] * dfactor_ds * shape,
+    );
     let dq_dut = match form {
         FluxForm::Bagnold => 0.0,
-        // Durán's written as before the cohesive form existed (same bits).
+        // Durán's written as before the raised forms existed (same bits).
         FluxForm::Duran => k[C_FLUX] * bed.air_density / bed.gravity * (u * u - 3.0 * ut * ut),
-        FluxForm::DuranCohesive => k[C_FLUX] * raise * air * (u * u - 3.0 * ut * ut),
+        FluxForm::DuranCohesive | FluxForm::DuranSorted => {
+            k[C_FLUX] * factor * air * (u * u - 3.0 * ut * ut)
+        }
     };
     let g = threshold_gradient(k, bed);
     (
@@ -365,6 +393,7 @@ pub(crate) fn flux_and_gradient(
             dq_dc,
             dq_dut * g[G],
             dq_de,
+            dq_ds,
         ],
     )
 }
@@ -386,8 +415,13 @@ mod tests {
             particle_density: 918.4,
             gravity: 9.81,
         };
-        let k = [0.13, 0.2, 1.2e-3, 6.0, 3e-4, 0.02];
-        for form in [FluxForm::Bagnold, FluxForm::Duran, FluxForm::DuranCohesive] {
+        let k = [0.13, 0.2, 1.2e-3, 6.0, 3e-4, 0.02, 0.1];
+        for form in [
+            FluxForm::Bagnold,
+            FluxForm::Duran,
+            FluxForm::DuranCohesive,
+            FluxForm::DuranSorted,
+        ] {
             let (q, g) = flux_and_gradient(form, &k, 0.5, &bed);
             assert!(q > 0.0);
             for i in 0..N_CONSTANTS {
@@ -405,8 +439,9 @@ mod tests {
                     g[i]
                 );
             }
-            // e enters the cohesive form only.
+            // e enters the cohesive form only, s the sorted one.
             assert_eq!(g[E] == 0.0, form != FluxForm::DuranCohesive, "{form:?}");
+            assert_eq!(g[S] == 0.0, form != FluxForm::DuranSorted, "{form:?}");
         }
     }
 
@@ -422,7 +457,7 @@ mod tests {
             particle_density: 918.4,
             gravity: 9.81,
         };
-        let mut k = [0.13, 0.2, 1.2e-3, 6.0, 0.0, 0.0];
+        let mut k = [0.13, 0.2, 1.2e-3, 6.0, 0.0, 0.0, 0.0];
         let duran = ClosedForm {
             flux: FluxForm::Duran,
             k,

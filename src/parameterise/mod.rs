@@ -18,6 +18,7 @@
 //! | `duran_joint_shao_lu` | Shao & Lu | Durán C | jointly |
 //! | `duran_joint_cohesive` | corrected | Durán C (1 + e √x) | jointly |
 //! | `duran_joint_shao_lu_cohesive` | Shao & Lu | Durán C (1 + e √x) | jointly |
+//! | `duran_joint_shao_lu_sorted` | Shao & Lu | Durán C (1 + s σ_d/⟨d⟩) | jointly |
 //!
 //! *Staged*: A, b, c by unweighted least squares of the form against the beds'
 //! observed u\*,it, then C by weighted least squares of Q with that threshold;
@@ -45,13 +46,18 @@
 //! the target is LOBO RMSE ≤ 1.15 × per-bed RMSE. The chosen candidate has the
 //! smallest LOBO RMSE, except that a candidate within [`PARSIMONY`] of it
 //! with fewer free constants wins (a constant that does not improve the
-//! prediction of unseen beds only adds risk outside the table); on exact
-//! data (LOBO RMSE below 10⁻⁶ of the RMS of Q) every such candidate ties.
+//! prediction of unseen beds only adds risk outside the table), and among
+//! equals the first in [`CANDIDATES`]; on exact data (LOBO RMSE below 10⁻⁶
+//! of the RMS of Q) every such candidate ties.
 //!
 //! **e**, the bonds' raise of the flux coefficient, is free only in the
 //! `_cohesive` candidates and only when φ/(ρ_p g⟨d⟩⁴) takes two values or
 //! more; it is fixed at 0 when a free fit puts it below 0 (the coefficient
-//! would turn negative for strong bonds), as c is.
+//! would turn negative for strong bonds), as c is. **s**, the sorting's raise,
+//! likewise in `duran_joint_shao_lu_sorted`, with σ_d/⟨d⟩ in place of x. b is
+//! fixed at 0 when a free fit puts it below 0, too: the threshold would fall
+//! with the sorting and vanish for beds wider than σ_d/⟨d⟩ = −1/b (a joint
+//! fit can trade b against s that way).
 //!
 //! Refused, in one line each: a table with one bed, a table whose `model`
 //! column mixes flow models, a bed whose rows mix `turbulence` on and off.
@@ -73,7 +79,7 @@ use crate::fit::{
     ThresholdSource,
 };
 use crate::models::FluxConditions;
-use form::{A, B, CC, C_FLUX, E, G, NAMES, N_CONSTANTS, UNITS};
+use form::{A, B, CC, C_FLUX, E, G, NAMES, N_CONSTANTS, S, UNITS};
 
 /// Shao & Lu's (2000) γ [kg s⁻²] (the middle of their 1.65–5 × 10⁻⁴), the
 /// start of the `shao_lu` threshold fits.
@@ -190,7 +196,7 @@ pub struct Candidate {
 }
 
 /// The candidates compared, in output order.
-pub const CANDIDATES: [Candidate; 7] = [
+pub const CANDIDATES: [Candidate; 8] = [
     Candidate {
         name: "bagnold",
         threshold: ThresholdForm::Corrected,
@@ -237,6 +243,13 @@ pub const CANDIDATES: [Candidate; 7] = [
         name: "duran_joint_shao_lu_cohesive",
         threshold: ThresholdForm::ShaoLu,
         flux: FluxForm::DuranCohesive,
+        method: Method::Joint,
+        per_bed_law: FitLaw::DuranJoint,
+    },
+    Candidate {
+        name: "duran_joint_shao_lu_sorted",
+        threshold: ThresholdForm::ShaoLu,
+        flux: FluxForm::DuranSorted,
         method: Method::Joint,
         per_bed_law: FitLaw::DuranJoint,
     },
@@ -302,7 +315,7 @@ impl Bed {
 /// A fitted constant.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Constant {
-    /// `A`, `b`, `c`, `C`, `gamma` or `e`.
+    /// `A`, `b`, `c`, `C`, `gamma`, `e` or `s`.
     pub name: &'static str,
     /// Unit (empty: dimensionless).
     pub unit: &'static str,
@@ -355,7 +368,7 @@ pub struct LoboFold {
     pub rmse_kg_m_s: f64,
     /// u\*,it predicted for it [m s⁻¹].
     pub u_star_it_m_s: f64,
-    /// A, b, c, C, γ, e of the fold.
+    /// A, b, c, C, γ, e, s of the fold.
     pub constants: [f64; N_CONSTANTS],
     /// Coefficients fixed in this fold.
     pub notes: Vec<String>,
@@ -672,6 +685,18 @@ fn free_constants(cand: &Candidate, beds: &[&Bed]) -> ([bool; N_CONSTANTS], Vec<
             ),
         ));
     }
+    if cand.flux != FluxForm::DuranSorted {
+        free[S] = false;
+    } else if one(sorting) {
+        free[S] = false;
+        notes.push((
+            S,
+            format!(
+                "s fixed at 0: bed.diameter_sd / bed.mean_diameter takes one value ({}) in all {n} bed(s), so the sorting's raise of the flux coefficient cannot be fitted",
+                sorting(&beds[0].inputs)
+            ),
+        ));
+    }
     if form == ThresholdForm::Scaling {
         free[B] = false;
         free[CC] = false;
@@ -779,7 +804,7 @@ pub enum CandidateError {
 /// fixed at 0, and its notes say so.
 pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, CandidateError> {
     let (mut free, mut fixed) = free_constants(cand, beds);
-    // c first (the threshold), then e: each refit may move the other.
+    // c first (the threshold), then b, e and s: each refit may move the others.
     loop {
         let fit = fit_with(cand, beds, free, fixed.clone());
         let negative = match &fit {
@@ -790,11 +815,26 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, Ca
                     f.form.k[CC]
                 ),
             )),
+            Ok(f) if free[B] && f.form.k[B] < 0.0 => Some((
+                B,
+                format!(
+                    "b fixed at 0: fitted freely it was {:e} < 0, which would make the threshold fall with the sorting and vanish for wide beds (sd/d > {:.3})",
+                    f.form.k[B],
+                    -1.0 / f.form.k[B]
+                ),
+            )),
             Ok(f) if free[E] && f.form.k[E] < 0.0 => Some((
                 E,
                 format!(
                     "e fixed at 0: fitted freely it was {:e} < 0, which would turn the flux coefficient negative for strong bonds",
                     f.form.k[E]
+                ),
+            )),
+            Ok(f) if free[S] && f.form.k[S] < 0.0 => Some((
+                S,
+                format!(
+                    "s fixed at 0: fitted freely it was {:e} < 0, which would turn the flux coefficient negative for wide beds",
+                    f.form.k[S]
                 ),
             )),
             _ => None,
@@ -826,7 +866,8 @@ fn fit_with(
     k[A] = beds
         .iter()
         .map(|b| {
-            b.u_star_it_m_s / form::threshold_value(&[1.0, 0.0, 0.0, 0.0, k[G], 0.0], &b.inputs)
+            b.u_star_it_m_s
+                / form::threshold_value(&[1.0, 0.0, 0.0, 0.0, k[G], 0.0, 0.0], &b.inputs)
         })
         .sum::<f64>()
         / beds.len() as f64;
@@ -863,7 +904,7 @@ fn fit_with(
     let qscale = rms_scale(pts.iter().map(|(_, p)| p.weight.sqrt() * p.q));
     let qparams: Vec<usize> = match cand.method {
         Method::Staged => vec![C_FLUX],
-        Method::Joint => [A, B, CC, G, C_FLUX, E]
+        Method::Joint => [A, B, CC, G, C_FLUX, E, S]
             .into_iter()
             .filter(|&i| free[i])
             .collect(),
@@ -910,8 +951,8 @@ fn fit_with(
     let fcov = solve::covariance(&flux_model, &f.p);
 
     // Covariance of the free constants: block diagonal when staged.
-    // Matrix order: the threshold constants, then C (and e).
-    let names: Vec<usize> = [A, B, CC, G, C_FLUX, E]
+    // Matrix order: the threshold constants, then C (and e or s).
+    let names: Vec<usize> = [A, B, CC, G, C_FLUX, E, S]
         .into_iter()
         .filter(|&i| free[i])
         .collect();
@@ -940,10 +981,11 @@ fn fit_with(
         let pos = names.iter().position(|&n| n == i)?;
         matrix.as_ref().map(|m| m[pos][pos].sqrt())
     };
-    // e only where the flux form has it.
+    // e and s only where the flux form has them.
     let listed: &[usize] = match cand.flux {
         FluxForm::DuranCohesive => &[A, B, CC, G, C_FLUX, E],
-        _ => &[A, B, CC, G, C_FLUX],
+        FluxForm::DuranSorted => &[A, B, CC, G, C_FLUX, S],
+        FluxForm::Bagnold | FluxForm::Duran => &[A, B, CC, G, C_FLUX],
     };
     let constants = listed
         .iter()
@@ -988,13 +1030,14 @@ fn fit_with(
 
 /// A bed's own flux coefficient under `form`'s threshold: the weighted
 /// least-squares C of the bed's Q alone, with u\*,it from the closed form
-/// and no raise by the bonds (what [`ClosedForm::coefficient`] predicts for
-/// it). `None` when no row lies above that threshold.
+/// and no raise by the bonds or the sorting (what [`ClosedForm::coefficient`]
+/// predicts for it). `None` when no row lies above that threshold.
 pub fn own_coefficient(form: &ClosedForm, bed: &Bed) -> Option<f64> {
     let ut = form.threshold(&bed.inputs);
     let mut unit = form.k;
     unit[C_FLUX] = 1.0;
     unit[E] = 0.0;
+    unit[S] = 0.0;
     let (mut num, mut den) = (0.0, 0.0);
     for p in bed.points.iter().filter(|p| p.u_star > ut) {
         let g = form::flux_above(form.flux, &unit, p.u_star, ut, &bed.inputs);
@@ -1076,7 +1119,8 @@ pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
 
 /// The candidate with the smallest LOBO RMSE, or, among those within
 /// [`PARSIMONY`] of it (or, on exact data, below 10⁻⁶ of the RMS of Q), the
-/// one with the fewest free constants (then the smaller LOBO RMSE).
+/// one with the fewest free constants, then the first in [`CANDIDATES`]
+/// (the simpler forms come first): within the window the LOBO RMSEs tie.
 fn choose(candidates: &[CandidateResult], beds: &[Bed]) -> Option<usize> {
     let scored: Vec<(usize, f64, usize)> = candidates
         .iter()
@@ -1095,7 +1139,7 @@ fn choose(candidates: &[CandidateResult], beds: &[Bed]) -> Option<usize> {
     scored
         .iter()
         .filter(|s| s.1 <= tie)
-        .min_by(|a, b| a.2.cmp(&b.2).then(a.1.total_cmp(&b.1)))
+        .min_by_key(|s| (s.2, s.0))
         .map(|s| s.0)
 }
 

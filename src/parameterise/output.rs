@@ -60,7 +60,7 @@ pub fn parameterisation_json(p: &Parameterisation) -> String {
         },
         "units": {
             "A": "dimensionless", "b": "dimensionless", "c": "dimensionless", "C": "dimensionless",
-            "gamma": "kg s-2", "e": "dimensionless",
+            "gamma": "kg s-2", "e": "dimensionless", "s": "dimensionless",
             "u_star": "m s-1", "mean_diameter": "m", "diameter_sd": "m",
             "cohesion_energy": "J", "air_density": "kg m-3", "particle_density": "kg m-3",
             "gravity": "m s-2", "Q": "kg m-1 s-1",

@@ -69,7 +69,7 @@ fn context(p: &Parameterisation) -> Ctx {
                 }
         ),
         format!(
-            "Chosen form: {} (smallest leave-one-bed-out RMSE of Q).",
+            "Chosen form: {} (smallest leave-one-bed-out RMSE of Q, or within 1 % of it with fewer free constants).",
             c.candidate.name
         ),
         c.candidate.threshold.formula().to_string(),

@@ -38,8 +38,9 @@
 //!   correction can produce (at u\* = 0.4 m s⁻¹ the law's Q falls once
 //!   u\*,it passes u\*/√3). The term is ours and empirical: √x because
 //!   it grows like the threshold's own bond term √(1 + c x) at strong bonds,
-//!   and because it cross-validated better than a term linear in x on the
-//!   three tables tried (docs/model.md §7.7);
+//!   and because against a term linear in x it cross-validated better on two
+//!   of the three tables tried and about as well on the third
+//!   (docs/model.md §7.7);
 //! - the same with a flux coefficient that grows with the sorting,
 //!   Q = C (1 + s σ_d/⟨d⟩) K u\*,it (u\*² − u\*,it²), s dimensionless:
 //!   Bagnold (1941, ch. 7) found his flux coefficient rising from 1.5 for
@@ -47,8 +48,8 @@
 //!
 //! **Out-of-range inputs.** Invalid inputs give NaN: any non-finite input,
 //! u\* < 0, ⟨d⟩ ≤ 0, σ_d < 0, φ < 0, ρ_a ≤ 0, ρ_p ≤ ρ_a, g ≤ 0, or a threshold
-//! that is not > 0 (possible only far outside the fitted range with a negative
-//! b or c). Valid inputs outside the fitted range of ⟨d⟩, σ_d, φ are evaluated
+//! that is not > 0 (the fits keep b, c ≥ 0, so only a negative γ or A
+//! could give one, far outside the fitted range). Valid inputs outside the fitted range of ⟨d⟩, σ_d, φ are evaluated
 //! (extrapolated) and flagged only by [`ClosedForm::in_range`]. Every export
 //! implements the same rules with the same operations in the same order.
 
@@ -349,7 +350,7 @@ pub(crate) fn flux_above(
     }
 }
 
-/// Q and ∂Q/∂(A, b, c, C, γ, e) of the unchecked form (0 and zeros at or
+/// Q and ∂Q/∂(A, b, c, C, γ, e, s) of the unchecked form (0 and zeros at or
 /// below the threshold; Bagnold's Q depends on the threshold only through its
 /// cut).
 pub(crate) fn flux_and_gradient(

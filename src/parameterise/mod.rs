@@ -23,7 +23,7 @@
 //! *Staged*: A, b, c by unweighted least squares of the form against the beds'
 //! observed u\*,it, then C by weighted least squares of Q with that threshold;
 //! the covariance is block diagonal (C's block is conditional on the
-//! threshold). *Jointly*: A, b, c and C together against Q (the threshold is
+//! threshold). *Jointly*: A, b, c (γ), C (e or s) together against Q (the threshold is
 //! then the flux law's effective one, as in [`crate::fit`]'s `duran_joint`),
 //! started from the staged solution; full covariance. Q points weigh 1/Q_sd²
 //! when every row has Q_sd > 0, else 1. Solvers: argmin Gauss–Newton, with a
@@ -801,7 +801,11 @@ pub enum CandidateError {
 /// whose c comes out below 0 (from beds that barely constrain it, as a
 /// leave-one-bed-out fold without the most cohesive bed does; it would make
 /// √(1 + c φ/(ρ_p g⟨d⟩⁴)) undefined for strong bonds) is redone with c
-/// fixed at 0, and its notes say so.
+/// fixed at 0, and its notes say so. Then b, e and s likewise, one at a time
+/// (a negative one makes the threshold or the flux coefficient vanish for
+/// wide or strongly bonded beds). A fit that fails outright while s, e or b
+/// is free (a joint fit that trades one of them into an undefined threshold
+/// or C ≤ 0) is redone with that constant fixed at 0 (s first), said so.
 pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, CandidateError> {
     let (mut free, mut fixed) = free_constants(cand, beds);
     // c first (the threshold), then b, e and s: each refit may move the others.
@@ -839,7 +843,17 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, Ca
             )),
             _ => None,
         };
-        match negative {
+        // A failed fit: fix the raise terms, then b, before giving up.
+        let failed = match &fit {
+            Err(e) if negative.is_none() => [S, E, B].into_iter().find(|&k| free[k]).map(|k| {
+                (
+                    k,
+                    format!("{} fixed at 0: the fit with it free failed ({e})", NAMES[k]),
+                )
+            }),
+            _ => None,
+        };
+        match negative.or(failed) {
             Some((k, why)) => {
                 free[k] = false;
                 fixed.push((k, why));

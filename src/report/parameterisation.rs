@@ -51,7 +51,7 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
     let form = p.chosen_form();
     let _ = writeln!(
         md,
-        "## Closed forms across beds: {name}\n\nOne threshold law u*,it(⟨d⟩, σ_d, φ) and one flux coefficient for all {} beds (`saltation parameterise`; docs/model.md §7.7). Chosen by leave-one-bed-out (LOBO) RMSE of Q: **{}**.\n\n| constant | value | standard error | unit |\n|---|---|---|---|",
+        "## Closed forms across beds: {name}\n\nOne threshold law u*,it(⟨d⟩, σ_d, φ) and one flux coefficient for all {} beds (`saltation parameterise`; docs/model.md §7.7). Chosen by leave-one-bed-out (LOBO) RMSE of Q (within 1 % of the smallest, the form with fewer free constants): **{}**.\n\n| constant | value | standard error | unit |\n|---|---|---|---|",
         p.beds.len(),
         chosen.candidate.name
     );
@@ -83,7 +83,7 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
     if let Some(l) = &chosen.lobo {
         let _ = writeln!(
             md,
-            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\nThe flux coefficient of a bed is the closed form's (C, or C (1 + e √x) for a `_cohesive` form); the bed's own is the C that fits its Q alone with the closed form's threshold.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | flux coefficient: closed form / bed's own | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|---|",
+            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\nThe flux coefficient of a bed is the closed form's (C; C (1 + e √x) for a `_cohesive` form, C (1 + s σ_d/⟨d⟩) for the `_sorted` one); the bed's own is the C that fits its Q alone with the closed form's threshold.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | flux coefficient: closed form / bed's own | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|---|",
             l.rmse_kg_m_s,
             100.0 * l.relative_rmse,
             l.per_bed_fit_rmse_kg_m_s
@@ -238,14 +238,21 @@ fn lobo_plot(n: usize, name: &str, p: &Parameterisation) -> (String, String, Str
     )
 }
 
-/// Each bed's own flux coefficient (crosses, numbered) and the closed form's
-/// against √(φ/(ρ_p g⟨d⟩⁴)), the bond number's root that the `_cohesive`
-/// forms raise it by: where the bonds' effect on the flux shows.
+/// Each bed's own flux coefficient (crosses, numbered) and the closed form's,
+/// against the regressor its flux coefficient is raised by: σ_d/⟨d⟩ for a
+/// `_sorted` form, else √(φ/(ρ_p g⟨d⟩⁴)), the bond number's root (the
+/// `_cohesive` forms' regressor; a flat line for the plain ones). Where the
+/// beds' effect on the flux shows.
 fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, String, String) {
     let form = p.chosen_form();
-    let root_bond = |b: &parameterise::BedInputs| {
+    let sorted = form.flux == parameterise::FluxForm::DuranSorted;
+    let regressor = |b: &parameterise::BedInputs| {
         let d = b.mean_diameter;
-        (b.cohesion_energy / (b.particle_density * b.gravity * d * d * d * d)).sqrt()
+        if sorted {
+            b.diameter_sd / d
+        } else {
+            (b.cohesion_energy / (b.particle_density * b.gravity * d * d * d * d)).sqrt()
+        }
     };
     let marks: Vec<(f64, f64, String)> = p
         .beds
@@ -253,33 +260,42 @@ fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, Stri
         .enumerate()
         .filter_map(|(i, b)| {
             parameterise::own_coefficient(&form, b)
-                .map(|c| (root_bond(&b.inputs), c, format!("{}", i + 1)))
+                .map(|c| (regressor(&b.inputs), c, format!("{}", i + 1)))
         })
         .collect();
     let hi = p
         .beds
         .iter()
-        .map(|b| root_bond(&b.inputs))
-        .fold(0.0f64, f64::max)
-        .max(1.0);
+        .map(|b| regressor(&b.inputs))
+        .fold(0.0f64, f64::max);
+    let hi = if hi > 0.0 { hi } else { 1.0 };
     let template = p.beds[0].inputs;
     let curve: Vec<(f64, f64)> = (0..=40)
         .map(|i| {
-            let s = 1.1 * hi * i as f64 / 40.0;
-            // A bed whose bond number is s²: only the number enters the coefficient.
+            let r = 1.1 * hi * i as f64 / 40.0;
+            // A loose bed of the given sorting, or a uniform bed of the
+            // given bond number: only the regressor enters the coefficient.
             let d = template.mean_diameter;
-            let b = parameterise::BedInputs {
-                cohesion_energy: s
-                    * s
-                    * template.particle_density
-                    * template.gravity
-                    * d
-                    * d
-                    * d
-                    * d,
-                ..template
+            let b = if sorted {
+                parameterise::BedInputs {
+                    diameter_sd: r * d,
+                    cohesion_energy: 0.0,
+                    ..template
+                }
+            } else {
+                parameterise::BedInputs {
+                    cohesion_energy: r
+                        * r
+                        * template.particle_density
+                        * template.gravity
+                        * d
+                        * d
+                        * d
+                        * d,
+                    ..template
+                }
             };
-            (s, form.coefficient(&b))
+            (r, form.coefficient(&b))
         })
         .collect();
     let lines = vec![Line {
@@ -289,9 +305,17 @@ fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, Stri
         markers: false,
         colour: Some(0),
     }];
+    let (axis, caption_axis) = if sorted {
+        ("sd / d", "the sorting sd/d, the `_sorted` form's regressor")
+    } else {
+        (
+            "sqrt(phi / (rho_p g d^4))",
+            "the root of the bond number x = phi/(rho_p g d^4), the `_cohesive` forms' regressor",
+        )
+    };
     let svg = chart(
         &format!("Flux coefficient across beds ({name})"),
-        "sqrt(phi / (rho_p g d^4))",
+        axis,
         "flux coefficient",
         &lines,
         false,
@@ -300,7 +324,7 @@ fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, Stri
     );
     (
         format!("parameterisation_coefficient_{n}.svg"),
-        format!("The flux coefficient of the chosen closed form of {name} (line: C, or C (1 + e sqrt(x)) for a `_cohesive` form) and each bed's own (crosses, numbered as in the table: the C that fits the bed's Q alone with the closed form's threshold), against the root of the bond number x = phi/(rho_p g d^4)."),
+        format!("The flux coefficient of the chosen closed form of {name} (line: C, C (1 + e sqrt(x)) for a `_cohesive` form, C (1 + s sd/d) for the `_sorted` one) and each bed's own (crosses, numbered as in the table: the C that fits the bed's Q alone with the closed form's threshold), against {caption_axis}."),
         svg,
     )
 }

@@ -8,7 +8,8 @@ use std::process::{Command, Stdio};
 
 use saltation::fit::parse_table;
 use saltation::parameterise::{
-    self, export, fit_candidate, BedInputs, ClosedForm, FluxForm, Parameterisation, CANDIDATES,
+    self, export, fit_candidate, BedInputs, CandidateResult, ClosedForm, FluxForm,
+    Parameterisation, CANDIDATES,
 };
 
 mod common;
@@ -65,6 +66,14 @@ fn synthetic_table(truth: &ClosedForm, beds: &[(f64, f64, f64)], model: &str) ->
 /// Constants near the shipped column fit: A, b, c, C, γ (and e = s = 0).
 const TRUTH: [f64; 7] = [0.13, 0.19, 1.2e-3, 6.5, 3.7e-4, 0.0, 0.0];
 
+/// The result of the candidate called `name`.
+fn candidate<'a>(p: &'a Parameterisation, name: &str) -> &'a CandidateResult {
+    p.candidates
+        .iter()
+        .find(|c| c.candidate.name == name)
+        .unwrap_or_else(|| panic!("no candidate {name}"))
+}
+
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }
@@ -104,11 +113,7 @@ fn a_table_made_from_known_constants_is_recovered() {
         flux: FluxForm::Duran,
         k,
     });
-    let duran = p
-        .candidates
-        .iter()
-        .find(|c| c.candidate.name == "duran")
-        .unwrap();
+    let duran = candidate(&p, "duran");
     let f = duran.fit.as_ref().unwrap();
     for (a, b) in f.form.k.iter().zip(k) {
         assert!(
@@ -123,11 +128,7 @@ fn a_table_made_from_known_constants_is_recovered() {
         flux: FluxForm::Bagnold,
         k,
     });
-    let b = p
-        .candidates
-        .iter()
-        .find(|c| c.candidate.name == "bagnold")
-        .unwrap();
+    let b = candidate(&p, "bagnold");
     assert!(rel(b.fit.as_ref().unwrap().form.k[3], 6.5) < 1e-9);
 }
 
@@ -154,11 +155,7 @@ fn a_flux_coefficient_raised_by_bonds_is_recovered_and_chosen() {
     let names: Vec<&str> = fit.constants.iter().map(|k| k.name).collect();
     assert_eq!(names, ["A", "b", "c", "gamma", "C", "e"]);
     let best = c.lobo.as_ref().unwrap().rmse_kg_m_s;
-    let plain = p
-        .candidates
-        .iter()
-        .find(|c| c.candidate.name == "duran_joint_shao_lu")
-        .unwrap();
+    let plain = candidate(&p, "duran_joint_shao_lu");
     assert!(plain.lobo.as_ref().unwrap().rmse_kg_m_s > 1e3 * best);
     // e = 0: both Shao & Lu forms are exact; the simpler is chosen, and the
     // cohesive one finds e = 0 to round-off.
@@ -167,11 +164,7 @@ fn a_flux_coefficient_raised_by_bonds_is_recovered_and_chosen() {
         k: TRUTH,
     });
     assert_eq!(p.candidates[p.chosen].candidate.name, "duran_joint_shao_lu");
-    let cohesive = p
-        .candidates
-        .iter()
-        .find(|c| c.candidate.name == "duran_joint_shao_lu_cohesive")
-        .unwrap();
+    let cohesive = candidate(&p, "duran_joint_shao_lu_cohesive");
     let e = cohesive.fit.as_ref().unwrap().form.k[5];
     assert!(e.abs() < 1e-8, "e = {e}");
 }
@@ -207,11 +200,7 @@ fn a_flux_coefficient_raised_by_sorting_is_recovered_and_chosen() {
         flux: FluxForm::DuranSorted,
         k,
     });
-    let sorted = p
-        .candidates
-        .iter()
-        .find(|c| c.candidate.name == "duran_joint_shao_lu_sorted")
-        .unwrap();
+    let sorted = candidate(&p, "duran_joint_shao_lu_sorted");
     let fit = sorted.fit.as_ref().unwrap();
     assert_eq!(fit.form.k[6], 0.0);
     assert!(

@@ -663,6 +663,16 @@ fn bond(b: &BedInputs) -> f64 {
     b.cohesion_energy / (b.particle_density * b.gravity * d * d * d * d)
 }
 
+/// A constant, its regressor, how to show the regressor's value, the table
+/// columns it is made of, and what the constant does.
+type RegressorRule = (
+    usize,
+    fn(&BedInputs) -> f64,
+    fn(f64) -> String,
+    &'static str,
+    &'static str,
+);
+
 /// Which constants are free for `cand` on `beds`, with the reasons for those fixed.
 fn free_constants(cand: &Candidate, beds: &[&Bed]) -> ([bool; N_CONSTANTS], Vec<(usize, String)>) {
     let form = cand.threshold;
@@ -672,35 +682,15 @@ fn free_constants(cand: &Candidate, beds: &[&Bed]) -> ([bool; N_CONSTANTS], Vec<
     if form != ThresholdForm::ShaoLu {
         free[G] = false;
     }
-    let one = |f: fn(&BedInputs) -> f64| distinct_count(beds.iter().map(|b| f(&b.inputs))) < 2;
     if cand.flux != FluxForm::DuranCohesive {
         free[E] = false;
-    } else if one(bond) {
-        free[E] = false;
-        notes.push((
-            E,
-            format!(
-                "e fixed at 0: bed.cohesion_energy / (rho_p g d^4) takes one value ({:e}) in all {n} bed(s), so the bonds' raise of the flux coefficient cannot be fitted",
-                bond(&beds[0].inputs)
-            ),
-        ));
     }
     if cand.flux != FluxForm::DuranSorted {
         free[S] = false;
-    } else if one(sorting) {
-        free[S] = false;
-        notes.push((
-            S,
-            format!(
-                "s fixed at 0: bed.diameter_sd / bed.mean_diameter takes one value ({}) in all {n} bed(s), so the sorting's raise of the flux coefficient cannot be fitted",
-                sorting(&beds[0].inputs)
-            ),
-        ));
     }
     if form == ThresholdForm::Scaling {
         free[B] = false;
         free[CC] = false;
-        return (free, notes);
     }
     if free[G] && distinct_count(beds.iter().map(|b| b.inputs.mean_diameter)) < 2 {
         free[G] = false;
@@ -712,25 +702,56 @@ fn free_constants(cand: &Candidate, beds: &[&Bed]) -> ([bool; N_CONSTANTS], Vec<
             ),
         ));
     }
-    if one(sorting) {
-        free[B] = false;
-        notes.push((
-            B,
-            format!(
-                "b fixed at 0: bed.diameter_sd / bed.mean_diameter takes one value ({}) in all {n} bed(s), so the sorting correction cannot be fitted",
-                sorting(&beds[0].inputs)
-            ),
-        ));
+    // The coefficient of a regressor that takes one value in every bed
+    // cannot be fitted: (constant, regressor, its columns, what it does).
+    fn plain(x: f64) -> String {
+        x.to_string()
     }
-    if one(bond) {
-        free[CC] = false;
-        notes.push((
+    fn exponent(x: f64) -> String {
+        format!("{x:e}")
+    }
+    let by_regressor: [RegressorRule; 4] = [
+        (
+            B,
+            sorting,
+            plain,
+            "bed.diameter_sd / bed.mean_diameter",
+            "the sorting correction",
+        ),
+        (
             CC,
-            format!(
-                "c fixed at 0: bed.cohesion_energy / (rho_p g d^4) takes one value ({:e}) in all {n} bed(s), so the cohesion correction cannot be fitted",
-                bond(&beds[0].inputs)
-            ),
-        ));
+            bond,
+            exponent,
+            "bed.cohesion_energy / (rho_p g d^4)",
+            "the cohesion correction",
+        ),
+        (
+            E,
+            bond,
+            exponent,
+            "bed.cohesion_energy / (rho_p g d^4)",
+            "the bonds' raise of the flux coefficient",
+        ),
+        (
+            S,
+            sorting,
+            plain,
+            "bed.diameter_sd / bed.mean_diameter",
+            "the sorting's raise of the flux coefficient",
+        ),
+    ];
+    for (k, regressor, show, columns, what) in by_regressor {
+        if free[k] && distinct_count(beds.iter().map(|b| regressor(&b.inputs))) < 2 {
+            free[k] = false;
+            notes.push((
+                k,
+                format!(
+                    "{} fixed at 0: {columns} takes one value ({}) in all {n} bed(s), so {what} cannot be fitted",
+                    NAMES[k],
+                    show(regressor(&beds[0].inputs))
+                ),
+            ));
+        }
     }
     for k in [G, CC, B] {
         let nfree = [A, B, CC, G].iter().filter(|&&i| free[i]).count();
@@ -811,38 +832,42 @@ pub fn fit_candidate(cand: &Candidate, beds: &[&Bed]) -> Result<CandidateFit, Ca
     // c first (the threshold), then b, e and s: each refit may move the others.
     loop {
         let fit = fit_with(cand, beds, free, fixed.clone());
-        let negative = match &fit {
-            Ok(f) if free[CC] && f.form.k[CC] < 0.0 => Some((
+        // Each constant that must stay >= 0, and what a negative one would do.
+        let sign_rules = [
+            (
                 CC,
-                format!(
-                    "c fixed at 0: fitted freely it was {:e} < 0, which would let cohesion lower the threshold (bonds only hold grains down)",
-                    f.form.k[CC]
-                ),
-            )),
-            Ok(f) if free[B] && f.form.k[B] < 0.0 => Some((
+                "would let cohesion lower the threshold (bonds only hold grains down)",
+            ),
+            (
                 B,
-                format!(
-                    "b fixed at 0: fitted freely it was {:e} < 0, which would make the threshold fall with the sorting and vanish for wide beds (sd/d > {:.3})",
-                    f.form.k[B],
-                    -1.0 / f.form.k[B]
-                ),
-            )),
-            Ok(f) if free[E] && f.form.k[E] < 0.0 => Some((
+                "would make the threshold fall with the sorting and vanish for wide beds",
+            ),
+            (
                 E,
-                format!(
-                    "e fixed at 0: fitted freely it was {:e} < 0, which would turn the flux coefficient negative for strong bonds",
-                    f.form.k[E]
-                ),
-            )),
-            Ok(f) if free[S] && f.form.k[S] < 0.0 => Some((
-                S,
-                format!(
-                    "s fixed at 0: fitted freely it was {:e} < 0, which would turn the flux coefficient negative for wide beds",
-                    f.form.k[S]
-                ),
-            )),
-            _ => None,
-        };
+                "would turn the flux coefficient negative for strong bonds",
+            ),
+            (S, "would turn the flux coefficient negative for wide beds"),
+        ];
+        let negative = fit.as_ref().ok().and_then(|f| {
+            sign_rules
+                .iter()
+                .find(|(k, _)| free[*k] && f.form.k[*k] < 0.0)
+                .map(|&(k, why)| {
+                    // Where a negative b makes the threshold vanish.
+                    let beyond = if k == B {
+                        format!(" (sd/d > {:.3})", -1.0 / f.form.k[B])
+                    } else {
+                        String::new()
+                    };
+                    (
+                        k,
+                        format!(
+                            "{} fixed at 0: fitted freely it was {:e} < 0, which {why}{beyond}",
+                            NAMES[k], f.form.k[k]
+                        ),
+                    )
+                })
+        });
         // A failed fit: fix the raise terms, then b, before giving up.
         let failed = match &fit {
             Err(e) if negative.is_none() => [S, E, B].into_iter().find(|&k| free[k]).map(|k| {

@@ -1207,13 +1207,14 @@ fn cmd_parameterise(
         }
     );
     say!(
-        "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7}",
+        "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7} {:>8}",
         "form",
         "constants",
         "fit RMSE",
         "LOBO RMSE",
         "per-bed RMSE",
-        "ratio"
+        "ratio",
+        "LOBO/se"
     );
     for c in &p.candidates {
         let Some(fit) = &c.fit else {
@@ -1236,13 +1237,15 @@ fn cmd_parameterise(
         let num = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.5}"));
         let l = c.lobo.as_ref();
         say!(
-            "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7}",
+            "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7} {:>8}",
             c.candidate.name,
             k.join(" "),
             num(Some(fit.rmse_kg_m_s)),
             num(l.map(|l| l.rmse_kg_m_s)),
             num(l.and_then(|l| l.per_bed_fit_rmse_kg_m_s)),
             l.and_then(|l| l.ratio_to_per_bed)
+                .map_or("-".to_string(), |r| format!("{r:.2}")),
+            l.and_then(|l| l.rms_in_standard_errors)
                 .map_or("-".to_string(), |r| format!("{r:.2}"))
         );
         if let Some(reason) = &c.failure {

@@ -380,6 +380,66 @@ fn leave_one_bed_out_predicts_each_bed_from_the_others() {
     assert!(lobo.folds[0].rmse_kg_m_s > 1e-4 && lobo.folds[2].rmse_kg_m_s > 1e-4);
 }
 
+/// A table with `Q_se_kg_m_s` (as `saltation merge --window` writes it) gets
+/// its residuals in units of each row's standard error, for the full fit
+/// and for the left-out predictions, pairing every row with its own; a
+/// table without the column gets none.
+#[test]
+fn residuals_are_measured_in_standard_errors_when_the_table_has_them() {
+    let mut k = TRUTH;
+    k[5] = 0.03; // a raise by the bonds that the plain forms miss
+    let text = synthetic_table(
+        &ClosedForm {
+            flux: FluxForm::DuranCohesive,
+            k,
+        },
+        &BEDS,
+        "column",
+    );
+    assert!(run_synthetic(ClosedForm {
+        flux: FluxForm::Duran,
+        k: TRUTH
+    })
+    .candidates
+    .iter()
+    .all(|c| c.lobo.as_ref().unwrap().rms_in_standard_errors.is_none()));
+    // Q_se = 1 % of Q, but 2 % on every third row.
+    let mut lines = text.lines();
+    let mut with_se = format!("{},Q_se_kg_m_s\n", lines.next().unwrap());
+    let mut se = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let q: f64 = line.split(',').nth(7).unwrap().parse().unwrap();
+        let s = if i % 3 == 0 { 0.02 } else { 0.01 } * q;
+        se.push(s);
+        with_se.push_str(&format!("{line},{s:e}\n"));
+    }
+    let table = parse_table(&with_se, "se.csv").unwrap();
+    let p = parameterise::parameterise(&table, "se.csv").unwrap();
+    let c = candidate(&p, "duran_joint_shao_lu");
+    let lobo = c.lobo.as_ref().unwrap();
+    let fit = c.fit.as_ref().unwrap();
+    // Rows in table order are the beds' points in order (u* ascending).
+    let (mut s_lobo, mut s_fit, mut n) = (0.0, 0.0, 0usize);
+    for (bed, fold) in p.beds.iter().zip(&lobo.folds) {
+        for (pt, q) in bed.points.iter().zip(&fold.q) {
+            let s = se[n];
+            assert_eq!(pt.q_se, Some(s));
+            s_lobo += ((q - pt.q) / s).powi(2);
+            s_fit += ((fit.form.flux(pt.u_star, &bed.inputs) - pt.q) / s).powi(2);
+            n += 1;
+        }
+    }
+    let want_lobo = (s_lobo / n as f64).sqrt();
+    let want_fit = (s_fit / n as f64).sqrt();
+    assert!(rel(lobo.rms_in_standard_errors.unwrap(), want_lobo) < 1e-12);
+    assert!(rel(fit.rms_in_standard_errors.unwrap(), want_fit) < 1e-12);
+    // The plain form misses the bonds' raise by many standard errors; the
+    // cohesive one, exact, by none.
+    assert!(want_lobo > 10.0, "{want_lobo}");
+    let exact = candidate(&p, "duran_joint_shao_lu_cohesive");
+    assert!(exact.lobo.as_ref().unwrap().rms_in_standard_errors.unwrap() < 1e-6);
+}
+
 /// The grid the exports are checked on: below, at and above the threshold,
 /// inside and outside the fitted range, and invalid inputs.
 fn grid(form: &ClosedForm) -> Vec<[f64; 7]> {

@@ -20,6 +20,8 @@ pub const U_STAR: &str = "forcing.u_star";
 pub const Q: &str = "Q_kg_m_s";
 /// Column of the standard deviation of Q [kg m⁻¹ s⁻¹].
 pub const Q_SD: &str = "Q_sd_kg_m_s";
+/// Column of the standard error of Q [kg m⁻¹ s⁻¹] (`saltation merge --window`).
+pub const Q_SE: &str = "Q_se_kg_m_s";
 /// Column of the equilibrium surface friction velocity u\*,eq [m s⁻¹].
 pub const U_STAR_EQ: &str = "u_star_eq_m_s";
 /// The log-law friction velocity of the mean wind at the reference height
@@ -71,6 +73,10 @@ pub struct TableRow {
     /// Standard deviation of Q [kg m⁻¹ s⁻¹] (≥ 0), when the table has the column
     /// and the field is not empty.
     pub q_sd: Option<f64>,
+    /// Standard error of Q [kg m⁻¹ s⁻¹] (≥ 0), counting the record's
+    /// correlation, when the table has the column (`saltation merge
+    /// --window`) and the field is not empty.
+    pub q_se: Option<f64>,
     /// u\*,eq [m s⁻¹] (≥ 0).
     pub u_star_eq: f64,
     /// u\*,eq,log, the log-law friction velocity of the mean wind at the
@@ -127,6 +133,7 @@ struct Columns {
     u_star: usize,
     q: usize,
     q_sd: Option<usize>,
+    q_se: Option<usize>,
     u_star_eq: usize,
     u_star_eq_log: Option<usize>,
     diameter: usize,
@@ -175,6 +182,7 @@ pub fn parse_table(text: &str, source: &str) -> Result<Table, FitError> {
         u_star: need(U_STAR, "the friction velocity u* of each run")?,
         q: need(Q, "the mass flux Q that is fitted")?,
         q_sd: find(Q_SD),
+        q_se: find(Q_SE),
         u_star_eq: need(U_STAR_EQ, "the threshold u*,it = u*,eq at u* = 0.4 m s-1")?,
         u_star_eq_log: find(U_STAR_EQ_LOG),
         diameter: need(DIAMETER, "the grain diameter of Bagnold's law")?,
@@ -329,6 +337,13 @@ fn parse_row(
             Some(i) if !record.get(i).unwrap_or("").is_empty() => {
                 let sd = num(i, Range::NonNegative)?;
                 Some(num(i, Range::MassFlux).map(|_| sd)?)
+            }
+            _ => None,
+        },
+        q_se: match cols.q_se {
+            Some(i) if !record.get(i).unwrap_or("").is_empty() => {
+                let se = num(i, Range::NonNegative)?;
+                Some(num(i, Range::MassFlux).map(|_| se)?)
             }
             _ => None,
         },

@@ -268,6 +268,8 @@ pub struct Point {
     pub q: f64,
     /// Q_sd [kg m⁻¹ s⁻¹].
     pub q_sd: Option<f64>,
+    /// Q's standard error [kg m⁻¹ s⁻¹] (`Q_se_kg_m_s`), when the table has it.
+    pub q_se: Option<f64>,
     /// Weight in the fits (1/Q_sd² or 1).
     pub weight: f64,
 }
@@ -353,6 +355,10 @@ pub struct CandidateFit {
     pub weighted_rmse_kg_m_s: f64,
     /// RMSE of the threshold form against the beds' observed u\*,it [m s⁻¹].
     pub threshold_rmse_m_s: f64,
+    /// RMS of the residuals of Q in units of each row's standard error of
+    /// Q (`None` unless every row has one > 0): how far the form lies
+    /// outside the table's own noise.
+    pub rms_in_standard_errors: Option<f64>,
     /// Solvers used (threshold stage; flux or joint stage).
     pub solver: Vec<&'static str>,
     /// Coefficients fixed, and why.
@@ -390,6 +396,11 @@ pub struct Lobo {
     pub per_bed_fit_rmse_kg_m_s: Option<f64>,
     /// LOBO RMSE / per-bed RMSE.
     pub ratio_to_per_bed: Option<f64>,
+    /// RMS of the left-out residuals in units of each row's standard error
+    /// of Q (`None` unless every row has one > 0). A yardstick where the
+    /// per-bed fits are exact (two u\* per bed for two constants) and the
+    /// ratio tells nothing.
+    pub rms_in_standard_errors: Option<f64>,
     /// ratio ≤ [`TARGET_RATIO`].
     pub target_met: Option<bool>,
     /// The folds, in bed order.
@@ -590,6 +601,7 @@ pub fn beds_of(
                 u_star: r.u_star,
                 q: r.q,
                 q_sd: r.q_sd,
+                q_se: r.q_se,
                 weight: if weighted {
                     let s = r.q_sd.unwrap_or(1.0);
                     1.0 / (s * s)
@@ -1048,6 +1060,10 @@ fn fit_with(
         .iter()
         .map(|b| (closed.threshold(&b.inputs) - b.u_star_it_m_s).powi(2))
         .sum();
+    let in_se = rms_in_standard_errors(
+        pts.iter()
+            .map(|(b, p)| (closed.flux(p.u_star, &b.inputs) - p.q, p.q_se)),
+    );
     Ok(CandidateFit {
         form: closed,
         constants,
@@ -1062,6 +1078,7 @@ fn fit_with(
         rmse_kg_m_s: (s / pts.len() as f64).sqrt(),
         weighted_rmse_kg_m_s: (sw / w).sqrt(),
         threshold_rmse_m_s: (ts / beds.len() as f64).sqrt(),
+        rms_in_standard_errors: in_se,
         solver,
         notes: fixed.into_iter().map(|(_, s)| s).collect(),
     })
@@ -1084,6 +1101,18 @@ pub fn own_coefficient(form: &ClosedForm, bed: &Bed) -> Option<f64> {
         den += p.weight * g * g;
     }
     (den > 0.0 && den.is_finite()).then(|| num / den)
+}
+
+/// √(mean((r/se)²)) over (residual, standard error) pairs; `None` when any
+/// standard error is missing or not > 0.
+fn rms_in_standard_errors(pairs: impl Iterator<Item = (f64, Option<f64>)>) -> Option<f64> {
+    let (mut s, mut n) = (0.0, 0usize);
+    for (r, se) in pairs {
+        let se = se.filter(|se| *se > 0.0)?;
+        s += (r / se).powi(2);
+        n += 1;
+    }
+    (n > 0).then(|| (s / n as f64).sqrt())
 }
 
 /// Leave-one-bed-out cross-validation of `cand` on `beds`.
@@ -1145,12 +1174,18 @@ pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
         acc.map(|(s, n)| (s / n as f64).sqrt())
     };
     let ratio = per_bed.map(|p| rmse / p);
+    let in_se = rms_in_standard_errors(
+        beds.iter()
+            .zip(&folds)
+            .flat_map(|(b, f)| b.points.iter().zip(&f.q).map(|(p, q)| (q - p.q, p.q_se))),
+    );
     Ok(Lobo {
         rmse_kg_m_s: rmse,
         weighted_rmse_kg_m_s: (sw / w).sqrt(),
         relative_rmse: rmse / (sq / n as f64).sqrt(),
         per_bed_fit_rmse_kg_m_s: per_bed,
         ratio_to_per_bed: ratio,
+        rms_in_standard_errors: in_se,
         target_met: ratio.map(|r| r <= TARGET_RATIO),
         folds,
     })

@@ -57,6 +57,8 @@ pub fn parameterisation_json(p: &Parameterisation) -> String {
             "per_bed_fit_rmse_kg_m_s": chosen.lobo.as_ref().and_then(|l| l.per_bed_fit_rmse_kg_m_s),
             "target": format!("LOBO RMSE <= {TARGET_RATIO} x per-bed RMSE of the same law"),
             "target_met": chosen.lobo.as_ref().and_then(|l| l.target_met),
+            "lobo_rms_in_standard_errors": chosen.lobo.as_ref().and_then(|l| l.rms_in_standard_errors),
+            "fit_rms_in_standard_errors": fit.rms_in_standard_errors,
         },
         "units": {
             "A": "dimensionless", "b": "dimensionless", "c": "dimensionless", "C": "dimensionless",

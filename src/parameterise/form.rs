@@ -174,13 +174,14 @@ impl BedInputs {
             + gamma / (self.air_density * self.mean_diameter)
     }
 
-    /// σ_d/⟨d⟩.
-    fn sorting(&self) -> f64 {
+    /// σ_d/⟨d⟩, the sorting (the regressor of b and s).
+    pub fn sorting(&self) -> f64 {
         self.diameter_sd / self.mean_diameter
     }
 
-    /// φ/(ρ_p g ⟨d⟩⁴).
-    fn bond(&self) -> f64 {
+    /// φ/(ρ_p g ⟨d⟩⁴), the bond number (the regressor of c, and of e under
+    /// its root).
+    pub fn bond(&self) -> f64 {
         let d = self.mean_diameter;
         self.cohesion_energy / (self.particle_density * self.gravity * d * d * d * d)
     }

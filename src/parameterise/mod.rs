@@ -666,15 +666,6 @@ fn distinct_count(values: impl Iterator<Item = f64>) -> usize {
     v.len()
 }
 
-fn sorting(b: &BedInputs) -> f64 {
-    b.diameter_sd / b.mean_diameter
-}
-
-fn bond(b: &BedInputs) -> f64 {
-    let d = b.mean_diameter;
-    b.cohesion_energy / (b.particle_density * b.gravity * d * d * d * d)
-}
-
 /// A constant, its regressor, how to show the regressor's value, the table
 /// columns it is made of, and what the constant does.
 type RegressorRule = (
@@ -725,28 +716,28 @@ fn free_constants(cand: &Candidate, beds: &[&Bed]) -> ([bool; N_CONSTANTS], Vec<
     let by_regressor: [RegressorRule; 4] = [
         (
             B,
-            sorting,
+            BedInputs::sorting,
             plain,
             "bed.diameter_sd / bed.mean_diameter",
             "the sorting correction",
         ),
         (
             CC,
-            bond,
+            BedInputs::bond,
             exponent,
             "bed.cohesion_energy / (rho_p g d^4)",
             "the cohesion correction",
         ),
         (
             E,
-            bond,
+            BedInputs::bond,
             exponent,
             "bed.cohesion_energy / (rho_p g d^4)",
             "the bonds' raise of the flux coefficient",
         ),
         (
             S,
-            sorting,
+            BedInputs::sorting,
             plain,
             "bed.diameter_sd / bed.mean_diameter",
             "the sorting's raise of the flux coefficient",
@@ -961,18 +952,13 @@ fn fit_with(
             .collect(),
     };
     // C's start: closed-form weighted least squares with the stage-1 threshold.
-    let (mut num, mut den) = (0.0, 0.0);
-    for (b, p) in &pts {
-        let mut unit = k;
-        unit[C_FLUX] = 1.0;
+    let mut unit = k;
+    unit[C_FLUX] = 1.0;
+    k[C_FLUX] = weighted_coefficient(pts.iter().map(|(b, p)| {
         let (g, _) = form::flux_and_gradient(cand.flux, &unit, p.u_star, &b.inputs);
-        num += p.weight * g * p.q;
-        den += p.weight * g * g;
-    }
-    if den.is_nan() || den <= 0.0 {
-        return Err(CandidateError::NoRowAboveThreshold);
-    }
-    k[C_FLUX] = num / den;
+        (g, *p)
+    }))
+    .ok_or(CandidateError::NoRowAboveThreshold)?;
     let base = k;
     let flux_model = |z: &[f64]| -> Option<(Vec<f64>, DMatrix<f64>)> {
         let kk = expand(&[true; N_CONSTANTS], &base, z, &qparams);
@@ -1094,9 +1080,20 @@ pub fn own_coefficient(form: &ClosedForm, bed: &Bed) -> Option<f64> {
     unit[C_FLUX] = 1.0;
     unit[E] = 0.0;
     unit[S] = 0.0;
+    weighted_coefficient(bed.points.iter().filter(|p| p.u_star > ut).map(|p| {
+        (
+            form::flux_above(form.flux, &unit, p.u_star, ut, &bed.inputs),
+            p,
+        )
+    }))
+}
+
+/// The C of Q = C g by weighted least squares, Σ w g Q / Σ w g², over
+/// (g, point) pairs: g is the form's Q at C = 1. `None` when Σ w g² is not
+/// a positive finite number (no row above the threshold).
+fn weighted_coefficient<'a>(terms: impl Iterator<Item = (f64, &'a Point)>) -> Option<f64> {
     let (mut num, mut den) = (0.0, 0.0);
-    for p in bed.points.iter().filter(|p| p.u_star > ut) {
-        let g = form::flux_above(form.flux, &unit, p.u_star, ut, &bed.inputs);
+    for (g, p) in terms {
         num += p.weight * g * p.q;
         den += p.weight * g * g;
     }

@@ -251,11 +251,10 @@ fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, Stri
     let form = p.chosen_form();
     let sorted = form.flux == parameterise::FluxForm::DuranSorted;
     let regressor = |b: &parameterise::BedInputs| {
-        let d = b.mean_diameter;
         if sorted {
-            b.diameter_sd / d
+            b.sorting()
         } else {
-            (b.cohesion_energy / (b.particle_density * b.gravity * d * d * d * d)).sqrt()
+            b.bond().sqrt()
         }
     };
     let marks: Vec<(f64, f64, String)> = p

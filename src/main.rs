@@ -113,8 +113,10 @@ enum Command {
     },
     /// Fit the mass-flux laws to a sweep table, per bed.
     Fit {
-        /// A sweep's table.csv.
-        table: PathBuf,
+        /// A sweep's table.csv; several are fitted as one table (they must
+        /// vary the same scene keys; case ids get their table's directory name)
+        #[arg(required = true, num_args = 1..)]
+        tables: Vec<PathBuf>,
         #[arg(long, default_value = "out/fit")]
         out: PathBuf,
         /// Fit a bed whose rows mix flow models or column turbulence on and off
@@ -132,8 +134,10 @@ enum Command {
     /// all beds of a sweep table; compare them by leave-one-bed-out
     /// cross-validation; write the JSON, the residuals and the host-model exports.
     Parameterise {
-        /// A sweep's table.csv (one flow model).
-        table: PathBuf,
+        /// A sweep's table.csv (one flow model); several are parameterised as
+        /// one table, as for `fit`
+        #[arg(required = true, num_args = 1..)]
+        tables: Vec<PathBuf>,
         #[arg(long, default_value = "out/parameterisation")]
         out: PathBuf,
         /// How each bed's observed u*,it is read off its rows: "reference" or
@@ -957,18 +961,18 @@ fn cmd_merge(
 }
 
 fn cmd_fit(
-    table: PathBuf,
+    tables: Vec<PathBuf>,
     out: PathBuf,
     allow_mixed: bool,
     threshold: saltation::fit::ThresholdRule,
 ) -> Result<()> {
-    let t = saltation::fit::read_table(&table)?;
+    let t = saltation::fit::read_tables(&tables)?;
     let options = saltation::fit::FitOptions {
         allow_mixed,
         threshold,
     };
-    let mut report = saltation::fit::fit_table_with(&t, &table.display().to_string(), options)?;
-    report.grid = saltation::fit::sweep_grid(&table);
+    let mut report = saltation::fit::fit_table_with(&t, &t.source, options)?;
+    report.grid = saltation::fit::sweep_grids(&tables);
     saltation::io::write_atomic(
         &out.join("coefficients.csv"),
         saltation::fit::coefficients_csv(&report).as_bytes(),
@@ -1187,14 +1191,14 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
 }
 
 fn cmd_parameterise(
-    table: PathBuf,
+    tables: Vec<PathBuf>,
     out: PathBuf,
     threshold: saltation::fit::ThresholdRule,
 ) -> Result<()> {
     use saltation::parameterise;
-    let t = saltation::fit::read_table(&table)?;
-    let mut p = parameterise::parameterise_with(&t, &table.display().to_string(), threshold)?;
-    p.provenance.flow_grid = saltation::fit::sweep_grid(&table);
+    let t = saltation::fit::read_tables(&tables)?;
+    let mut p = parameterise::parameterise_with(&t, &t.source, threshold)?;
+    p.provenance.flow_grid = saltation::fit::sweep_grids(&tables);
     parameterise::write_outputs(&out, &p)?;
     say!(
         "{} beds, {} rows{}",
@@ -1207,12 +1211,14 @@ fn cmd_parameterise(
         }
     );
     say!(
-        "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7} {:>8}",
+        "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7} {:>12} {:>7} {:>8}",
         "form",
         "constants",
         "fit RMSE",
         "LOBO RMSE",
         "per-bed RMSE",
+        "ratio",
+        "per-bed s",
         "ratio",
         "LOBO/se"
     );
@@ -1237,13 +1243,16 @@ fn cmd_parameterise(
         let num = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.5}"));
         let l = c.lobo.as_ref();
         say!(
-            "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7} {:>8}",
+            "{:<29} {:<44} {:>12} {:>12} {:>12} {:>7} {:>12} {:>7} {:>8}",
             c.candidate.name,
             k.join(" "),
             num(Some(fit.rmse_kg_m_s)),
             num(l.map(|l| l.rmse_kg_m_s)),
             num(l.and_then(|l| l.per_bed_fit_rmse_kg_m_s)),
             l.and_then(|l| l.ratio_to_per_bed)
+                .map_or("-".to_string(), |r| format!("{r:.2}")),
+            num(l.and_then(|l| l.per_bed_residual_se_kg_m_s)),
+            l.and_then(|l| l.ratio_to_per_bed_residual_se)
                 .map_or("-".to_string(), |r| format!("{r:.2}")),
             l.and_then(|l| l.rms_in_standard_errors)
                 .map_or("-".to_string(), |r| format!("{r:.2}"))
@@ -1257,7 +1266,7 @@ fn cmd_parameterise(
         say!("note: {n}");
     }
     say!(
-        "chosen: {} (LOBO RMSE / per-bed RMSE = {}; target <= {}: {})",
+        "chosen: {} (LOBO RMSE / per-bed RMSE = {}; target <= {}: {}; LOBO RMSE / per-bed residual s = {})",
         chosen.candidate.name,
         chosen
             .lobo
@@ -1269,7 +1278,12 @@ fn cmd_parameterise(
             Some(true) => "met",
             Some(false) => "not met",
             None => "not known",
-        }
+        },
+        chosen
+            .lobo
+            .as_ref()
+            .and_then(|l| l.ratio_to_per_bed_residual_se)
+            .map_or("- (no bed has more u* than the per-bed law has constants)".to_string(), |r| format!("{r:.3}"))
     );
     say!(
         "written            {}",
@@ -1401,16 +1415,16 @@ fn main() -> ExitCode {
             set,
         } => cmd_merge(dirs, out, partial, window, sweep, set),
         Command::Fit {
-            table,
+            tables,
             out,
             allow_mixed,
             threshold,
-        } => cmd_fit(table, out, allow_mixed, threshold),
+        } => cmd_fit(tables, out, allow_mixed, threshold),
         Command::Parameterise {
-            table,
+            tables,
             out,
             threshold,
-        } => cmd_parameterise(table, out, threshold),
+        } => cmd_parameterise(tables, out, threshold),
         Command::Calibrate(args) => cmd_calibrate(args),
         Command::Report { dirs, out } => cmd_report(dirs, out),
         Command::CheckExtremes { out } => cmd_check_extremes(out),

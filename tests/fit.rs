@@ -938,3 +938,78 @@ fn a_turbulence_that_is_not_a_boolean_is_named() {
         ],
     );
 }
+
+/// Two tables fitted together are the one table they were cut from: the
+/// shipped column table split between two directories (the second with two
+/// key columns swapped) fits to the same bits, its case ids carry their
+/// directory's name, and the same case given twice or tables of different
+/// keys are refused in one line.
+#[test]
+fn tables_read_together_fit_as_the_table_they_were_cut_from() {
+    use saltation::fit::read_tables;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let whole_path = root.join("data/column-sweep/table.csv");
+    let text = std::fs::read_to_string(&whole_path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let rows: Vec<&str> = lines.collect();
+    let swap = |line: &str| {
+        // bed.diameter_sd and bed.cohesion_energy trade places (no field of
+        // this table is quoted).
+        let mut f: Vec<&str> = line.split(',').collect();
+        f.swap(3, 4);
+        f.join(",") + "\n"
+    };
+    assert!(header.split(',').nth(3) == Some("bed.diameter_sd"));
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("first"), dir.path().join("second"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let cut = 20; // inside the fourth bed: a bed may span both tables
+    let mut first = format!("{header}\n");
+    rows[..cut]
+        .iter()
+        .for_each(|r| first.push_str(&format!("{r}\n")));
+    let mut second = swap(header);
+    rows[cut..].iter().for_each(|r| second.push_str(&swap(r)));
+    std::fs::write(a.join("table.csv"), first).unwrap();
+    std::fs::write(b.join("table.csv"), second).unwrap();
+    let paths = [a.join("table.csv"), b.join("table.csv")];
+
+    let joined = read_tables(&paths).unwrap();
+    let whole = read_table(&whole_path).unwrap();
+    assert_eq!(joined.key_columns, whole.key_columns);
+    assert_eq!(joined.rows.len(), whole.rows.len());
+    assert_eq!(joined.rows[0].case.as_deref(), Some("first/c0000"));
+    assert_eq!(
+        joined.rows[cut].case.as_deref(),
+        Some(format!("second/c{cut:04}").as_str())
+    );
+    for (j, w) in joined.rows.iter().zip(&whole.rows) {
+        assert_eq!((&j.key, j.u_star, j.q), (&w.key, w.u_star, w.q));
+    }
+    let fj = fit_table(&joined, "joined").unwrap();
+    let fw = fit_table(&whole, "joined").unwrap();
+    assert_eq!(fj.beds.len(), 9);
+    assert_eq!(format!("{:?}", fj.beds), format!("{:?}", fw.beds));
+
+    let twice = read_tables(&[paths[0].clone(), paths[0].clone()]).unwrap_err();
+    assert!(matches!(twice, FitError::DuplicateCase { .. }), "{twice}");
+    assert!(twice.to_string().contains("first/c0000"), "{twice}");
+    assert_eq!(twice.to_string().lines().count(), 1);
+
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    let dropped: String = text
+        .lines()
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(4); // no bed.cohesion_energy column
+            f.join(",") + "\n"
+        })
+        .collect();
+    std::fs::write(other.join("table.csv"), dropped).unwrap();
+    let keys = read_tables(&[paths[0].clone(), other.join("table.csv")]).unwrap_err();
+    assert!(matches!(keys, FitError::KeysDiffer { .. }), "{keys}");
+    assert!(keys.to_string().contains("bed.cohesion_energy"), "{keys}");
+}

@@ -440,6 +440,100 @@ fn residuals_are_measured_in_standard_errors_when_the_table_has_them() {
     assert!(exact.lobo.as_ref().unwrap().rms_in_standard_errors.unwrap() < 1e-6);
 }
 
+/// The per-bed fits' residual standard error counts degrees of freedom: a
+/// bed with no more u\* than the per-bed law has constants adds nothing (a
+/// joint Durán fit, two constants, passes through two points), the others
+/// add SSR_b and n_b − p, pooled; and with two u\* in every bed the joint
+/// law has none while the one-constant Durán law still has one.
+#[test]
+fn the_per_bed_residual_standard_error_counts_degrees_of_freedom() {
+    let truth = ClosedForm {
+        flux: FluxForm::Duran,
+        k: TRUTH,
+    };
+    let beds = [(1e-4, 0.0, 0.0), (2e-4, 0.0, 0.0), (4e-4, 0.0, 0.0)];
+    let text = synthetic_table(&truth, &beds, "column");
+    // Bed 1 keeps its six u*, bed 2 only 0.4 and 0.8, bed 3 0.4, 0.6, 0.8;
+    // Q off the form by ±4 % (alternating), so no per-bed fit is exact by
+    // construction.
+    let keep = |bed: usize, u: f64| match bed {
+        0 => true,
+        1 => u == 0.4 || u == 0.8,
+        _ => u >= 0.4 && (u * 10.0).round() as i64 % 2 == 0,
+    };
+    let mut lines = text.lines();
+    let mut out = format!("{}\n", lines.next().unwrap());
+    let mut two_each = out.clone();
+    for (i, line) in lines.enumerate() {
+        let mut f: Vec<String> = line.split(',').map(str::to_string).collect();
+        let u: f64 = f[1].parse().unwrap();
+        let q: f64 = f[7].parse().unwrap();
+        f[7] = format!("{:e}", q * if i % 2 == 0 { 1.04 } else { 0.96 });
+        let row = f.join(",") + "\n";
+        if keep(i / U_STARS.len(), u) {
+            out.push_str(&row);
+        }
+        if u == 0.4 || u == 0.8 {
+            two_each.push_str(&row);
+        }
+    }
+    let table = parse_table(&out, "dof.csv").unwrap();
+    let p = parameterise::parameterise(&table, "dof.csv").unwrap();
+    for c in &p.candidates {
+        let law = c.candidate.per_bed_law;
+        let n_constants = law.parameters().len();
+        let lobo = c.lobo.as_ref().unwrap();
+        let (mut ssr_all, mut n_all, mut ssr, mut dof) = (0.0, 0usize, 0.0, 0usize);
+        for b in &p.beds {
+            let s: f64 = b
+                .points
+                .iter()
+                .map(|pt| (b.per_bed_q(law, pt.u_star).unwrap() - pt.q).powi(2))
+                .sum();
+            ssr_all += s;
+            n_all += b.points.len();
+            if b.points.len() > n_constants {
+                ssr += s;
+                dof += b.points.len() - n_constants;
+            }
+        }
+        let name = c.candidate.name;
+        let want = (ssr / dof as f64).sqrt();
+        assert!(
+            rel(lobo.per_bed_residual_se_kg_m_s.unwrap(), want) < 1e-12,
+            "{name}"
+        );
+        assert!(
+            rel(
+                lobo.ratio_to_per_bed_residual_se.unwrap(),
+                lobo.rmse_kg_m_s / want
+            ) < 1e-12
+        );
+        assert!(
+            rel(
+                lobo.per_bed_fit_rmse_kg_m_s.unwrap(),
+                (ssr_all / n_all as f64).sqrt()
+            ) < 1e-12
+        );
+        // With fewer residual degrees of freedom than rows the yardstick is
+        // larger than the in-sample RMSE.
+        assert!(want > lobo.per_bed_fit_rmse_kg_m_s.unwrap(), "{name}");
+    }
+    let table = parse_table(&two_each, "two.csv").unwrap();
+    let p = parameterise::parameterise(&table, "two.csv").unwrap();
+    for c in &p.candidates {
+        let lobo = c.lobo.as_ref().unwrap();
+        let joint = c.candidate.per_bed_law.parameters().len() == 2;
+        assert_eq!(
+            lobo.per_bed_residual_se_kg_m_s.is_none(),
+            joint,
+            "{}",
+            c.candidate.name
+        );
+        assert_eq!(lobo.ratio_to_per_bed_residual_se.is_none(), joint);
+    }
+}
+
 /// The grid the exports are checked on: below, at and above the threshold,
 /// inside and outside the fitted range, and invalid inputs.
 fn grid(form: &ClosedForm) -> Vec<[f64; 7]> {

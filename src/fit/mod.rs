@@ -55,8 +55,8 @@ pub use lsq::{
 };
 pub use output::{coefficients_csv, coefficients_json};
 pub use table::{
-    parse_table, read_table, sweep_grid, KeyValue, Table, TableRow, Q, U_STAR, U_STAR_EQ,
-    U_STAR_EQ_LOG,
+    parse_table, read_table, read_tables, sweep_grid, sweep_grids, KeyValue, Table, TableRow, Q,
+    U_STAR, U_STAR_EQ, U_STAR_EQ_LOG,
 };
 
 use serde::Serialize;
@@ -186,6 +186,30 @@ pub enum FitError {
         value: f64,
         /// The accepted range.
         expected: &'static str,
+    },
+    /// Tables to be fitted together vary different scene keys.
+    #[error("{path}: its input columns ({columns}) are not those of {first} ({first_columns}): tables fitted together must vary the same scene keys, since a bed is a combination of their values")]
+    KeysDiffer {
+        /// The table that differs.
+        path: String,
+        /// Its key columns.
+        columns: String,
+        /// The first table.
+        first: String,
+        /// The first table's key columns.
+        first_columns: String,
+    },
+    /// A bed at a u\* that an earlier table already holds.
+    #[error("{path}: line {line}: its bed at u* = {u_star} m s-1 is already in an earlier table ({earlier}): the same case given twice would count twice")]
+    DuplicateCase {
+        /// The later table.
+        path: String,
+        /// Line of the row in it.
+        line: u64,
+        /// Its u* [m s⁻¹].
+        u_star: f64,
+        /// The earlier row's case id (or line).
+        earlier: String,
     },
     /// u\*,it cannot be read off the bed's rows.
     #[error("{path}: bed [{bed}]: cannot determine u*,it: {reason}")]

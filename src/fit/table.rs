@@ -128,6 +128,88 @@ pub fn read_table(path: &Path) -> Result<Table, FitError> {
     parse_table(&text, &source)
 }
 
+/// Read the sweep tables at `paths` as one table: every row of each, in
+/// order, its key cells in the first table's column order. This is how the
+/// cases of two sweeps (say a bed added after a sweep started, whose
+/// directory is fingerprinted by its cases and takes no new one) are fitted
+/// together. The tables must vary the same scene keys, because a bed is a
+/// combination of their values; a bed at a u\* that an earlier table already
+/// holds is refused (the same case given twice would count twice). With two
+/// tables or more each case id is prefixed by its table's directory name
+/// (`les-bonds-long/c0000`), so ids stay unique and name their source; the
+/// line numbers stay those of each row's own file.
+pub fn read_tables(paths: &[std::path::PathBuf]) -> Result<Table, FitError> {
+    let (first, rest) = paths.split_first().ok_or_else(|| FitError::Empty {
+        path: String::new(),
+        what: "no table named".into(),
+    })?;
+    let mut table = read_table(first)?;
+    if rest.is_empty() {
+        return Ok(table);
+    }
+    let prefix = |path: &Path, rows: &mut [TableRow]| {
+        let name = path
+            .parent()
+            .and_then(|d| d.file_name())
+            .or_else(|| path.file_stem())
+            .map_or_else(
+                || path.display().to_string(),
+                |n| n.to_string_lossy().to_string(),
+            );
+        for r in rows {
+            if let Some(c) = &mut r.case {
+                *c = format!("{name}/{c}");
+            }
+        }
+    };
+    prefix(first, &mut table.rows);
+    let mut sources = vec![table.source.clone()];
+    for path in rest {
+        let mut next = read_table(path)?;
+        let mut mine = table.key_columns.clone();
+        let mut theirs = next.key_columns.clone();
+        mine.sort();
+        theirs.sort();
+        if mine != theirs {
+            return Err(FitError::KeysDiffer {
+                path: next.source.clone(),
+                columns: next.key_columns.join(", "),
+                first: table.source.clone(),
+                first_columns: table.key_columns.join(", "),
+            });
+        }
+        let order: Vec<usize> = table
+            .key_columns
+            .iter()
+            .map(|k| next.key_columns.iter().position(|n| n == k).unwrap_or(0))
+            .collect();
+        prefix(path, &mut next.rows);
+        for mut r in next.rows {
+            r.key = order.iter().map(|&i| r.key[i].clone()).collect();
+            if let Some(prev) = table
+                .rows
+                .iter()
+                .find(|p| p.key == r.key && p.u_star == r.u_star)
+            {
+                return Err(FitError::DuplicateCase {
+                    path: next.source.clone(),
+                    line: r.line,
+                    u_star: r.u_star,
+                    earlier: prev
+                        .case
+                        .clone()
+                        .unwrap_or_else(|| format!("line {}", prev.line)),
+                });
+            }
+            table.rows.push(r);
+        }
+        table.has_q_sd &= next.has_q_sd;
+        sources.push(next.source);
+    }
+    table.source = sources.join(" + ");
+    Ok(table)
+}
+
 struct Columns {
     case: Option<usize>,
     u_star: usize,
@@ -381,4 +463,16 @@ pub fn sweep_grid(table: &std::path::Path) -> Option<String> {
     let text = std::fs::read_to_string(manifest).ok()?;
     let value: serde_json::Value = serde_json::from_str(&text).ok()?;
     value.get("grid")?.as_str().map(str::to_string)
+}
+
+/// [`sweep_grid`] of several tables: the distinct grids they record, in
+/// order, joined by " | " (`None` when none records one).
+pub fn sweep_grids(tables: &[std::path::PathBuf]) -> Option<String> {
+    let mut grids: Vec<String> = Vec::new();
+    for g in tables.iter().filter_map(|t| sweep_grid(t)) {
+        if !grids.contains(&g) {
+            grids.push(g);
+        }
+    }
+    (!grids.is_empty()).then(|| grids.join(" | "))
 }

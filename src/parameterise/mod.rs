@@ -396,6 +396,19 @@ pub struct Lobo {
     pub per_bed_fit_rmse_kg_m_s: Option<f64>,
     /// LOBO RMSE / per-bed RMSE.
     pub ratio_to_per_bed: Option<f64>,
+    /// Residual standard error of the per-bed fits of the same law,
+    /// √(Σ_b SSR_b / Σ_b (n_b − p)) over the beds with more rows n_b than the
+    /// law has constants p [kg m⁻¹ s⁻¹] (`None` when no bed has): the scatter
+    /// a per-bed fit leaves, counted per degree of freedom, so that a bed it
+    /// fits exactly (two u\* for two constants) adds neither error nor
+    /// weight. The in-sample RMSE of `per_bed_fit_rmse_kg_m_s` counts such a
+    /// bed as error-free and shrinks towards 0 as the beds thin out; this is
+    /// the yardstick that stays fair there (s² = SSR/(n − p), the unbiased
+    /// estimate of the error variance of a least-squares fit; Draper & Smith
+    /// 1998, Applied Regression Analysis).
+    pub per_bed_residual_se_kg_m_s: Option<f64>,
+    /// LOBO RMSE / per-bed residual standard error.
+    pub ratio_to_per_bed_residual_se: Option<f64>,
     /// RMS of the left-out residuals in units of each row's standard error
     /// of Q (`None` unless every row has one > 0). A yardstick where the
     /// per-bed fits are exact (two u\* per bed for two constants) and the
@@ -1157,18 +1170,9 @@ pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
         });
     }
     let rmse = (s / n as f64).sqrt();
-    // Per-bed fits of the same law, pooled over every row.
-    let per_bed = {
-        let mut acc = Some((0.0, 0usize));
-        for b in beds {
-            for p in &b.points {
-                acc = match (acc, b.per_bed_q(cand.per_bed_law, p.u_star)) {
-                    (Some((s, n)), Some(q)) => Some((s + (q - p.q).powi(2), n + 1)),
-                    _ => None,
-                };
-            }
-        }
-        acc.map(|(s, n)| (s / n as f64).sqrt())
+    let (per_bed, per_bed_se) = match per_bed_errors(beds, cand.per_bed_law) {
+        Some((rmse, se)) => (Some(rmse), se),
+        None => (None, None),
     };
     let ratio = per_bed.map(|p| rmse / p);
     let in_se = rms_in_standard_errors(
@@ -1182,10 +1186,35 @@ pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
         relative_rmse: rmse / (sq / n as f64).sqrt(),
         per_bed_fit_rmse_kg_m_s: per_bed,
         ratio_to_per_bed: ratio,
+        per_bed_residual_se_kg_m_s: per_bed_se,
+        ratio_to_per_bed_residual_se: per_bed_se.map(|p| rmse / p),
         rms_in_standard_errors: in_se,
         target_met: ratio.map(|r| r <= TARGET_RATIO),
         folds,
     })
+}
+
+/// The per-bed fits of `law` against their own rows: the RMSE pooled over
+/// every row, and the residual standard error √(Σ SSR_b / Σ (n_b − p)) over
+/// the beds with n_b > p (`None` when no bed has). `None` altogether when a
+/// bed's per-bed fit failed.
+fn per_bed_errors(beds: &[Bed], law: FitLaw) -> Option<(f64, Option<f64>)> {
+    let p = law.parameters().len();
+    let (mut ssr_all, mut n_all, mut ssr_dof, mut dof) = (0.0, 0usize, 0.0, 0usize);
+    for b in beds {
+        let mut ssr = 0.0;
+        for pt in &b.points {
+            ssr += (b.per_bed_q(law, pt.u_star)? - pt.q).powi(2);
+        }
+        ssr_all += ssr;
+        n_all += b.points.len();
+        if b.points.len() > p {
+            ssr_dof += ssr;
+            dof += b.points.len() - p;
+        }
+    }
+    let rmse = (ssr_all / n_all as f64).sqrt();
+    Some((rmse, (dof > 0).then(|| (ssr_dof / dof as f64).sqrt())))
 }
 
 /// The candidate with the smallest LOBO RMSE, or, among those within

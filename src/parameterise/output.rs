@@ -55,6 +55,8 @@ pub fn parameterisation_json(p: &Parameterisation) -> String {
             "notes": fit.notes,
             "lobo_rmse_kg_m_s": chosen.lobo.as_ref().map(|l| l.rmse_kg_m_s),
             "per_bed_fit_rmse_kg_m_s": chosen.lobo.as_ref().and_then(|l| l.per_bed_fit_rmse_kg_m_s),
+            "per_bed_residual_se_kg_m_s": chosen.lobo.as_ref().and_then(|l| l.per_bed_residual_se_kg_m_s),
+            "ratio_to_per_bed_residual_se": chosen.lobo.as_ref().and_then(|l| l.ratio_to_per_bed_residual_se),
             "target": format!("LOBO RMSE <= {TARGET_RATIO} x per-bed RMSE of the same law"),
             "target_met": chosen.lobo.as_ref().and_then(|l| l.target_met),
             "lobo_rms_in_standard_errors": chosen.lobo.as_ref().and_then(|l| l.rms_in_standard_errors),

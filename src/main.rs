@@ -174,7 +174,9 @@ enum Command {
     },
     /// Build the validation report (HTML + Markdown + SVG plots) from run and sweep directories.
     Report {
-        /// Run directories (with summary.json) and sweep directories (with table.csv).
+        /// Run directories (with summary.json) and sweep directories (with
+        /// table.csv); A+B reads the sweep directories A and B as one table
+        /// (the same keys, no case twice, as `fit TABLE...` joins them).
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
         #[arg(long, default_value = "out/report")]

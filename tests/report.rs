@@ -411,3 +411,52 @@ fn the_report_tabulates_an_les_case_against_its_near_bed_resolution() {
         "{cases}"
     );
 }
+
+/// `A+B` reads two sweep directories as one table: the shipped column table
+/// cut in two gives the closed-form section of the whole, under the joined
+/// name, with its case ids named by directory; a part without a table is
+/// refused in one line.
+#[test]
+fn sweeps_joined_by_plus_are_parameterised_as_one_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/data/column-sweep");
+    let text = std::fs::read_to_string(format!("{shipped}/table.csv")).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let rows: Vec<&str> = lines.collect();
+    let (a, b) = (dir.path().join("first"), dir.path().join("second"));
+    for (d, part) in [(&a, &rows[..25]), (&b, &rows[25..])] {
+        std::fs::create_dir_all(d).unwrap();
+        std::fs::write(
+            d.join("table.csv"),
+            format!("{header}\n{}\n", part.join("\n")),
+        )
+        .unwrap();
+    }
+    let joined = format!("{}+{}", a.display(), b.display());
+    let out = |n: &str| dir.path().join(n).display().to_string();
+    let o = saltation(&["report", &joined, "--out", &out("joined")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = saltation(&["report", shipped, "--out", &out("whole")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = |n: &str| std::fs::read_to_string(dir.path().join(n).join("report.md")).unwrap();
+    let (joined_md, whole_md) = (md("joined"), md("whole"));
+    let section = md_section(&joined_md, "Closed forms across beds: first + second");
+    assert_eq!(
+        section,
+        md_section(&whole_md, "Closed forms across beds: column-sweep")
+            .replace("column-sweep", "first + second")
+    );
+    let o = saltation(&[
+        "report",
+        &format!("{}+{}", a.display(), dir.path().join("absent").display()),
+        "--out",
+        &out("bad"),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("absent") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+}

@@ -32,6 +32,17 @@ pub fn read_inputs(
     let mut sweeps = Vec::new();
     for d in dirs {
         let path = d.display().to_string();
+        if !d.exists() && path.contains('+') {
+            // `A+B`: sweep directories read as one table (read_joined_sweeps).
+            let parts: Vec<std::path::PathBuf> = path.split('+').map(Into::into).collect();
+            if let Some(missing) = parts.iter().find(|p| !p.join("table.csv").is_file()) {
+                return Err(InputError::Missing {
+                    path: missing.display().to_string(),
+                });
+            }
+            sweeps.push(read_joined_sweeps(&parts)?);
+            continue;
+        }
         if !d.exists() {
             return Err(InputError::Missing { path });
         }
@@ -152,6 +163,35 @@ pub fn read_sweep(dir: &Path) -> Result<SweepData, ReadError> {
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_else(|| "sweep".into());
     Ok(SweepData { name, table, rows })
+}
+
+/// Sweep directories read as one sweep, named `A + B`: their tables joined
+/// as [`crate::fit::read_tables`] joins them (the same keys, no case twice,
+/// each case id prefixed by its directory's name, here as there), so that
+/// a bed run in a sweep of its own joins the closed forms across beds.
+pub fn read_joined_sweeps(dirs: &[std::path::PathBuf]) -> Result<SweepData, ReadError> {
+    let tables: Vec<std::path::PathBuf> = dirs.iter().map(|d| d.join("table.csv")).collect();
+    let table = crate::fit::read_tables(&tables)?;
+    let mut rows = Vec::new();
+    let mut names = Vec::new();
+    for (d, t) in dirs.iter().zip(&tables) {
+        let name = d
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_else(|| d.display().to_string());
+        for mut r in crate::run_files::table::read_case_rows(t)? {
+            if !r.case.is_empty() {
+                r.case = format!("{name}/{}", r.case);
+            }
+            rows.push(r);
+        }
+        names.push(name);
+    }
+    Ok(SweepData {
+        name: names.join(" + "),
+        table,
+        rows,
+    })
 }
 
 /// Write `index.html`, `report.md` and `plots/*.svg`.

@@ -17,6 +17,8 @@ $bin sweep validation/sweeps/column-on-les-grid.toml --out data/column-on-les-gr
 rm -rf data/column-on-les-grid-turbulence-off
 $bin sweep validation/sweeps/column-on-les-grid-turbulence-off.toml \
   --out data/column-on-les-grid-turbulence-off
+rm -rf data/column-bonds-on-les-grid
+$bin sweep validation/sweeps/column-bonds-on-les-grid.toml --out data/column-bonds-on-les-grid
 rm -rf data/column-resolution
 $bin sweep validation/sweeps/column-resolution.toml --out data/column-resolution
 rm -rf data/column-time-scale

@@ -2,8 +2,10 @@
 # Regenerate the shipped tables and their fitted coefficients:
 #   bash validation/regenerate-data.sh          # column table, fit, parameterisation, the column on the
 #                                               # LES grids (minutes on 2 cores)
-#   bash validation/regenerate-data.sh --les    # also the LES sweep and fit (hours on 2 cores;
-#                                               # resumable: rerun to continue)
+#   bash validation/regenerate-data.sh --les    # also starts the LES sweeps in the background
+#                                               # (hours on 2 cores; resumable: rerun to continue)
+# The LES products (les-table-long, les-bonds-long, les-fit, les-parameterisation)
+# are remade from the LES cases finished so far either way.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release
@@ -59,23 +61,31 @@ $bin calibrate data/column-calibration-light-log/les-table.csv \
 $bin calibrate data/column-calibration-light-late/les-table.csv \
   --sweep validation/sweeps/column-on-les-grid.toml --friction log-law \
   --out data/column-calibration-light-late
+# Against 25 cases of the LES table (its les-table.csv a copy of
+# data/les-table-long/table.csv, 2026-12-24), S3 and S4 held back (15 min).
+cp data/column-calibration-table/les-table.csv out/column-calibration-table-les-table.csv
+rm -rf data/column-calibration-table && mkdir -p data/column-calibration-table
+mv out/column-calibration-table-les-table.csv data/column-calibration-table/les-table.csv
+$bin calibrate data/column-calibration-table/les-table.csv \
+  --sweep validation/sweeps/column-on-les-grid.toml --friction log-law \
+  --out data/column-calibration-table
 # The LES table's finished cases re-averaged over the long part of their
-# records (seconds; data/les-table itself grows in the background sweep,
-# validation/les-sweep-background.sh).
-rm -rf data/les-table-long
+# records (seconds; data/les-table and data/les-bonds are run by
+# validation/les-sweep-background.sh), and fitted as one table: the 27 cases
+# of the reference study and the fourth cohesion (validation/sweeps/
+# les-bonds.toml). --partial: a case still running is left out.
+rm -rf data/les-table-long data/les-bonds-long
 $bin merge data/les-table --out data/les-table-long --partial --window auto
-# Fits of that partial table: a bed without a case at or around u* = 0.4
-# takes u*,eq at its u* nearest 0.4 as u*,it (--threshold nearest; each
-# bed's u_star_it_source says which it got).
-rm -rf data/les-fit-partial data/les-parameterisation-partial
-$bin fit data/les-table-long/table.csv --threshold nearest --out data/les-fit-partial
-$bin parameterise data/les-table-long/table.csv --threshold nearest \
-  --out data/les-parameterisation-partial
+$bin merge data/les-bonds --out data/les-bonds-long --partial --window auto
+rm -rf data/les-fit data/les-parameterisation
+$bin fit data/les-table-long/table.csv data/les-bonds-long/table.csv --out data/les-fit
+$bin parameterise data/les-table-long/table.csv data/les-bonds-long/table.csv \
+  --out data/les-parameterisation
 if [ "${1:-}" = "--les" ]; then
-  # Not removed first: finished cases are kept and the sweep resumes.
-  $bin sweep validation/sweeps/les.toml --out data/les-sweep
-  rm -rf data/les-fit
-  $bin fit data/les-sweep/table.csv --out data/les-fit
-  rm -rf data/les-parameterisation
-  $bin parameterise data/les-sweep/table.csv --out data/les-parameterisation
+  # The LES sweeps themselves (hours on 2 cores; resumable: rerun to
+  # continue), then the merge and fits above again.
+  OUT=data/les-table SWEEP=validation/sweeps/les-table.toml bash validation/les-sweep-background.sh
+  OUT=data/les-bonds SWEEP=validation/sweeps/les-bonds.toml RAYON_NUM_THREADS=1 \
+    bash validation/les-sweep-background.sh
+  echo "LES sweeps running in the background; when they end, rerun this script (without --les)"
 fi

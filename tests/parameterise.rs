@@ -442,24 +442,32 @@ fn residuals_are_measured_in_standard_errors_when_the_table_has_them() {
 
 /// The per-bed fits' residual standard error counts degrees of freedom: a
 /// bed with no more u\* than the per-bed law has constants adds nothing (a
-/// joint Durán fit, two constants, passes through two points), the others
-/// add SSR_b and n_b − p, pooled; and with two u\* in every bed the joint
-/// law has none while the one-constant Durán law still has one.
+/// joint Durán fit, two constants, passes through two points, and a bed of
+/// one point has no joint fit at all, which leaves the in-sample per-bed
+/// RMSE undefined but not this), the others add SSR_b and n_b − p, pooled;
+/// and with two u\* in every bed the joint law has none while the
+/// one-constant Durán law still has one.
 #[test]
 fn the_per_bed_residual_standard_error_counts_degrees_of_freedom() {
     let truth = ClosedForm {
         flux: FluxForm::Duran,
         k: TRUTH,
     };
-    let beds = [(1e-4, 0.0, 0.0), (2e-4, 0.0, 0.0), (4e-4, 0.0, 0.0)];
+    let beds = [
+        (1e-4, 0.0, 0.0),
+        (2e-4, 0.0, 0.0),
+        (4e-4, 0.0, 0.0),
+        (3e-4, 0.0, 0.0),
+    ];
     let text = synthetic_table(&truth, &beds, "column");
-    // Bed 1 keeps its six u*, bed 2 only 0.4 and 0.8, bed 3 0.4, 0.6, 0.8;
-    // Q off the form by ±4 % (alternating), so no per-bed fit is exact by
-    // construction.
+    // Bed 1 keeps its six u*, bed 2 only 0.4 and 0.8, bed 3 0.4, 0.6, 0.8,
+    // bed 4 only 0.4; Q off the form by ±4 % (alternating), so no per-bed
+    // fit with fewer constants than rows is exact by construction.
     let keep = |bed: usize, u: f64| match bed {
         0 => true,
         1 => u == 0.4 || u == 0.8,
-        _ => u >= 0.4 && (u * 10.0).round() as i64 % 2 == 0,
+        2 => u >= 0.4 && (u * 10.0).round() as i64 % 2 == 0,
+        _ => u == 0.4,
     };
     let mut lines = text.lines();
     let mut out = format!("{}\n", lines.next().unwrap());
@@ -473,7 +481,7 @@ fn the_per_bed_residual_standard_error_counts_degrees_of_freedom() {
         if keep(i / U_STARS.len(), u) {
             out.push_str(&row);
         }
-        if u == 0.4 || u == 0.8 {
+        if (u == 0.4 || u == 0.8) && i / U_STARS.len() < 3 {
             two_each.push_str(&row);
         }
     }
@@ -484,11 +492,23 @@ fn the_per_bed_residual_standard_error_counts_degrees_of_freedom() {
         let n_constants = law.parameters().len();
         let lobo = c.lobo.as_ref().unwrap();
         let (mut ssr_all, mut n_all, mut ssr, mut dof) = (0.0, 0usize, 0.0, 0usize);
+        let mut all_fitted = true;
         for b in &p.beds {
+            let q: Option<Vec<f64>> = b
+                .points
+                .iter()
+                .map(|pt| b.per_bed_q(law, pt.u_star))
+                .collect();
+            let Some(q) = q else {
+                all_fitted = false;
+                assert!(b.points.len() <= n_constants, "{}", c.candidate.name);
+                continue;
+            };
             let s: f64 = b
                 .points
                 .iter()
-                .map(|pt| (b.per_bed_q(law, pt.u_star).unwrap() - pt.q).powi(2))
+                .zip(&q)
+                .map(|(pt, q)| (q - pt.q).powi(2))
                 .sum();
             ssr_all += s;
             n_all += b.points.len();
@@ -498,6 +518,8 @@ fn the_per_bed_residual_standard_error_counts_degrees_of_freedom() {
             }
         }
         let name = c.candidate.name;
+        // The one-point bed has a Durán fit (one constant) but no joint fit.
+        assert_eq!(all_fitted, n_constants == 1, "{name}");
         let want = (ssr / dof as f64).sqrt();
         assert!(
             rel(lobo.per_bed_residual_se_kg_m_s.unwrap(), want) < 1e-12,
@@ -509,15 +531,16 @@ fn the_per_bed_residual_standard_error_counts_degrees_of_freedom() {
                 lobo.rmse_kg_m_s / want
             ) < 1e-12
         );
-        assert!(
-            rel(
-                lobo.per_bed_fit_rmse_kg_m_s.unwrap(),
-                (ssr_all / n_all as f64).sqrt()
-            ) < 1e-12
-        );
-        // With fewer residual degrees of freedom than rows the yardstick is
-        // larger than the in-sample RMSE.
-        assert!(want > lobo.per_bed_fit_rmse_kg_m_s.unwrap(), "{name}");
+        if all_fitted {
+            let rmse = (ssr_all / n_all as f64).sqrt();
+            assert!(rel(lobo.per_bed_fit_rmse_kg_m_s.unwrap(), rmse) < 1e-12);
+            // With fewer residual degrees of freedom than rows the
+            // yardstick is larger than the in-sample RMSE.
+            assert!(want > rmse, "{name}");
+        } else {
+            assert_eq!(lobo.per_bed_fit_rmse_kg_m_s, None, "{name}");
+            assert_eq!(lobo.ratio_to_per_bed, None, "{name}");
+        }
     }
     let table = parse_table(&two_each, "two.csv").unwrap();
     let p = parameterise::parameterise(&table, "two.csv").unwrap();

@@ -1170,10 +1170,7 @@ pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
         });
     }
     let rmse = (s / n as f64).sqrt();
-    let (per_bed, per_bed_se) = match per_bed_errors(beds, cand.per_bed_law) {
-        Some((rmse, se)) => (Some(rmse), se),
-        None => (None, None),
-    };
+    let (per_bed, per_bed_se) = per_bed_errors(beds, cand.per_bed_law);
     let ratio = per_bed.map(|p| rmse / p);
     let in_se = rms_in_standard_errors(
         beds.iter()
@@ -1195,26 +1192,35 @@ pub fn lobo(cand: &Candidate, beds: &[Bed]) -> Result<Lobo, CandidateError> {
 }
 
 /// The per-bed fits of `law` against their own rows: the RMSE pooled over
-/// every row, and the residual standard error √(Σ SSR_b / Σ (n_b − p)) over
-/// the beds with n_b > p (`None` when no bed has). `None` altogether when a
-/// bed's per-bed fit failed.
-fn per_bed_errors(beds: &[Bed], law: FitLaw) -> Option<(f64, Option<f64>)> {
+/// every row (`None` when a bed has no per-bed fit, as a bed with fewer rows
+/// than the law has constants has not), and the residual standard error
+/// √(Σ SSR_b / Σ (n_b − p)) over the beds with n_b > p (`None` when no bed
+/// has, or when one of them has no per-bed fit): a bed with n_b ≤ p adds no
+/// degree of freedom, fitted or not.
+fn per_bed_errors(beds: &[Bed], law: FitLaw) -> (Option<f64>, Option<f64>) {
     let p = law.parameters().len();
-    let (mut ssr_all, mut n_all, mut ssr_dof, mut dof) = (0.0, 0usize, 0.0, 0usize);
+    let ssr_of = |b: &Bed| -> Option<f64> {
+        b.points
+            .iter()
+            .map(|pt| b.per_bed_q(law, pt.u_star).map(|q| (q - pt.q).powi(2)))
+            .sum()
+    };
+    let mut all = Some((0.0, 0usize));
+    let mut with_dof = Some((0.0, 0usize));
     for b in beds {
-        let mut ssr = 0.0;
-        for pt in &b.points {
-            ssr += (b.per_bed_q(law, pt.u_star)? - pt.q).powi(2);
-        }
-        ssr_all += ssr;
-        n_all += b.points.len();
-        if b.points.len() > p {
-            ssr_dof += ssr;
-            dof += b.points.len() - p;
+        let ssr = ssr_of(b);
+        let n = b.points.len();
+        all = all.zip(ssr).map(|((s, m), r)| (s + r, m + n));
+        if n > p {
+            with_dof = with_dof.zip(ssr).map(|((s, d), r)| (s + r, d + n - p));
         }
     }
-    let rmse = (ssr_all / n_all as f64).sqrt();
-    Some((rmse, (dof > 0).then(|| (ssr_dof / dof as f64).sqrt())))
+    (
+        all.map(|(s, n)| (s / n as f64).sqrt()),
+        with_dof
+            .filter(|&(_, d)| d > 0)
+            .map(|(s, d)| (s / d as f64).sqrt()),
+    )
 }
 
 /// The candidate with the smallest LOBO RMSE, or, among those within

@@ -105,13 +105,14 @@ fn the_shipped_time_scale_study_is_reproduced_and_longer_eddies_lift_the_grains(
     assert!(runs[1].q > runs[0].q, "Q {} -> {}", runs[0].q, runs[1].q);
 }
 
-/// `saltation COMMAND TABLE ARGS --out DIR` from the repository root, into a
-/// fresh directory (returned); it must succeed.
-fn run_on_shipped_table(command: &str, table: &str, args: &[&str]) -> tempfile::TempDir {
+/// `saltation COMMAND TABLE... ARGS --out DIR` from the repository root, into
+/// a fresh directory (returned); it must succeed.
+fn run_on_shipped_table(command: &str, tables: &[&str], args: &[&str]) -> tempfile::TempDir {
     let out = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_saltation"))
         .current_dir(root())
-        .args([command, table])
+        .arg(command)
+        .args(tables)
         .args(args)
         .arg("--out")
         .arg(out.path())
@@ -121,19 +122,23 @@ fn run_on_shipped_table(command: &str, table: &str, args: &[&str]) -> tempfile::
     out
 }
 
+/// The shipped LES table: the 27 cases of the reference study
+/// (`les-table-long`) and the fourth cohesion run in a sweep of its own
+/// (`les-bonds-long`), read as one.
+const LES_TABLES: [&str; 2] = [
+    "data/les-table-long/table.csv",
+    "data/les-bonds-long/table.csv",
+];
+
 /// `fit` of each shipped table gives its shipped coefficients byte for byte:
-/// the column table, and the partial LES table with `--threshold nearest`.
+/// the column table and the LES tables.
 #[test]
 fn fit_on_the_shipped_table_reproduces_the_shipped_coefficients() {
-    for (table, args, dir) in [
-        ("data/column-sweep/table.csv", &[][..], "data/column-fit"),
-        (
-            "data/les-table-long/table.csv",
-            &["--threshold", "nearest"][..],
-            "data/les-fit-partial",
-        ),
+    for (tables, dir) in [
+        (&["data/column-sweep/table.csv"][..], "data/column-fit"),
+        (&LES_TABLES[..], "data/les-fit"),
     ] {
-        let out = run_on_shipped_table("fit", table, args);
+        let out = run_on_shipped_table("fit", tables, &[]);
         for file in ["coefficients.csv", "coefficients.json"] {
             let made = std::fs::read_to_string(out.path().join(file)).unwrap();
             let shipped = std::fs::read_to_string(root().join(dir).join(file)).unwrap();
@@ -143,23 +148,18 @@ fn fit_on_the_shipped_table_reproduces_the_shipped_coefficients() {
 }
 
 /// `parameterise` of each shipped table gives its shipped constants and
-/// LOBO errors (to 1e-9) and exports: the column table, and the partial LES
-/// table with `--threshold nearest`.
+/// LOBO errors (to 1e-9) and exports: the column table and the LES tables.
 #[test]
 fn parameterise_on_the_shipped_table_reproduces_the_shipped_constants() {
     check_shipped_parameterisation(
-        "data/column-sweep/table.csv",
+        &["data/column-sweep/table.csv"],
         &[],
         "data/column-parameterisation",
     );
-    check_shipped_parameterisation(
-        "data/les-table-long/table.csv",
-        &["--threshold", "nearest"],
-        "data/les-parameterisation-partial",
-    );
+    check_shipped_parameterisation(&LES_TABLES, &[], "data/les-parameterisation");
 }
 
-fn check_shipped_parameterisation(table: &str, args: &[&str], dir: &str) {
+fn check_shipped_parameterisation(table: &[&str], args: &[&str], dir: &str) {
     let out = run_on_shipped_table("parameterise", table, args);
     let read = |p: &Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()

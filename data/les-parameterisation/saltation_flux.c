@@ -10,13 +10,13 @@
  *   (Duran, Claudin & Andreotti 2011, with a flux coefficient raised by the bonds: e empirical,
  *   after the cohesion-enhanced flux of Comola et al. 2019)
  * Constants (value +- standard error; gamma in kg s-2, the others dimensionless):
- *   A = 1.4746980343997829e-1 +- 8.649e-3
- *   b = 3.5759376528789033e-1 +- 1.118e-1
- *   c = 1.0287683542590869e-3 +- 8.912e-4
- *   gamma = 5.9610842765217300e-5 +- 1.912e-5
- *   C = 4.4363803851174852e0 +- 1.257e-1
- *   e = 1.9754402626298889e-2 +- 4.501e-3
- * Leave-one-bed-out RMSE of Q: 3.6539e-3 kg m-1 s-1 (6.6 % of RMS Q).
+ *   A = 1.4258808638978301e-1 +- 9.310e-3
+ *   b = 4.6245836081487590e-1 +- 1.101e-1
+ *   c = 9.1896572893515962e-4 +- 9.348e-4
+ *   gamma = 6.4147960849917515e-5 +- 2.156e-5
+ *   C = 4.5046363036470369e0 +- 1.422e-1
+ *   e = 1.7904110797008942e-2 +- 4.861e-3
+ * Leave-one-bed-out RMSE of Q: 5.4364e-3 kg m-1 s-1 (9.3 % of RMS Q).
  * Fitted range: mean_diameter 1e-4..4e-4 m, diameter_sd 0e0..2e-4 m, cohesion_energy 0e0..5e-9 J,
  *   u_star 3e-1..8e-1 m s-1.
  * Units: u_star, u*,it [m s-1]; mean_diameter, diameter_sd [m]; cohesion_energy [J] (bond energy
@@ -32,12 +32,12 @@
 #include <math.h>
 #include "saltation_flux.h"
 
-#define COEF_A 1.4746980343997829e-1
-#define COEF_B 3.5759376528789033e-1
-#define COEF_C 1.0287683542590869e-3
-#define COEF_CFLUX 4.4363803851174852e0
-#define COEF_GAMMA 5.9610842765217300e-5 /* kg s-2 */
-#define COEF_E 1.9754402626298889e-2
+#define COEF_A 1.4258808638978301e-1
+#define COEF_B 4.6245836081487590e-1
+#define COEF_C 9.1896572893515962e-4
+#define COEF_CFLUX 4.5046363036470369e0
+#define COEF_GAMMA 6.4147960849917515e-5 /* kg s-2 */
+#define COEF_E 1.7904110797008942e-2
 #define REFERENCE_DIAMETER 2.5000000000000001e-4 /* m (Bagnold's d_R) */
 #define FIT_D_MIN 1.0000000000000000e-4
 #define FIT_D_MAX 4.0000000000000002e-4

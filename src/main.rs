@@ -1285,7 +1285,7 @@ fn cmd_parameterise(
             .lobo
             .as_ref()
             .and_then(|l| l.ratio_to_per_bed_residual_se)
-            .map_or("- (no bed has more u* than the per-bed law has constants)".to_string(), |r| format!("{r:.3}"))
+            .map_or("- (no bed has more u* than the per-bed law has constants, or its per-bed fit failed)".to_string(), |r| format!("{r:.3}"))
     );
     say!(
         "written            {}",

@@ -93,7 +93,7 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
             parameterise::TARGET_RATIO,
             match (l.per_bed_residual_se_kg_m_s, l.ratio_to_per_bed_residual_se) {
                 (Some(se), Some(r)) => format!(" Counted per degree of freedom (beds with more u* than the law's constants), the per-bed fits leave a residual standard error of {se:.4e} kg/m/s; LOBO RMSE / that = {r:.2}."),
-                _ => " No bed has more u* than the per-bed law has constants, so the per-bed fits' residual standard error is not known.".to_string(),
+                _ => " The per-bed fits' residual standard error is not known: no bed has more u* than the per-bed law has constants, or such a bed's per-bed fit failed.".to_string(),
             },
             match (l.rms_in_standard_errors, fit.rms_in_standard_errors) {
                 (Some(lobo), Some(all)) => format!(" In units of each row's standard error of Q the residuals are {all:.2} RMS for the fit to every bed and {lobo:.2} RMS left out (1 would be the table's own noise)."),

@@ -55,8 +55,8 @@ pub use lsq::{
 };
 pub use output::{coefficients_csv, coefficients_json};
 pub use table::{
-    parse_table, read_table, read_tables, sweep_grid, sweep_grids, KeyValue, Table, TableRow, Q,
-    U_STAR, U_STAR_EQ, U_STAR_EQ_LOG,
+    parse_table, read_table, read_tables, sweep_grid, sweep_grids, table_label, KeyValue, Table,
+    TableRow, Q, U_STAR, U_STAR_EQ, U_STAR_EQ_LOG,
 };
 
 use serde::Serialize;

@@ -148,14 +148,7 @@ pub fn read_tables(paths: &[std::path::PathBuf]) -> Result<Table, FitError> {
         return Ok(table);
     }
     let prefix = |path: &Path, rows: &mut [TableRow]| {
-        let name = path
-            .parent()
-            .and_then(|d| d.file_name())
-            .or_else(|| path.file_stem())
-            .map_or_else(
-                || path.display().to_string(),
-                |n| n.to_string_lossy().to_string(),
-            );
+        let name = table_label(path);
         for r in rows {
             if let Some(c) = &mut r.case {
                 *c = format!("{name}/{c}");
@@ -208,6 +201,19 @@ pub fn read_tables(paths: &[std::path::PathBuf]) -> Result<Table, FitError> {
     }
     table.source = sources.join(" + ");
     Ok(table)
+}
+
+/// The name [`read_tables`] gives a table's cases (`les-bonds-long` for
+/// `data/les-bonds-long/table.csv`): its directory's name, else its file
+/// stem, else the path.
+pub fn table_label(path: &Path) -> String {
+    path.parent()
+        .and_then(|d| d.file_name())
+        .or_else(|| path.file_stem())
+        .map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().to_string(),
+        )
 }
 
 struct Columns {

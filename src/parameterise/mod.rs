@@ -398,7 +398,8 @@ pub struct Lobo {
     pub ratio_to_per_bed: Option<f64>,
     /// Residual standard error of the per-bed fits of the same law,
     /// √(Σ_b SSR_b / Σ_b (n_b − p)) over the beds with more rows n_b than the
-    /// law has constants p [kg m⁻¹ s⁻¹] (`None` when no bed has): the scatter
+    /// law has constants p [kg m⁻¹ s⁻¹] (`None` when no bed has, or when
+    /// one of them has no per-bed fit): the scatter
     /// a per-bed fit leaves, counted per degree of freedom, so that a bed it
     /// fits exactly (two u\* for two constants) adds neither error nor
     /// weight. The in-sample RMSE of `per_bed_fit_rmse_kg_m_s` counts such a

@@ -174,11 +174,8 @@ pub fn read_joined_sweeps(dirs: &[std::path::PathBuf]) -> Result<SweepData, Read
     let table = crate::fit::read_tables(&tables)?;
     let mut rows = Vec::new();
     let mut names = Vec::new();
-    for (d, t) in dirs.iter().zip(&tables) {
-        let name = d
-            .file_name()
-            .map(|n| n.to_string_lossy().to_string())
-            .unwrap_or_else(|| d.display().to_string());
+    for t in &tables {
+        let name = crate::fit::table_label(t);
         for mut r in crate::run_files::table::read_case_rows(t)? {
             if !r.case.is_empty() {
                 r.case = format!("{name}/{}", r.case);

@@ -212,6 +212,38 @@ fn a_flux_coefficient_raised_by_sorting_is_recovered_and_chosen() {
     );
 }
 
+/// Both raises at once, C (1 + e √x)(1 + s (σ_d/⟨d⟩)²): recovered, e and s
+/// included, by the `_cohesive_sorted` candidate, which is then chosen; each
+/// one-factor candidate misses the other factor and cross-validates worse.
+#[test]
+fn a_flux_coefficient_raised_by_bonds_and_sorting_is_recovered_and_chosen() {
+    let mut k = TRUTH;
+    k[5] = 0.03;
+    k[6] = 0.4;
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::DuranCohesiveSorted,
+        k,
+    });
+    let c = &p.candidates[p.chosen];
+    assert_eq!(c.candidate.name, "duran_joint_shao_lu_cohesive_sorted");
+    let fit = p.chosen_fit();
+    for (got, want) in fit.form.k.iter().zip(k) {
+        assert!(rel(*got, want) < 1e-7, "{:?} against {k:?}", fit.form.k);
+    }
+    let names: Vec<&str> = fit.constants.iter().map(|k| k.name).collect();
+    assert_eq!(names, ["A", "b", "c", "gamma", "C", "e", "s"]);
+    // The coefficient a bed is given: σ_d/⟨d⟩ = 1/2 enters squared.
+    let bonded = inputs(2e-4, 1e-4, 5e-9);
+    let x: f64 = 5e-9 / (918.4 * 9.81 * 2e-4f64.powi(4));
+    let want = 6.5 * (1.0 + 0.03 * x.sqrt()) * (1.0 + 0.4 * 0.25);
+    assert!(rel(fit.form.coefficient(&bonded), want) < 1e-7);
+    let best = c.lobo.as_ref().unwrap().rmse_kg_m_s;
+    for one_factor in ["duran_joint_shao_lu_cohesive", "duran_joint_shao_lu_sorted"] {
+        let lobo = candidate(&p, one_factor).lobo.as_ref().unwrap().rmse_kg_m_s;
+        assert!(lobo > 1e3 * best, "{one_factor}: {lobo} against {best}");
+    }
+}
+
 /// A partial table, as an LES sweep in progress leaves it: every bed but the
 /// first only at u* >= 0.6. The definition (u*,eq at 0.4) refuses it, naming
 /// the way out; `ThresholdRule::Nearest` reads those beds' u*,it at 0.6 (here
@@ -783,6 +815,16 @@ fn exports_compile_run_and_match_rust_to_1e_12() {
     });
     assert_eq!(sorted.chosen_form().flux, FluxForm::DuranSorted);
     forms.push(sorted);
+    // And the one with both raises.
+    let mut k = TRUTH;
+    k[5] = 0.03;
+    k[6] = 0.4;
+    let both = run_synthetic(ClosedForm {
+        flux: FluxForm::DuranCohesiveSorted,
+        k,
+    });
+    assert_eq!(both.chosen_form().flux, FluxForm::DuranCohesiveSorted);
+    forms.push(both);
     let fortran = match Command::new("gfortran").arg("--version").output() {
         Ok(o) if o.status.success() => true,
         _ => {

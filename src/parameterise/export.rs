@@ -165,6 +165,12 @@ pub fn fortran(p: &Parameterisation) -> String {
             .to_string(),
         FluxForm::DuranSorted => "q = coef_cflux * (1.0_dp + coef_s * (diameter_sd / mean_diameter)) * k * ut * (u_star * u_star - ut * ut)"
             .to_string(),
+        FluxForm::DuranCohesiveSorted => "rho_p = default_particle_density
+    if (present(particle_density)) rho_p = particle_density
+    x = cohesion_energy / (rho_p * g * mean_diameter * mean_diameter * mean_diameter * mean_diameter)
+    v = (diameter_sd / mean_diameter) * (diameter_sd / mean_diameter)
+    q = coef_cflux * ((1.0_dp + coef_e * sqrt(x)) * (1.0_dp + coef_s * v)) * k * ut * (u_star * u_star - ut * ut)"
+            .to_string(),
     };
     let (coef_e, flux_locals) = match ctx.form.flux {
         FluxForm::DuranCohesive => (
@@ -174,6 +180,14 @@ pub fn fortran(p: &Parameterisation) -> String {
         FluxForm::DuranSorted => (
             format!("\n  real(dp), parameter :: coef_s = {}", dp(k[S])),
             "real(dp) :: rho_a, g, ut, k",
+        ),
+        FluxForm::DuranCohesiveSorted => (
+            format!(
+                "\n  real(dp), parameter :: coef_e = {}\n  real(dp), parameter :: coef_s = {}",
+                dp(k[E]),
+                dp(k[S])
+            ),
+            "real(dp) :: rho_a, g, ut, k, rho_p, x, v",
         ),
         FluxForm::Bagnold | FluxForm::Duran => (String::new(), "real(dp) :: rho_a, g, ut, k"),
     };
@@ -347,6 +361,10 @@ pub fn c_source(p: &Parameterisation) -> String {
     return COEF_CFLUX * (1.0 + COEF_E * sqrt(x)) * k * ut * (u_star * u_star - ut * ut);",
         FluxForm::DuranSorted => "return COEF_CFLUX * (1.0 + COEF_S * (diameter_sd / mean_diameter)) * k * ut *
            (u_star * u_star - ut * ut);",
+        FluxForm::DuranCohesiveSorted => "x = cohesion_energy / (particle_density * gravity * mean_diameter * mean_diameter *
+                           mean_diameter * mean_diameter);
+    v = (diameter_sd / mean_diameter) * (diameter_sd / mean_diameter);
+    return COEF_CFLUX * ((1.0 + COEF_E * sqrt(x)) * (1.0 + COEF_S * v)) * k * ut * (u_star * u_star - ut * ut);",
     };
     let (coef_e, flux_locals) = match ctx.form.flux {
         FluxForm::DuranCohesive => (
@@ -354,6 +372,14 @@ pub fn c_source(p: &Parameterisation) -> String {
             "double ut, k, x;",
         ),
         FluxForm::DuranSorted => (format!("\n#define COEF_S {}", lit(k[S])), "double ut, k;"),
+        FluxForm::DuranCohesiveSorted => (
+            format!(
+                "\n#define COEF_E {}\n#define COEF_S {}",
+                lit(k[E]),
+                lit(k[S])
+            ),
+            "double ut, k, x, v;",
+        ),
         FluxForm::Bagnold | FluxForm::Duran => (String::new(), "double ut, k;"),
     };
     format!(
@@ -460,10 +486,17 @@ pub fn python(p: &Parameterisation) -> String {
     return COEF_CFLUX * (1.0 + COEF_E * math.sqrt(x)) * k * ut * (u_star * u_star - ut * ut)",
         FluxForm::DuranSorted => "d = float(mean_diameter)
     return COEF_CFLUX * (1.0 + COEF_S * (diameter_sd / d)) * k * ut * (u_star * u_star - ut * ut)",
+        FluxForm::DuranCohesiveSorted => "d = float(mean_diameter)
+    x = cohesion_energy / (particle_density * gravity * d * d * d * d)
+    factor = (1.0 + COEF_E * math.sqrt(x)) * (1.0 + COEF_S * ((diameter_sd / d) * (diameter_sd / d)))
+    return COEF_CFLUX * factor * k * ut * (u_star * u_star - ut * ut)",
     };
     let coef_e = match ctx.form.flux {
         FluxForm::DuranCohesive => format!("\nCOEF_E = {}", lit(k[E])),
         FluxForm::DuranSorted => format!("\nCOEF_S = {}", lit(k[S])),
+        FluxForm::DuranCohesiveSorted => {
+            format!("\nCOEF_E = {}\nCOEF_S = {}", lit(k[E]), lit(k[S]))
+        }
         FluxForm::Bagnold | FluxForm::Duran => String::new(),
     };
     format!(

@@ -44,7 +44,19 @@
 //! - the same with a flux coefficient that grows with the sorting,
 //!   Q = C (1 + s σ_d/⟨d⟩) K u\*,it (u\*² − u\*,it²), s dimensionless:
 //!   Bagnold (1941, ch. 7) found his flux coefficient rising from 1.5 for
-//!   nearly uniform sand to 2.8 for poorly sorted sand, at a given u\*.
+//!   nearly uniform sand to 2.8 for poorly sorted sand, at a given u\*;
+//! - the same with both raises, the sorting's in its square,
+//!   Q = C (1 + e √x)(1 + s (σ_d/⟨d⟩)²) K u\*,it (u\*² − u\*,it²). On the LES
+//!   table the widest bed (σ_d/⟨d⟩ = 1) carries 16–21 % more flux than the
+//!   cohesive form gives it, while the bed at σ_d/⟨d⟩ = 0.5 carries little
+//!   more, and the bonded beds need e. The square because the flux is a
+//!   mass flux and a bed's mass sits in its large grains: for a size
+//!   distribution of mean ⟨d⟩, standard deviation σ_d and no skew,
+//!   ⟨d³⟩ = ⟨d⟩³ (1 + 3 (σ_d/⟨d⟩)²), so the moments that weigh grains by
+//!   mass depart from ⟨d⟩ in the square of the coefficient of variation,
+//!   not in its first power. A product, because the bonds' and the sorting's
+//!   raises are independent to first order, and either factor at 0 leaves
+//!   the one-factor form (docs/model.md §7.7).
 //!
 //! **Out-of-range inputs.** Invalid inputs give NaN: any non-finite input,
 //! u\* < 0, ⟨d⟩ ≤ 0, σ_d < 0, φ < 0, ρ_a ≤ 0, ρ_p ≤ ρ_a, g ≤ 0, or a threshold
@@ -84,6 +96,10 @@ pub enum FluxForm {
     /// Q = C (1 + s σ_d/⟨d⟩) (ρ_a/g) u\*,it (u\*² − u\*,it²) above the
     /// threshold: Durán's law with a flux coefficient raised by the sorting.
     DuranSorted,
+    /// Q = C (1 + e √(φ/(ρ_p g⟨d⟩⁴))) (1 + s (σ_d/⟨d⟩)²) (ρ_a/g) u\*,it (u\*²
+    /// − u\*,it²) above the threshold: Durán's law with a flux coefficient
+    /// raised by the bonds and by the square of the sorting.
+    DuranCohesiveSorted,
 }
 
 impl FluxForm {
@@ -105,6 +121,12 @@ impl FluxForm {
                 "Q = C (1 + s sd/d) (rho_a/g) u*,it (u*^2 - u*,it^2) for u* > u*,it, else 0 \
                  (Duran, Claudin & Andreotti 2011, with a flux coefficient raised by the sorting, \
                  as Bagnold's 1941 coefficient rises for poorly sorted sand)"
+            }
+            FluxForm::DuranCohesiveSorted => {
+                "Q = C (1 + e sqrt(phi/(rho_p g d^4))) (1 + s (sd/d)^2) (rho_a/g) u*,it (u*^2 - u*,it^2) \
+                 for u* > u*,it, else 0 (Duran, Claudin & Andreotti 2011, with a flux coefficient raised \
+                 by the bonds, e empirical after Comola et al. 2019, and by the sorting's square, \
+                 as the mass-weighted moments of a size distribution grow, after Bagnold 1941)"
             }
         }
     }
@@ -212,10 +234,12 @@ pub const C_FLUX: usize = 3;
 /// Index of Shao & Lu's γ [kg s⁻²].
 pub const G: usize = 4;
 
-/// Index of e, the bonds' raise of the flux coefficient ([`FluxForm::DuranCohesive`]).
+/// Index of e, the bonds' raise of the flux coefficient
+/// ([`FluxForm::DuranCohesive`], [`FluxForm::DuranCohesiveSorted`]).
 pub const E: usize = 5;
 
-/// Index of s, the sorting's raise of the flux coefficient ([`FluxForm::DuranSorted`]).
+/// Index of s, the sorting's raise of the flux coefficient
+/// ([`FluxForm::DuranSorted`], [`FluxForm::DuranCohesiveSorted`]).
 pub const S: usize = 6;
 
 /// How many constants a closed form holds.
@@ -233,8 +257,9 @@ pub struct ClosedForm {
     /// The flux form.
     pub flux: FluxForm,
     /// A, b, c (threshold), C (flux), all dimensionless, γ [kg s⁻²]
-    /// (threshold), e (flux; used by [`FluxForm::DuranCohesive`] only) and s
-    /// (flux; used by [`FluxForm::DuranSorted`] only).
+    /// (threshold), e (flux; used by [`FluxForm::DuranCohesive`] and
+    /// [`FluxForm::DuranCohesiveSorted`] only) and s (flux; used by
+    /// [`FluxForm::DuranSorted`] and [`FluxForm::DuranCohesiveSorted`] only).
     pub k: [f64; N_CONSTANTS],
 }
 
@@ -269,8 +294,9 @@ impl ClosedForm {
     }
 
     /// The flux coefficient the form gives a bed: C, C (1 + e √x) for
-    /// [`FluxForm::DuranCohesive`] or C (1 + s σ_d/⟨d⟩) for
-    /// [`FluxForm::DuranSorted`] (NaN for invalid inputs).
+    /// [`FluxForm::DuranCohesive`], C (1 + s σ_d/⟨d⟩) for
+    /// [`FluxForm::DuranSorted`] or C (1 + e √x)(1 + s (σ_d/⟨d⟩)²) for
+    /// [`FluxForm::DuranCohesiveSorted`] (NaN for invalid inputs).
     pub fn coefficient(&self, bed: &BedInputs) -> f64 {
         if !bed.valid() {
             return f64::NAN;
@@ -315,7 +341,8 @@ pub(crate) fn threshold_gradient(k: &[f64; N_CONSTANTS], bed: &BedInputs) -> [f6
 }
 
 /// The factor that raises the flux coefficient, and its derivatives by e
-/// and s: 1 + e √x (cohesive), 1 + s σ_d/⟨d⟩ (sorted), 1 otherwise.
+/// and s: 1 + e √x (cohesive), 1 + s σ_d/⟨d⟩ (sorted),
+/// (1 + e √x)(1 + s (σ_d/⟨d⟩)²) (both), 1 otherwise.
 fn raise(form: FluxForm, k: &[f64; N_CONSTANTS], bed: &BedInputs) -> (f64, f64, f64) {
     match form {
         FluxForm::DuranCohesive => {
@@ -325,6 +352,12 @@ fn raise(form: FluxForm, k: &[f64; N_CONSTANTS], bed: &BedInputs) -> (f64, f64, 
         FluxForm::DuranSorted => {
             let sorting = bed.sorting();
             (1.0 + k[S] * sorting, 0.0, sorting)
+        }
+        FluxForm::DuranCohesiveSorted => {
+            let root_x = bed.bond().sqrt();
+            let variance = bed.sorting() * bed.sorting();
+            let (bonds, spread) = (1.0 + k[E] * root_x, 1.0 + k[S] * variance);
+            (bonds * spread, root_x * spread, bonds * variance)
         }
         FluxForm::Bagnold | FluxForm::Duran => (1.0, 0.0, 0.0),
     }
@@ -345,7 +378,7 @@ pub(crate) fn flux_above(
             c * (bed.mean_diameter / REFERENCE_DIAMETER).sqrt() * air * (u * u * u)
         }
         FluxForm::Duran => c * air * ut * (u * u - ut * ut),
-        FluxForm::DuranCohesive | FluxForm::DuranSorted => {
+        FluxForm::DuranCohesive | FluxForm::DuranSorted | FluxForm::DuranCohesiveSorted => {
             c * raise(form, k, bed).0 * air * ut * (u * u - ut * ut)
         }
     }
@@ -381,7 +414,7 @@ pub(crate) fn flux_and_gradient(
         FluxForm::Bagnold => 0.0,
         // Durán's written as before the raised forms existed (same bits).
         FluxForm::Duran => k[C_FLUX] * bed.air_density / bed.gravity * (u * u - 3.0 * ut * ut),
-        FluxForm::DuranCohesive | FluxForm::DuranSorted => {
+        FluxForm::DuranCohesive | FluxForm::DuranSorted | FluxForm::DuranCohesiveSorted => {
             k[C_FLUX] * factor * air * (u * u - 3.0 * ut * ut)
         }
     };
@@ -423,6 +456,7 @@ mod tests {
             FluxForm::Duran,
             FluxForm::DuranCohesive,
             FluxForm::DuranSorted,
+            FluxForm::DuranCohesiveSorted,
         ] {
             let (q, g) = flux_and_gradient(form, &k, 0.5, &bed);
             assert!(q > 0.0);
@@ -441,9 +475,16 @@ mod tests {
                     g[i]
                 );
             }
-            // e enters the cohesive form only, s the sorted one.
-            assert_eq!(g[E] == 0.0, form != FluxForm::DuranCohesive, "{form:?}");
-            assert_eq!(g[S] == 0.0, form != FluxForm::DuranSorted, "{form:?}");
+            // e enters the cohesive forms only, s the sorted ones.
+            let (bonds, spread) = (
+                matches!(
+                    form,
+                    FluxForm::DuranCohesive | FluxForm::DuranCohesiveSorted
+                ),
+                matches!(form, FluxForm::DuranSorted | FluxForm::DuranCohesiveSorted),
+            );
+            assert_eq!(g[E] == 0.0, !bonds, "{form:?}");
+            assert_eq!(g[S] == 0.0, !spread, "{form:?}");
         }
     }
 
@@ -482,5 +523,43 @@ mod tests {
         // A loose bed is not raised.
         bed.cohesion_energy = 0.0;
         assert_eq!(raised.flux(0.8, &bed), duran.flux(0.8, &bed));
+    }
+
+    /// The product form is the cohesive one where s = 0, and where e = 0 on
+    /// a bed of σ_d/⟨d⟩ = 1/2 the sorted one with half its s (the square of
+    /// the sorting against its first power), bit for bit; with both it
+    /// multiplies the two raises.
+    #[test]
+    fn the_cohesive_sorted_coefficient_is_the_product_of_both_raises() {
+        let bed = BedInputs {
+            mean_diameter: 2e-4,
+            diameter_sd: 1e-4,
+            cohesion_energy: 5e-9,
+            air_density: 1.34,
+            particle_density: 918.4,
+            gravity: 9.81,
+        };
+        let form = |flux, e, s| ClosedForm {
+            flux,
+            k: [0.13, 0.2, 1.2e-3, 6.0, 3e-4, e, s],
+        };
+        for u in [0.3, 0.5, 0.8] {
+            assert_eq!(
+                form(FluxForm::DuranCohesiveSorted, 0.02, 0.0).flux(u, &bed),
+                form(FluxForm::DuranCohesive, 0.02, 0.0).flux(u, &bed)
+            );
+            // The sorted form raises by σ_d/⟨d⟩ = 0.5, this one by its square.
+            assert_eq!(
+                form(FluxForm::DuranCohesiveSorted, 0.0, 0.3).flux(u, &bed),
+                form(FluxForm::DuranSorted, 0.0, 0.15).flux(u, &bed)
+            );
+        }
+        let x: f64 = 5e-9 / (918.4 * 9.81 * 2e-4f64.powi(4));
+        let want = 6.0 * (1.0 + 0.02 * x.sqrt()) * (1.0 + 0.3 * 0.25);
+        let got = form(FluxForm::DuranCohesiveSorted, 0.02, 0.3).coefficient(&bed);
+        assert!((got - want).abs() < 1e-14 * want, "{got} against {want}");
+        let ratio = form(FluxForm::DuranCohesiveSorted, 0.02, 0.3).flux(0.8, &bed)
+            / form(FluxForm::Duran, 0.0, 0.0).flux(0.8, &bed);
+        assert!((ratio - want / 6.0).abs() < 1e-14, "{ratio}");
     }
 }

@@ -19,6 +19,7 @@
 //! | `duran_joint_cohesive` | corrected | Durán C (1 + e √x) | jointly |
 //! | `duran_joint_shao_lu_cohesive` | Shao & Lu | Durán C (1 + e √x) | jointly |
 //! | `duran_joint_shao_lu_sorted` | Shao & Lu | Durán C (1 + s σ_d/⟨d⟩) | jointly |
+//! | `duran_joint_shao_lu_cohesive_sorted` | Shao & Lu | Durán C (1 + e √x)(1 + s (σ_d/⟨d⟩)²) | jointly |
 //!
 //! *Staged*: A, b, c by unweighted least squares of the form against the beds'
 //! observed u\*,it, then C by weighted least squares of Q with that threshold;
@@ -54,7 +55,9 @@
 //! `_cohesive` candidates and only when φ/(ρ_p g⟨d⟩⁴) takes two values or
 //! more; it is fixed at 0 when a free fit puts it below 0 (the coefficient
 //! would turn negative for strong bonds), as c is. **s**, the sorting's raise,
-//! likewise in `duran_joint_shao_lu_sorted`, with σ_d/⟨d⟩ in place of x. b is
+//! likewise in `duran_joint_shao_lu_sorted`, with σ_d/⟨d⟩ in place of x;
+//! `duran_joint_shao_lu_cohesive_sorted` frees both, by the same rules (its s
+//! multiplies (σ_d/⟨d⟩)², which takes two values where σ_d/⟨d⟩ does). b is
 //! fixed at 0 when a free fit puts it below 0, too: the threshold would fall
 //! with the sorting and vanish for beds wider than σ_d/⟨d⟩ = −1/b (a joint
 //! fit can trade b against s that way).
@@ -196,7 +199,7 @@ pub struct Candidate {
 }
 
 /// The candidates compared, in output order.
-pub const CANDIDATES: [Candidate; 8] = [
+pub const CANDIDATES: [Candidate; 9] = [
     Candidate {
         name: "bagnold",
         threshold: ThresholdForm::Corrected,
@@ -250,6 +253,13 @@ pub const CANDIDATES: [Candidate; 8] = [
         name: "duran_joint_shao_lu_sorted",
         threshold: ThresholdForm::ShaoLu,
         flux: FluxForm::DuranSorted,
+        method: Method::Joint,
+        per_bed_law: FitLaw::DuranJoint,
+    },
+    Candidate {
+        name: "duran_joint_shao_lu_cohesive_sorted",
+        threshold: ThresholdForm::ShaoLu,
+        flux: FluxForm::DuranCohesiveSorted,
         method: Method::Joint,
         per_bed_law: FitLaw::DuranJoint,
     },
@@ -699,10 +709,16 @@ fn free_constants(cand: &Candidate, beds: &[&Bed]) -> ([bool; N_CONSTANTS], Vec<
     if form != ThresholdForm::ShaoLu {
         free[G] = false;
     }
-    if cand.flux != FluxForm::DuranCohesive {
+    if !matches!(
+        cand.flux,
+        FluxForm::DuranCohesive | FluxForm::DuranCohesiveSorted
+    ) {
         free[E] = false;
     }
-    if cand.flux != FluxForm::DuranSorted {
+    if !matches!(
+        cand.flux,
+        FluxForm::DuranSorted | FluxForm::DuranCohesiveSorted
+    ) {
         free[S] = false;
     }
     if form == ThresholdForm::Scaling {
@@ -1036,6 +1052,7 @@ fn fit_with(
     let listed: &[usize] = match cand.flux {
         FluxForm::DuranCohesive => &[A, B, CC, G, C_FLUX, E],
         FluxForm::DuranSorted => &[A, B, CC, G, C_FLUX, S],
+        FluxForm::DuranCohesiveSorted => &[A, B, CC, G, C_FLUX, E, S],
         FluxForm::Bagnold | FluxForm::Duran => &[A, B, CC, G, C_FLUX],
     };
     let constants = listed

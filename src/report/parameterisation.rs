@@ -83,7 +83,7 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
     if let Some(l) = &chosen.lobo {
         let _ = writeln!(
             md,
-            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).{}{}\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\nThe flux coefficient of a bed is the closed form's (C; C (1 + e √x) for a `_cohesive` form, C (1 + s σ_d/⟨d⟩) for the `_sorted` one); the bed's own is the C that fits its Q alone with the closed form's threshold.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | flux coefficient: closed form / bed's own | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|---|",
+            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).{}{}\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\nThe flux coefficient of a bed is the closed form's (C; C (1 + e √x) for a `_cohesive` form, C (1 + s σ_d/⟨d⟩) for the `_sorted` one, their product for the `_cohesive_sorted` one); the bed's own is the C that fits its Q alone with the closed form's threshold.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | flux coefficient: closed form / bed's own | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|---|",
             l.rmse_kg_m_s,
             100.0 * l.relative_rmse,
             l.per_bed_fit_rmse_kg_m_s
@@ -249,11 +249,24 @@ fn lobo_plot(n: usize, name: &str, p: &Parameterisation) -> (String, String, Str
 /// Each bed's own flux coefficient (crosses, numbered) and the closed form's,
 /// against the regressor its flux coefficient is raised by: σ_d/⟨d⟩ for a
 /// `_sorted` form, else √(φ/(ρ_p g⟨d⟩⁴)), the bond number's root (the
-/// `_cohesive` forms' regressor; a flat line for the plain ones). Where the
-/// beds' effect on the flux shows.
+/// `_cohesive` forms' regressor; a flat line for the plain ones). For the
+/// `_cohesive_sorted` form, which raises the coefficient by both, the
+/// sorting's raise 1 + s (σ_d/⟨d⟩)² is divided out of each bed's own coefficient
+/// and the line is drawn for a bed of σ_d = 0. Where the beds' effect on the
+/// flux shows.
 fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, String, String) {
     let form = p.chosen_form();
     let sorted = form.flux == parameterise::FluxForm::DuranSorted;
+    let both = form.flux == parameterise::FluxForm::DuranCohesiveSorted;
+    // The sorting's raise, divided out of the beds' own coefficients where
+    // the plot's axis is the bonds' regressor but the form raises by both.
+    let spread = |b: &parameterise::BedInputs| {
+        if both {
+            1.0 + form.k[parameterise::form::S] * (b.sorting() * b.sorting())
+        } else {
+            1.0
+        }
+    };
     let regressor = |b: &parameterise::BedInputs| {
         if sorted {
             b.sorting()
@@ -266,8 +279,13 @@ fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, Stri
         .iter()
         .enumerate()
         .filter_map(|(i, b)| {
-            parameterise::own_coefficient(&form, b)
-                .map(|c| (regressor(&b.inputs), c, format!("{}", i + 1)))
+            parameterise::own_coefficient(&form, b).map(|c| {
+                (
+                    regressor(&b.inputs),
+                    c / spread(&b.inputs),
+                    format!("{}", i + 1),
+                )
+            })
         })
         .collect();
     let hi = p
@@ -291,6 +309,7 @@ fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, Stri
                 }
             } else {
                 parameterise::BedInputs {
+                    diameter_sd: if both { 0.0 } else { template.diameter_sd },
                     cohesion_energy: r
                         * r
                         * template.particle_density
@@ -314,6 +333,11 @@ fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, Stri
     }];
     let (axis, caption_axis) = if sorted {
         ("sd / d", "the sorting sd/d, the `_sorted` form's regressor")
+    } else if both {
+        (
+            "sqrt(phi / (rho_p g d^4))",
+            "the root of the bond number x = phi/(rho_p g d^4), with the sorting's raise (1 + s (sd/d)^2) divided out of each bed's coefficient and the line drawn for sd = 0",
+        )
     } else {
         (
             "sqrt(phi / (rho_p g d^4))",
@@ -331,7 +355,7 @@ fn coefficient_plot(n: usize, name: &str, p: &Parameterisation) -> (String, Stri
     );
     (
         format!("parameterisation_coefficient_{n}.svg"),
-        format!("The flux coefficient of the chosen closed form of {name} (line: C, C (1 + e sqrt(x)) for a `_cohesive` form, C (1 + s sd/d) for the `_sorted` one) and each bed's own (crosses, numbered as in the table: the C that fits the bed's Q alone with the closed form's threshold), against {caption_axis}."),
+        format!("The flux coefficient of the chosen closed form of {name} (line: C, C (1 + e sqrt(x)) for a `_cohesive` form, C (1 + s sd/d) for the `_sorted` one, C (1 + e sqrt(x))(1 + s (sd/d)^2) for the `_cohesive_sorted` one) and each bed's own (crosses, numbered as in the table: the C that fits the bed's Q alone with the closed form's threshold), against {caption_axis}."),
         svg,
     )
 }

@@ -61,8 +61,8 @@ $bin calibrate data/column-calibration-light-log/les-table.csv \
 $bin calibrate data/column-calibration-light-late/les-table.csv \
   --sweep validation/sweeps/column-on-les-grid.toml --friction log-law \
   --out data/column-calibration-light-late
-# Against 25 cases of the LES table (its les-table.csv a copy of
-# data/les-table-long/table.csv, 2026-12-24), S3 and S4 held back (15 min).
+# Against all 27 cases of the LES table (its les-table.csv a copy of
+# data/les-table-long/table.csv, 2026-12-24), S3 and S4 held back (9 min).
 cp data/column-calibration-table/les-table.csv out/column-calibration-table-les-table.csv
 rm -rf data/column-calibration-table && mkdir -p data/column-calibration-table
 mv out/column-calibration-table-les-table.csv data/column-calibration-table/les-table.csv

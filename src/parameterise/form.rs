@@ -437,19 +437,24 @@ pub(crate) fn flux_and_gradient(
 mod tests {
     use super::*;
 
+    /// ⟨d⟩ = 200 µm, σ_d = 100 µm, the given φ, the scene's air and ice.
+    fn sorted_bed(cohesion_energy: f64) -> BedInputs {
+        BedInputs {
+            mean_diameter: 2e-4,
+            diameter_sd: 1e-4,
+            cohesion_energy,
+            air_density: 1.34,
+            particle_density: 918.4,
+            gravity: 9.81,
+        }
+    }
+
     /// The analytic ∂Q/∂k of every flux form (what Gauss–Newton steps on)
     /// against central differences, at a cohesive, sorted bed above its
     /// threshold.
     #[test]
     fn flux_gradient_matches_central_differences() {
-        let bed = BedInputs {
-            mean_diameter: 2e-4,
-            diameter_sd: 1e-4,
-            cohesion_energy: 5e-10,
-            air_density: 1.34,
-            particle_density: 918.4,
-            gravity: 9.81,
-        };
+        let bed = sorted_bed(5e-10);
         let k = [0.13, 0.2, 1.2e-3, 6.0, 3e-4, 0.02, 0.1];
         for form in [
             FluxForm::Bagnold,
@@ -492,14 +497,7 @@ mod tests {
     /// multiplies Q by 1 + e √(φ/(ρ_p g⟨d⟩⁴)) at a fixed threshold.
     #[test]
     fn the_cohesive_flux_coefficient_reduces_to_duran_without_e() {
-        let mut bed = BedInputs {
-            mean_diameter: 2e-4,
-            diameter_sd: 1e-4,
-            cohesion_energy: 5e-9,
-            air_density: 1.34,
-            particle_density: 918.4,
-            gravity: 9.81,
-        };
+        let mut bed = sorted_bed(5e-9);
         let mut k = [0.13, 0.2, 1.2e-3, 6.0, 0.0, 0.0, 0.0];
         let duran = ClosedForm {
             flux: FluxForm::Duran,
@@ -531,14 +529,7 @@ mod tests {
     /// multiplies the two raises.
     #[test]
     fn the_cohesive_sorted_coefficient_is_the_product_of_both_raises() {
-        let bed = BedInputs {
-            mean_diameter: 2e-4,
-            diameter_sd: 1e-4,
-            cohesion_energy: 5e-9,
-            air_density: 1.34,
-            particle_density: 918.4,
-            gravity: 9.81,
-        };
+        let bed = sorted_bed(5e-9);
         let form = |flux, e, s| ClosedForm {
             flux,
             k: [0.13, 0.2, 1.2e-3, 6.0, 3e-4, e, s],

@@ -125,9 +125,10 @@ fn run_on_shipped_table(command: &str, tables: &[&str], args: &[&str]) -> tempfi
 /// The shipped LES table: the 27 cases of the reference study
 /// (`les-table-long`) and the fourth cohesion run in a sweep of its own
 /// (`les-bonds-long`), read as one.
-const LES_TABLES: [&str; 2] = [
+const LES_TABLES: [&str; 3] = [
     "data/les-table-long/table.csv",
     "data/les-bonds-long/table.csv",
+    "data/les-cohesion-u06-long/table.csv",
 ];
 
 /// `fit` of each shipped table gives its shipped coefficients byte for byte:

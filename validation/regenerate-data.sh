@@ -21,6 +21,9 @@ $bin sweep validation/sweeps/column-on-les-grid-turbulence-off.toml \
   --out data/column-on-les-grid-turbulence-off
 rm -rf data/column-bonds-on-les-grid
 $bin sweep validation/sweeps/column-bonds-on-les-grid.toml --out data/column-bonds-on-les-grid
+rm -rf data/column-cohesion-u06-on-les-grid
+$bin sweep validation/sweeps/column-cohesion-u06-on-les-grid.toml \
+  --out data/column-cohesion-u06-on-les-grid
 rm -rf data/column-resolution
 $bin sweep validation/sweeps/column-resolution.toml --out data/column-resolution
 rm -rf data/column-time-scale
@@ -72,20 +75,26 @@ $bin calibrate data/column-calibration-table/les-table.csv \
 # The LES table's finished cases re-averaged over the long part of their
 # records (seconds; data/les-table and data/les-bonds are run by
 # validation/les-sweep-background.sh), and fitted as one table: the 27 cases
-# of the reference study and the fourth cohesion (validation/sweeps/
-# les-bonds.toml). --partial: a case still running is left out.
-rm -rf data/les-table-long data/les-bonds-long
+# of the reference study, the fourth cohesion (validation/sweeps/
+# les-bonds.toml) and the bonded beds at u* = 0.6 (validation/sweeps/
+# les-cohesion-u06.toml). --partial: a case still running is left out.
+rm -rf data/les-table-long data/les-bonds-long data/les-cohesion-u06-long
 $bin merge data/les-table --out data/les-table-long --partial --window auto
 $bin merge data/les-bonds --out data/les-bonds-long --partial --window auto
+$bin merge data/les-cohesion-u06 --out data/les-cohesion-u06-long --partial --window auto
+les_tables="data/les-table-long/table.csv data/les-bonds-long/table.csv data/les-cohesion-u06-long/table.csv"
 rm -rf data/les-fit data/les-parameterisation
-$bin fit data/les-table-long/table.csv data/les-bonds-long/table.csv --out data/les-fit
-$bin parameterise data/les-table-long/table.csv data/les-bonds-long/table.csv \
-  --out data/les-parameterisation
+# shellcheck disable=SC2086 # les_tables is a list of paths
+$bin fit $les_tables --out data/les-fit
+# shellcheck disable=SC2086
+$bin parameterise $les_tables --out data/les-parameterisation
 if [ "${1:-}" = "--les" ]; then
   # The LES sweeps themselves (hours on 2 cores; resumable: rerun to
   # continue), then the merge and fits above again.
   OUT=data/les-table SWEEP=validation/sweeps/les-table.toml bash validation/les-sweep-background.sh
   OUT=data/les-bonds SWEEP=validation/sweeps/les-bonds.toml RAYON_NUM_THREADS=1 \
+    bash validation/les-sweep-background.sh
+  OUT=data/les-cohesion-u06 SWEEP=validation/sweeps/les-cohesion-u06.toml RAYON_NUM_THREADS=1 \
     bash validation/les-sweep-background.sh
   echo "LES sweeps running in the background; when they end, rerun this script (without --les)"
 fi

@@ -1287,6 +1287,27 @@ fn cmd_parameterise(
             .and_then(|l| l.ratio_to_per_bed_residual_se)
             .map_or("- (no bed has more u* than the per-bed law has constants, or its per-bed fit failed)".to_string(), |r| format!("{r:.3}"))
     );
+    match &p.selection_lobo {
+        Some(sel) => {
+            let mut counts: Vec<(&str, usize)> = Vec::new();
+            for f in &sel.folds {
+                match counts.iter_mut().find(|(name, _)| *name == f.chosen) {
+                    Some((_, k)) => *k += 1,
+                    None => counts.push((f.chosen, 1)),
+                }
+            }
+            let picks: Vec<String> = counts.iter().map(|(n, k)| format!("{n} x{k}")).collect();
+            say!(
+                "with the choice of form inside each fold: LOBO RMSE {:.5} kg m-1 s-1 ({:.1} % of RMS Q); chosen in the folds: {}",
+                sel.rmse_kg_m_s,
+                100.0 * sel.relative_rmse,
+                picks.join(", ")
+            );
+        }
+        None => say!(
+            "with the choice of form inside each fold: not known (fewer than 3 beds, or a fold without a choice)"
+        ),
+    }
     say!(
         "written            {}",
         out.join("parameterisation.json").display()

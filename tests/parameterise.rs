@@ -472,6 +472,83 @@ fn residuals_are_measured_in_standard_errors_when_the_table_has_them() {
     assert!(exact.lobo.as_ref().unwrap().rms_in_standard_errors.unwrap() < 1e-6);
 }
 
+/// LOBO with the choice of form inside each fold: each fold's prediction is
+/// that of the candidate chosen from the other beds, fitted to them, which
+/// is the same fit as that candidate's own LOBO fold, so its RMSE is that
+/// fold's to the bit; the pooled RMSE pools those folds. On exact data every
+/// fold chooses an exact form and the estimate vanishes; on noisy data it is
+/// not below the smallest fold-wise error the candidates offer.
+#[test]
+fn the_cross_validation_with_the_choice_inside_each_fold_is_what_it_says() {
+    let p = run_synthetic(ClosedForm {
+        flux: FluxForm::Duran,
+        k: TRUTH,
+    });
+    let sel = p.selection_lobo.as_ref().unwrap();
+    assert!(sel.rmse_kg_m_s < 1e-9, "{}", sel.rmse_kg_m_s);
+    // Noisy: Q times 1 ± 6 % in a fixed, irregular pattern.
+    let mut k = TRUTH;
+    k[5] = 0.03;
+    let text = synthetic_table(
+        &ClosedForm {
+            flux: FluxForm::DuranCohesive,
+            k,
+        },
+        &BEDS,
+        "column",
+    );
+    let mut lines = text.lines();
+    let mut noisy = format!("{}\n", lines.next().unwrap());
+    for (i, line) in lines.enumerate() {
+        let mut f: Vec<String> = line.split(',').map(str::to_string).collect();
+        let q: f64 = f[7].parse().unwrap();
+        f[7] = format!("{:e}", q * (1.0 + 0.06 * (2.7 * i as f64).sin()));
+        noisy.push_str(&(f.join(",") + "\n"));
+    }
+    let table = parse_table(&noisy, "noisy.csv").unwrap();
+    let p = parameterise::parameterise(&table, "noisy.csv").unwrap();
+    let sel = p.selection_lobo.as_ref().unwrap();
+    assert_eq!(sel.folds.len(), BEDS.len());
+    let (mut ssr, mut sq, mut n) = (0.0, 0.0, 0usize);
+    for (i, (fold, bed)) in sel.folds.iter().zip(&p.beds).enumerate() {
+        assert_eq!(fold.bed, bed.label);
+        let own = &candidate(&p, fold.chosen).lobo.as_ref().unwrap().folds[i];
+        assert_eq!(
+            fold.rmse_kg_m_s, own.rmse_kg_m_s,
+            "fold {i} ({})",
+            fold.chosen
+        );
+        let best = p
+            .candidates
+            .iter()
+            .filter_map(|c| c.lobo.as_ref().map(|l| l.folds[i].rmse_kg_m_s))
+            .fold(f64::INFINITY, f64::min);
+        assert!(fold.rmse_kg_m_s >= best);
+        ssr += own
+            .q
+            .iter()
+            .zip(&bed.points)
+            .map(|(q, pt)| (q - pt.q).powi(2))
+            .sum::<f64>();
+        sq += bed.points.iter().map(|pt| pt.q * pt.q).sum::<f64>();
+        n += bed.points.len();
+    }
+    assert!(rel(sel.rmse_kg_m_s, (ssr / n as f64).sqrt()) < 1e-12);
+    assert!(rel(sel.relative_rmse, (ssr / sq).sqrt()) < 1e-12);
+    // Fewer than three beds: no inner cross-validation, so no estimate.
+    let two = synthetic_table(
+        &ClosedForm {
+            flux: FluxForm::Duran,
+            k: TRUTH,
+        },
+        &BEDS[..2],
+        "column",
+    );
+    let table = parse_table(&two, "two.csv").unwrap();
+    let p = parameterise::parameterise(&table, "two.csv").unwrap();
+    assert!(p.selection_lobo.is_none());
+}
+
 /// The per-bed fits' residual standard error counts degrees of freedom: a
 /// bed with no more u\* than the per-bed law has constants adds nothing (a
 /// joint Durán fit, two constants, passes through two points, and a bed of

@@ -444,6 +444,37 @@ pub struct CandidateResult {
     pub failure: Option<String>,
 }
 
+/// One fold of the cross-validation that includes the choice of form.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SelectionFold {
+    /// The bed left out.
+    pub bed: String,
+    /// The candidate chosen from the other beds alone (their own LOBO and
+    /// the rule of [`choose`]).
+    pub chosen: &'static str,
+    /// RMSE of the left-out bed's Q predicted by that candidate fitted to
+    /// the other beds [kg m⁻¹ s⁻¹].
+    pub rmse_kg_m_s: f64,
+}
+
+/// Leave-one-bed-out of the whole procedure, choice of form included: each
+/// bed is predicted by the candidate that `parameterise` would choose on
+/// the other beds, fitted to them. Choosing the form by its LOBO RMSE and
+/// then quoting that RMSE is optimistic (the winner of several is partly
+/// the luckiest); this estimate is not, because the left-out bed takes no
+/// part in the choice (nested cross-validation; Varma & Simon 2006, BMC
+/// Bioinformatics 7, 91; Cawley & Talbot 2010, J. Mach. Learn. Res. 11,
+/// 2079).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SelectionLobo {
+    /// Pooled RMSE of the left-out predictions [kg m⁻¹ s⁻¹].
+    pub rmse_kg_m_s: f64,
+    /// RMSE / RMS(Q).
+    pub relative_rmse: f64,
+    /// The folds, in bed order.
+    pub folds: Vec<SelectionFold>,
+}
+
 /// Where the table came from.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Provenance {
@@ -480,6 +511,10 @@ pub struct Parameterisation {
     pub candidates: Vec<CandidateResult>,
     /// Index of the chosen candidate in `candidates`.
     pub chosen: usize,
+    /// LOBO with the choice of form inside each fold (`None` with fewer
+    /// than three beds, or when a fold's other beds admit no choice or its
+    /// choice cannot predict the bed).
+    pub selection_lobo: Option<SelectionLobo>,
 }
 
 impl Parameterisation {
@@ -1267,6 +1302,75 @@ fn choose(candidates: &[CandidateResult], beds: &[Bed]) -> Option<usize> {
         .map(|s| s.0)
 }
 
+/// Every candidate fitted to `beds` and cross-validated on them.
+fn evaluate_candidates(beds: &[Bed]) -> Vec<CandidateResult> {
+    let refs: Vec<&Bed> = beds.iter().collect();
+    CANDIDATES
+        .iter()
+        .map(|c| {
+            let fit = fit_candidate(c, &refs);
+            let lobo = fit.as_ref().ok().map(|_| lobo(c, beds));
+            let failure = match (&fit, &lobo) {
+                (Err(e), _) => Some(e.to_string()),
+                (_, Some(Err(e))) => Some(e.to_string()),
+                _ => None,
+            };
+            CandidateResult {
+                candidate: *c,
+                fit: fit.ok(),
+                lobo: lobo.and_then(Result::ok),
+                failure,
+            }
+        })
+        .collect()
+}
+
+/// [`SelectionLobo`]: for each bed, the candidates are fitted and
+/// cross-validated on the other beds, one is chosen by [`choose`], and its
+/// fit to those beds predicts the left-out one. `None` with fewer than three
+/// beds (a fold's inner LOBO needs two), or when a fold chooses nothing or
+/// predicts NaN.
+pub fn selection_lobo(beds: &[Bed]) -> Option<SelectionLobo> {
+    if beds.len() < 3 {
+        return None;
+    }
+    let mut folds = Vec::with_capacity(beds.len());
+    let (mut ssr, mut sq, mut n) = (0.0, 0.0, 0usize);
+    for (i, out) in beds.iter().enumerate() {
+        let train: Vec<Bed> = beds
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .map(|(_, b)| b.clone())
+            .collect();
+        let inner = evaluate_candidates(&train);
+        let pick = choose(&inner, &train)?;
+        let form = inner[pick].fit.as_ref()?.form;
+        let mut fold_ssr = 0.0;
+        for p in &out.points {
+            let q = form.flux(p.u_star, &out.inputs);
+            if q.is_nan() {
+                return None;
+            }
+            fold_ssr += (q - p.q) * (q - p.q);
+            sq += p.q * p.q;
+            n += 1;
+        }
+        ssr += fold_ssr;
+        folds.push(SelectionFold {
+            bed: out.label.clone(),
+            chosen: inner[pick].candidate.name,
+            rmse_kg_m_s: (fold_ssr / out.points.len() as f64).sqrt(),
+        });
+    }
+    let rmse = (ssr / n as f64).sqrt();
+    Some(SelectionLobo {
+        rmse_kg_m_s: rmse,
+        relative_rmse: rmse / (sq / n as f64).sqrt(),
+        folds,
+    })
+}
+
 /// Parameterise `table` (named `source` in errors and provenance): every
 /// candidate fitted to all beds and cross-validated; the chosen one has the
 /// smallest LOBO RMSE of Q, unless a simpler one is within [`PARSIMONY`]. Each bed's u\*,it is its u\*,eq at 0.4 m s⁻¹
@@ -1284,25 +1388,7 @@ pub fn parameterise_with(
     threshold_rule: ThresholdRule,
 ) -> Result<Parameterisation, ParamError> {
     let (beds, provenance, weighted) = beds_of(table, source, threshold_rule)?;
-    let refs: Vec<&Bed> = beds.iter().collect();
-    let candidates: Vec<CandidateResult> = CANDIDATES
-        .iter()
-        .map(|c| {
-            let fit = fit_candidate(c, &refs);
-            let lobo = fit.as_ref().ok().map(|_| lobo(c, &beds));
-            let failure = match (&fit, &lobo) {
-                (Err(e), _) => Some(e.to_string()),
-                (_, Some(Err(e))) => Some(e.to_string()),
-                _ => None,
-            };
-            CandidateResult {
-                candidate: *c,
-                fit: fit.ok(),
-                lobo: lobo.and_then(Result::ok),
-                failure,
-            }
-        })
-        .collect();
+    let candidates = evaluate_candidates(&beds);
     let chosen =
         choose(&candidates, &beds).or_else(|| candidates.iter().position(|c| c.fit.is_some()));
     let Some(chosen) = chosen else {
@@ -1340,6 +1426,7 @@ pub fn parameterise_with(
             ustar(f64::max, f64::NEG_INFINITY),
         ],
     };
+    let selection_lobo = selection_lobo(&beds);
     Ok(Parameterisation {
         provenance,
         beds,
@@ -1347,5 +1434,6 @@ pub fn parameterise_with(
         range,
         candidates,
         chosen,
+        selection_lobo,
     })
 }

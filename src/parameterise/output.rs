@@ -61,6 +61,7 @@ pub fn parameterisation_json(p: &Parameterisation) -> String {
             "target_met": chosen.lobo.as_ref().and_then(|l| l.target_met),
             "lobo_rms_in_standard_errors": chosen.lobo.as_ref().and_then(|l| l.rms_in_standard_errors),
             "fit_rms_in_standard_errors": fit.rms_in_standard_errors,
+            "selection_lobo": p.selection_lobo,
         },
         "units": {
             "A": "dimensionless", "b": "dimensionless", "c": "dimensionless", "C": "dimensionless",

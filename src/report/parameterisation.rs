@@ -100,6 +100,21 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
                 _ => String::new(),
             }
         );
+        if let Some(sel) = &p.selection_lobo {
+            let switched = sel
+                .folds
+                .iter()
+                .filter(|f| f.chosen != chosen.candidate.name)
+                .count();
+            let _ = writeln!(
+                md,
+                "With the choice of form made inside each fold too (each bed predicted by the form chosen from the other beds alone, so that the choice does not see it), the LOBO RMSE of Q is {:.4e} kg/m/s ({:.1} % of the RMS of Q); {switched} of {} folds chose another form than {}.\n",
+                sel.rmse_kg_m_s,
+                100.0 * sel.relative_rmse,
+                sel.folds.len(),
+                chosen.candidate.name
+            );
+        }
         for (i, (bed, fold)) in p.beds.iter().zip(&l.folds).enumerate() {
             let b = &bed.inputs;
             let own = parameterise::own_coefficient(&form, bed)

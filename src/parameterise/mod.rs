@@ -50,6 +50,9 @@
 //! prediction of unseen beds only adds risk outside the table), and among
 //! equals the first in [`CANDIDATES`]; on exact data (LOBO RMSE below 10⁻⁶
 //! of the RMS of Q) every such candidate ties.
+//! The chosen form's LOBO RMSE is the least of several and so optimistic;
+//! [`selection_lobo`] cross-validates the choice as well (each bed predicted
+//! by the form chosen on the other beds alone).
 //!
 //! **e**, the bonds' raise of the flux coefficient, is free only in the
 //! `_cohesive` candidates and only when φ/(ρ_p g⟨d⟩⁴) takes two values or

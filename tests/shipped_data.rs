@@ -123,12 +123,14 @@ fn run_on_shipped_table(command: &str, tables: &[&str], args: &[&str]) -> tempfi
 }
 
 /// The shipped LES table: the 27 cases of the reference study
-/// (`les-table-long`) and the fourth cohesion run in a sweep of its own
-/// (`les-bonds-long`), read as one.
-const LES_TABLES: [&str; 3] = [
+/// (`les-table-long`), the fourth cohesion (`les-bonds-long`), the bonded
+/// beds at u* = 0.6 (`les-cohesion-u06-long`) and the third sorting
+/// (`les-sorting-long`), each run in a sweep of its own, read as one.
+const LES_TABLES: [&str; 4] = [
     "data/les-table-long/table.csv",
     "data/les-bonds-long/table.csv",
     "data/les-cohesion-u06-long/table.csv",
+    "data/les-sorting-long/table.csv",
 ];
 
 /// `fit` of each shipped table gives its shipped coefficients byte for byte:

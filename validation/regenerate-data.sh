@@ -4,8 +4,8 @@
 #                                               # LES grids (minutes on 2 cores)
 #   bash validation/regenerate-data.sh --les    # also starts the LES sweeps in the background
 #                                               # (hours on 2 cores; resumable: rerun to continue)
-# The LES products (les-table-long, les-bonds-long, les-fit, les-parameterisation)
-# are remade from the LES cases finished so far either way.
+# The LES products (les-table-long, les-bonds-long, les-cohesion-u06-long, les-sorting-long, les-fit,
+# les-parameterisation) are remade from the LES cases finished so far either way.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release
@@ -24,6 +24,8 @@ $bin sweep validation/sweeps/column-bonds-on-les-grid.toml --out data/column-bon
 rm -rf data/column-cohesion-u06-on-les-grid
 $bin sweep validation/sweeps/column-cohesion-u06-on-les-grid.toml \
   --out data/column-cohesion-u06-on-les-grid
+rm -rf data/column-sorting-on-les-grid
+$bin sweep validation/sweeps/column-sorting-on-les-grid.toml --out data/column-sorting-on-les-grid
 rm -rf data/column-resolution
 $bin sweep validation/sweeps/column-resolution.toml --out data/column-resolution
 rm -rf data/column-time-scale
@@ -76,13 +78,16 @@ $bin calibrate data/column-calibration-table/les-table.csv \
 # records (seconds; data/les-table and data/les-bonds are run by
 # validation/les-sweep-background.sh), and fitted as one table: the 27 cases
 # of the reference study, the fourth cohesion (validation/sweeps/
-# les-bonds.toml) and the bonded beds at u* = 0.6 (validation/sweeps/
-# les-cohesion-u06.toml). --partial: a case still running is left out.
-rm -rf data/les-table-long data/les-bonds-long data/les-cohesion-u06-long
+# les-bonds.toml), the bonded beds at u* = 0.6 (validation/sweeps/
+# les-cohesion-u06.toml) and the third sorting (validation/sweeps/
+# les-sorting.toml). --partial: a case still running is left out.
+rm -rf data/les-table-long data/les-bonds-long data/les-cohesion-u06-long data/les-sorting-long
 $bin merge data/les-table --out data/les-table-long --partial --window auto
 $bin merge data/les-bonds --out data/les-bonds-long --partial --window auto
 $bin merge data/les-cohesion-u06 --out data/les-cohesion-u06-long --partial --window auto
-les_tables="data/les-table-long/table.csv data/les-bonds-long/table.csv data/les-cohesion-u06-long/table.csv"
+$bin merge data/les-sorting --out data/les-sorting-long --partial --window auto
+les_tables="data/les-table-long/table.csv data/les-bonds-long/table.csv data/les-cohesion-u06-long/table.csv
+  data/les-sorting-long/table.csv"
 rm -rf data/les-fit data/les-parameterisation
 # shellcheck disable=SC2086 # les_tables is a list of paths
 $bin fit $les_tables --out data/les-fit
@@ -95,6 +100,8 @@ if [ "${1:-}" = "--les" ]; then
   OUT=data/les-bonds SWEEP=validation/sweeps/les-bonds.toml RAYON_NUM_THREADS=1 \
     bash validation/les-sweep-background.sh
   OUT=data/les-cohesion-u06 SWEEP=validation/sweeps/les-cohesion-u06.toml RAYON_NUM_THREADS=1 \
+    bash validation/les-sweep-background.sh
+  OUT=data/les-sorting SWEEP=validation/sweeps/les-sorting.toml RAYON_NUM_THREADS=1 \
     bash validation/les-sweep-background.sh
   echo "LES sweeps running in the background; when they end, rerun this script (without --les)"
 fi

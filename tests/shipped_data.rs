@@ -133,6 +133,85 @@ const LES_TABLES: [&str; 4] = [
     "data/les-sorting-long/table.csv",
 ];
 
+/// The column on the LES's grid for every case of [`LES_TABLES`], in the same
+/// order of sweeps.
+const COLUMN_ON_LES_GRID_TABLES: [&str; 4] = [
+    "data/column-on-les-grid",
+    "data/column-bonds-on-les-grid",
+    "data/column-cohesion-u06-on-les-grid",
+    "data/column-sorting-on-les-grid",
+];
+
+/// `saltation report LES COLUMN --out TMP` from the repository root; its
+/// report.md's section "LES against column, every case".
+fn les_against_column_section(les: &str, column: &str) -> String {
+    let out = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_saltation"))
+        .current_dir(root())
+        .args(["report", les, column, "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.path().join("report.md")).unwrap();
+    let start = md
+        .find("LES against column, every case")
+        .expect("the section");
+    let section = &md[start..];
+    section[..section[1..].find("\n## ").map_or(section.len(), |i| i + 1)].to_string()
+}
+
+/// The report of the shipped LES tables against the column on their grid
+/// (each side read as one table, `A+B+C+D`) has a row for every LES case,
+/// each paired with a column Q, and its RMS counts them all; without the
+/// column's sorting table, the two cases it holds are named as unpaired.
+#[test]
+fn the_report_of_the_shipped_les_tables_pairs_every_case_with_the_column() {
+    let les_cases: usize = LES_TABLES
+        .iter()
+        .map(|t| {
+            let text = std::fs::read_to_string(root().join(t)).unwrap();
+            text.lines()
+                .skip(1)
+                .filter(|l| !l.trim().is_empty())
+                .count()
+        })
+        .sum();
+    let dir = |t: &str| t.trim_end_matches("/table.csv").to_string();
+    let les = LES_TABLES.map(dir).join("+");
+    let column = COLUMN_ON_LES_GRID_TABLES.join("+");
+    let section = les_against_column_section(&les, &column);
+    let rows: Vec<&str> = section.lines().filter(|l| l.starts_with("| 0.")).collect();
+    assert_eq!(rows.len(), les_cases, "{section}");
+    for r in &rows {
+        let cells: Vec<&str> = r.split('|').map(str::trim).collect();
+        let q_column: f64 = cells[7]
+            .parse()
+            .unwrap_or_else(|_| panic!("no column Q: {r}"));
+        assert!(q_column > 0.0, "{r}");
+    }
+    assert!(
+        section.contains(&format!("RMS over {les_cases} cases: ΔQ")),
+        "{section}"
+    );
+    assert!(!section.contains("have no row"), "{section}");
+
+    let without_sorting = COLUMN_ON_LES_GRID_TABLES[..3].join("+");
+    let section = les_against_column_section(&les, &without_sorting);
+    let paired = section.lines().filter(|l| l.starts_with("| 0.")).count();
+    assert_eq!(paired, les_cases - 2, "{section}");
+    let unpaired = section
+        .lines()
+        .find(|l| l.starts_with("2 LES case(s) have no row in this column table"))
+        .unwrap_or_else(|| panic!("{section}"));
+    for u in ["u* = 0.40", "u* = 0.80"] {
+        assert!(
+            unpaired.contains(&format!("{u}, ⟨d⟩ = 200 µm, σ_d = 150 µm, φ = 0e0 J")),
+            "{unpaired}"
+        );
+    }
+}
+
 /// `fit` of each shipped table gives its shipped coefficients byte for byte:
 /// the column table and the LES tables.
 #[test]

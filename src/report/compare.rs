@@ -58,10 +58,25 @@ pub struct CaseComparison {
     pub les_steady: Option<bool>,
 }
 
+/// An LES case that a column table holds no row for (its column table, then
+/// u*, ⟨d⟩, σ_d, φ): the report names it rather than leave it out silently.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnpairedCase {
+    pub column_table: String,
+    pub key: [f64; 4],
+}
+
 /// Every LES row of the sweep tables paired with the column row of the same
 /// bed and u* from each column table given: grouped by column table (in the
 /// order given), each group in the order of the LES tables.
 pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
+    case_comparison_and_unpaired(sweeps).0
+}
+
+/// [`case_comparison`], and the LES cases each column table has no row for.
+pub fn case_comparison_and_unpaired(
+    sweeps: &[SweepData],
+) -> (Vec<CaseComparison>, Vec<UnpairedCase>) {
     struct Row {
         key: [f64; 4],
         model: String,
@@ -97,6 +112,7 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
         }
     }
     let mut out = Vec::new();
+    let mut unpaired = Vec::new();
     for table in column_tables {
         for l in rows.iter().filter(|r| r.model == "les") {
             let same: Vec<&Row> = rows
@@ -125,10 +141,15 @@ pub fn case_comparison(sweeps: &[SweepData]) -> Vec<CaseComparison> {
                     les_q_se: l.q_se,
                     les_steady: l.steady,
                 });
+            } else {
+                unpaired.push(UnpairedCase {
+                    column_table: table.to_string(),
+                    key: l.key,
+                });
             }
         }
     }
-    out
+    (out, unpaired)
 }
 
 /// Whether two heights agree within 5 % (the same grid node in both models).

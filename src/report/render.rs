@@ -3,7 +3,8 @@
 
 use super::checks::reference_checks;
 use super::compare::{
-    case_comparison, comparison_tables, model_comparison, rel, resolution_study, CaseComparison,
+    case_comparison_and_unpaired, comparison_tables, model_comparison, rel, resolution_study,
+    CaseComparison,
 };
 use super::plots::figures;
 use super::{bed_label, parameterisation, Report, RunData, SweepData};
@@ -66,7 +67,7 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
         }
         let _ = writeln!(md, "\n(Δ: LES relative to column.)\n");
     }
-    let cases = case_comparison(sweeps);
+    let (cases, unpaired) = case_comparison_and_unpaired(sweeps);
     if !cases.is_empty() {
         let _ = writeln!(md, "## LES against column, every case\n\nEvery LES row of the sweep tables against the column row of the same bed and u*, from each column table given (a column table on the LES's vertical grid, e.g. `validation/sweeps/column-on-les-grid.toml`, separates what the grid does from what the models do). u*,eq is each model's own u*,s (LES: the wall model at its first node; column: the air stress at the bed); u*,log is κU(z₁)/ln(z₁/z₀) at the LES's first node in both, the like-for-like definition; where the two tables took it at different heights (an LES on a finer grid against a column's fixed 1.53 cm) Δu*,log is \"–\" and left out of its RMS. A column table holding one case on several grids (`column.first_cell`) pairs each LES row with its row on the LES's own grid. Δ: column relative to LES. Where grains carry most of the stress, u*,eq magnifies small differences: with the steady bed balance ρu*,eq² + τ_g = ρu*², the grains' share of the imposed stress is 1 − (u*,eq/u*)², and δu*,eq/u*,eq = −A δτ_g/τ_g with A = ½ (1 − s)/s at the air's share s (the LES's here); Δshare is the column's grain share less the LES's, in percentage points of ρu*². se(Q) LES is the standard error of the LES's Q relative to it, where its table has one (a table re-averaged over whole records, `saltation merge --window`): a ΔQ within about twice it is not a measured difference. An LES Q marked † is from a case its table calls not steady.\n");
         for table in comparison_tables(&cases) {
@@ -146,6 +147,27 @@ pub fn build(runs: &[RunData], sweeps: &[SweepData]) -> Report {
                 100.0 * (se / n).sqrt(),
                 100.0 * (ss / n).sqrt(),
             );
+            let missing: Vec<String> = unpaired
+                .iter()
+                .filter(|u| u.column_table == table)
+                .map(|u| {
+                    format!(
+                        "u* = {:.2}, ⟨d⟩ = {:.0} µm, σ_d = {:.0} µm, φ = {:e} J",
+                        u.key[0],
+                        u.key[1] * 1e6,
+                        u.key[2] * 1e6,
+                        u.key[3]
+                    )
+                })
+                .collect();
+            if !missing.is_empty() {
+                let _ = writeln!(
+                    md,
+                    "{} LES case(s) have no row in this column table (on the LES's own grid, where it holds several) and are not in it or its RMS: {}.\n",
+                    missing.len(),
+                    missing.join("; ")
+                );
+            }
         }
     }
     let resolution = resolution_study(sweeps);

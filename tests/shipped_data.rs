@@ -71,6 +71,13 @@ fn a_rerun_reproduces_shipped_column_rows_bit_for_bit() {
     for index in [1usize, 40] {
         shipped.rerun(&shipped.sweep.cases[index]);
     }
+    // The calibrated column (the fitted flow.turbulence_intensity, set in the
+    // sweep file) on the LES's grid: φ = 10⁻¹⁰ J at u* = 0.6.
+    let calibrated = ShippedSweep::load(
+        "column-calibrated-new-cases-on-les-grid.toml",
+        "data/column-calibrated-new-cases-on-les-grid/table.csv",
+    );
+    calibrated.rerun(&calibrated.sweep.cases[2]);
 }
 
 /// The shipped study of the grains' Lagrangian time scale

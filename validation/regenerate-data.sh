@@ -26,6 +26,11 @@ $bin sweep validation/sweeps/column-cohesion-u06-on-les-grid.toml \
   --out data/column-cohesion-u06-on-les-grid
 rm -rf data/column-sorting-on-les-grid
 $bin sweep validation/sweeps/column-sorting-on-les-grid.toml --out data/column-sorting-on-les-grid
+# The calibrated column on the eight LES cases its fit never saw (α of
+# data/column-calibration-table, set in the sweep file).
+rm -rf data/column-calibrated-new-cases-on-les-grid
+$bin sweep validation/sweeps/column-calibrated-new-cases-on-les-grid.toml \
+  --out data/column-calibrated-new-cases-on-les-grid
 rm -rf data/column-resolution
 $bin sweep validation/sweeps/column-resolution.toml --out data/column-resolution
 rm -rf data/column-time-scale

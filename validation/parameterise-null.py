@@ -40,6 +40,8 @@ import tempfile
 
 
 def load_export(directory):
+    # Importing the export must leave no __pycache__ beside the shipped file.
+    sys.dont_write_bytecode = True
     path = os.path.join(directory, "saltation_flux.py")
     spec = importlib.util.spec_from_file_location("export", path)
     module = importlib.util.module_from_spec(spec)

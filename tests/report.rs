@@ -442,6 +442,19 @@ fn sweeps_joined_by_plus_are_parameterised_as_one_table() {
     let md = |n: &str| std::fs::read_to_string(dir.path().join(n).join("report.md")).unwrap();
     let (joined_md, whole_md) = (md("joined"), md("whole"));
     let section = md_section(&joined_md, "Closed forms across beds: first + second");
+    // Every bed has more u* than the per-bed Durán law's two constants, so s
+    // pools them all and s / per-bed RMSE is √(n / (n − 2 × beds)) exactly:
+    // the least the target's ratio can be expected to be for independent noise.
+    let beds: std::collections::BTreeSet<String> = rows
+        .iter()
+        .map(|r| r.split(',').skip(2).take(3).collect::<Vec<_>>().join(","))
+        .collect();
+    let n = rows.len() as f64;
+    let floor = (n / (n - 2.0 * beds.len() as f64)).sqrt();
+    assert!(
+        section.contains(&format!("s / per-bed RMSE = {floor:.2} ")),
+        "{floor} {section}"
+    );
     assert_eq!(
         section,
         md_section(&whole_md, "Closed forms across beds: column-sweep")

@@ -83,7 +83,7 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
     if let Some(l) = &chosen.lobo {
         let _ = writeln!(
             md,
-            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).{}{}\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\nThe flux coefficient of a bed is the closed form's (C; C (1 + e √x) for a `_cohesive` form, C (1 + s σ_d/⟨d⟩) for the `_sorted` one, their product for the `_cohesive_sorted` one); the bed's own is the C that fits its Q alone with the closed form's threshold.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | flux coefficient: closed form / bed's own | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|---|",
+            "\nLOBO RMSE of Q {:.4e} kg/m/s ({:.1} % of the RMS of Q); the per-bed fits of the same law {}; ratio {} (target ≤ {}).{}{}\n\nu*,eq at 0.4 is the table's threshold of each bed; in a form fitted jointly to Q, u*,it is the flux law's effective threshold and need not equal it.\n\nThe flux coefficient of a bed is the closed form's (C; C (1 + e √x) for a `_cohesive` form, C (1 + s σ_d/⟨d⟩) for the `_sorted` one, C (1 + e √x)(1 + s (σ_d/⟨d⟩)²) for the `_cohesive_sorted` one); the bed's own is the C that fits its Q alone with the closed form's threshold.\n\n| bed left out | ⟨d⟩ [µm] | σ_d [µm] | φ [J] | u*,eq at 0.4, table [m/s] | u*,it of the closed form [m/s] | flux coefficient: closed form / bed's own | LOBO RMSE of Q [kg/m/s] |\n|---|---|---|---|---|---|---|---|",
             l.rmse_kg_m_s,
             100.0 * l.relative_rmse,
             l.per_bed_fit_rmse_kg_m_s
@@ -92,7 +92,13 @@ fn write_section(md: &mut String, name: &str, p: &Parameterisation) {
                 .map_or("-".to_string(), |r| format!("{r:.2}")),
             parameterise::TARGET_RATIO,
             match (l.per_bed_residual_se_kg_m_s, l.ratio_to_per_bed_residual_se) {
-                (Some(se), Some(r)) => format!(" Counted per degree of freedom (beds with more u* than the law's constants), the per-bed fits leave a residual standard error of {se:.4e} kg/m/s; LOBO RMSE / that = {r:.2}."),
+                (Some(se), Some(r)) => {
+                    let floor = l
+                        .per_bed_fit_rmse_kg_m_s
+                        .filter(|rmse| *rmse > 0.0)
+                        .map_or(String::new(), |rmse| format!(" Where that scatter is independent noise, even an exact closed form predicts a left-out bed no better than about it, so the first ratio cannot be expected below about s / per-bed RMSE = {:.2} (`validation/parameterise-null.py` gives its distribution on a table's own design).", se / rmse));
+                    format!(" Counted per degree of freedom (beds with more u* than the law's constants), the per-bed fits leave a residual standard error s of {se:.4e} kg/m/s; LOBO RMSE / s = {r:.2}.{floor}")
+                }
                 _ => " The per-bed fits' residual standard error is not known: no bed has more u* than the per-bed law has constants, or such a bed's per-bed fit failed.".to_string(),
             },
             match (l.rms_in_standard_errors, fit.rms_in_standard_errors) {

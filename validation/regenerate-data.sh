@@ -91,6 +91,10 @@ $bin merge data/les-table --out data/les-table-long --partial --window auto
 $bin merge data/les-bonds --out data/les-bonds-long --partial --window auto
 $bin merge data/les-cohesion-u06 --out data/les-cohesion-u06-long --partial --window auto
 $bin merge data/les-sorting --out data/les-sorting-long --partial --window auto
+# The near-bed resolution study with light parcels (validation/sweeps/
+# les-resolution-light.toml), re-averaged the same way.
+rm -rf data/les-resolution-light-long
+$bin merge data/les-resolution-light --out data/les-resolution-light-long --partial --window auto
 les_tables="data/les-table-long/table.csv data/les-bonds-long/table.csv data/les-cohesion-u06-long/table.csv
   data/les-sorting-long/table.csv"
 rm -rf data/les-fit data/les-parameterisation
@@ -108,5 +112,7 @@ if [ "${1:-}" = "--les" ]; then
     bash validation/les-sweep-background.sh
   OUT=data/les-sorting SWEEP=validation/sweeps/les-sorting.toml RAYON_NUM_THREADS=1 \
     bash validation/les-sweep-background.sh
+  OUT=data/les-resolution-light SWEEP=validation/sweeps/les-resolution-light.toml \
+    RAYON_NUM_THREADS=1 bash validation/les-sweep-background.sh
   echo "LES sweeps running in the background; when they end, rerun this script (without --les)"
 fi

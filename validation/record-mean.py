@@ -2,11 +2,11 @@
 """Means of a run's record from T0 to its end, with batch-means standard errors:
 for a run directory, what `saltation merge --window T0` does for a sweep's cases.
 
-    python3 validation/record-mean.py RUN/timeseries.csv [--from T0 ...] [--batch B]
-    (standard library only; defaults: T0 = 0, B = 30 s)
+    python3 validation/record-mean.py RUN/timeseries.csv [--from T0 ...] [--to T1] [--batch B]
+    (standard library only; defaults: T0 = 0, T1 = the record's end, B = 30 s)
 
 For each T0: the mean of Q, u*,s, u*,log and mass aloft over the samples with
-t >= T0, and the standard error of each mean by batch means (Flyvbjerg &
+T0 <= t < T1 (so that records of different lengths compare over one window), and the standard error of each mean by batch means (Flyvbjerg &
 Petersen 1989): the samples are cut into consecutive blocks of B seconds (the
 last, shorter one dropped), and the standard error is the sample standard
 deviation of the block means over the square root of their number. B must
@@ -47,6 +47,8 @@ def main():
     ap.add_argument("timeseries")
     ap.add_argument("--from", dest="starts", type=float, action="append",
                     help="start of the window, seconds after erosion (repeatable; default 0)")
+    ap.add_argument("--to", type=float, default=math.inf,
+                    help="end of the window, seconds after erosion (default: the record's end)")
     ap.add_argument("--batch", type=float, default=30.0, help="block length [s] (default 30)")
     args = ap.parse_args()
     if not (args.batch > 0.0):
@@ -56,7 +58,9 @@ def main():
         missing = [k for k, _ in KEYS + [("t_s", "")] if k not in (reader.fieldnames or [])]
         if missing:
             sys.exit(f"{args.timeseries}: no column {', '.join(missing)}")
-        rows = list(reader)
+        rows = [r for r in reader if float(r["t_s"]) < args.to]
+    if not rows:
+        sys.exit(f"{args.timeseries}: no sample before --to {args.to:g}")
     times = [float(r["t_s"]) for r in rows]
     print(f"{args.timeseries}: {len(rows)} samples, t = {times[0]:.1f}-{times[-1]:.1f} s; "
           f"blocks of {args.batch:g} s")

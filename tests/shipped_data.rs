@@ -152,14 +152,7 @@ const COLUMN_ON_LES_GRID_TABLES: [&str; 4] = [
 /// `saltation report LES COLUMN --out TMP` from the repository root; its
 /// report.md's section "LES against column, every case".
 fn les_against_column_section(les: &str, column: &str) -> String {
-    let out = tempfile::tempdir().unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_saltation"))
-        .current_dir(root())
-        .args(["report", les, column, "--out"])
-        .arg(out.path())
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = run_on_shipped_table("report", &[les, column], &[]);
     let md = std::fs::read_to_string(out.path().join("report.md")).unwrap();
     let start = md
         .find("LES against column, every case")

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
-"""Means of a run's record from T0 to its end, with batch-means standard errors:
-for a run directory, what `saltation merge --window T0` does for a sweep's cases.
+"""Means of a run's record from T0 to T1, with batch-means standard errors:
+for a run directory, the counterpart of `saltation merge --window T0` for a
+sweep's cases (which counts correlation by the autocorrelation time instead).
 
     python3 validation/record-mean.py RUN/timeseries.csv [--from T0 ...] [--to T1] [--batch B]
     (standard library only; defaults: T0 = 0, T1 = the record's end, B = 30 s)

@@ -52,7 +52,9 @@ enum Command {
         #[arg(long)]
         quiet: bool,
         /// Continue from OUT/checkpoint.bin (written when run.checkpoint_interval > 0;
-        /// with --mpi each rank from its own, on the same rank count).
+        /// with --mpi each rank from its own, on the same rank count). The scene
+        /// must be the checkpoint's, but run.duration may be longer: a finished
+        /// record is then lengthened.
         #[arg(long)]
         resume: bool,
         /// Split the LES over the ranks of an MPI job in z-slabs

@@ -709,6 +709,37 @@ impl Scene {
         Scene::from_toml_str(text, &[]).is_ok_and(|stored| stored.to_toml() == self.to_toml())
     }
 
+    /// Whether a run of this scene may continue a checkpoint whose scene is
+    /// `text`: the same scene ([`Scene::is_described_by`]), or the same but
+    /// for a longer `run.duration`, so that a finished record can be
+    /// lengthened afterwards (a slow swing that a first record turned out too
+    /// short for) without redoing what it holds. Nothing else a run computes
+    /// reads `run.duration` — only the reporting interval of progress — so
+    /// the lengthened run is the longer run. `Err` says, in a sentence, why not.
+    pub fn may_continue(&self, text: &str) -> Result<(), String> {
+        const ANOTHER: &str = "the checkpoint belongs to another scene (scene.toml differs); run without --resume or with the original scene";
+        let Ok(stored) = Scene::from_toml_str(text, &[]) else {
+            return Err(ANOTHER.into());
+        };
+        let mine = self.to_toml();
+        if stored.to_toml() == mine {
+            return Ok(());
+        }
+        let mut lengthened = stored.clone();
+        lengthened.run.duration = self.run.duration;
+        if lengthened.to_toml() != mine {
+            return Err(ANOTHER.into());
+        }
+        if self.run.duration < stored.run.duration {
+            return Err(format!(
+                "run.duration = {} s is shorter than the checkpointed run's {} s: a resumed run may lengthen its record, never shorten it (run without --resume for a shorter run)",
+                spec::fmt_num(self.run.duration),
+                spec::fmt_num(stored.run.duration)
+            ));
+        }
+        Ok(())
+    }
+
     fn from_tree(tree: Table) -> Result<Scene, SceneError> {
         let scene: Scene = Value::Table(tree)
             .try_into()

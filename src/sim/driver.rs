@@ -1093,11 +1093,9 @@ fn run_simulation_primed<F: Flow>(
     };
     if let Some(bytes) = resume {
         let (state, flow_bytes) = checkpoint::decode(&bytes)?;
-        if !scene.is_described_by(&state.scene) {
-            return Err(SimError::Checkpoint(
-                "the checkpoint belongs to another scene (scene.toml differs); run without --resume or with the original scene".into(),
-            ));
-        }
+        scene
+            .may_continue(&state.scene)
+            .map_err(SimError::Checkpoint)?;
         sim.flow.restore_state(flow_bytes)?;
         checkpoint::check_restored_flow(&sim.flow, &heights)?;
         sim.restore(state.sim);
@@ -1380,6 +1378,42 @@ mod tests {
                 assert_eq!(sa.sim.time, sb.sim.time);
             }
         }
+    }
+
+    #[test]
+    fn a_finished_record_lengthened_on_resume_is_the_longer_run_bit_for_bit() {
+        let long = scene();
+        let short = long
+            .with_overrides(&["run.duration=1".to_string()])
+            .unwrap();
+        let (reference, _) = run(&long, None);
+        let (first, saved) = run(&short, None);
+        assert_ne!(first, reference);
+        // 1.5 s of run clock, a checkpoint every 0.4 s: the last at 1.2 s,
+        // in the record's last window; resumed with the longer duration.
+        assert_eq!(saved.len(), 3);
+        let (lengthened, _) = run(&long, Some(saved[2].clone()));
+        assert_eq!(lengthened, reference);
+        // A shorter duration, or any other key changed, is refused in one line.
+        let shorter = long
+            .with_overrides(&["run.duration=0.8".to_string()])
+            .unwrap();
+        let Err(e) = run_scene_with_callbacks(&shorter, Vec::new(), Some(saved[2].clone())) else {
+            panic!("a shorter record is refused");
+        };
+        let e = e.to_string();
+        assert!(
+            e.contains("run.duration = 0.8 s is shorter than the checkpointed run's 1 s"),
+            "{e}"
+        );
+        let other = long
+            .with_overrides(&["forcing.u_star=0.6".to_string()])
+            .unwrap();
+        let Err(e) = run_scene_with_callbacks(&other, Vec::new(), Some(saved[2].clone())) else {
+            panic!("another scene is refused");
+        };
+        let e = e.to_string();
+        assert!(e.contains("belongs to another scene"), "{e}");
     }
 
     #[test]

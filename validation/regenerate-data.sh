@@ -33,6 +33,8 @@ $bin sweep validation/sweeps/column-calibrated-new-cases-on-les-grid.toml \
   --out data/column-calibrated-new-cases-on-les-grid
 rm -rf data/column-resolution
 $bin sweep validation/sweeps/column-resolution.toml --out data/column-resolution
+rm -rf data/column-resolution-u08
+$bin sweep validation/sweeps/column-resolution-u08.toml --out data/column-resolution-u08
 rm -rf data/column-time-scale
 $bin sweep validation/sweeps/column-time-scale.toml --out data/column-time-scale
 # The column calibrated against the LES cases finished so far (each dir's

@@ -49,14 +49,15 @@ def read(path):
     return times, {k: [float(r[k]) for r in rows] for k, _, _ in KEYS}
 
 
-def parse_window(text, end):
+def parse_window(text, end, spacing):
     try:
         a, b = text.split(":")
         t0 = float(a) if a else 0.0
         t1 = float(b) if b else end
     except ValueError:
         sys.exit(f"--window {text}: expected T0:T1 in seconds (T1 may be empty: the common end)")
-    if not (0.0 <= t0 < t1 <= end + 1e-9):
+    # A record's last sample falls a little short of its nominal end.
+    if not (0.0 <= t0 < t1 <= end + spacing):
         sys.exit(f"--window {text}: needs 0 <= T0 < T1 <= {end:.1f} s (the shortest record's end)")
     return t0, t1
 
@@ -92,10 +93,11 @@ def main():
             sys.exit(f"{path}: no such file (level {label})")
         levels.append((label, path, *read(path)))
     end = min(times[-1] for _, _, times, _ in levels)
+    spacing = max(times[-1] - times[-2] for _, _, times, _ in levels if len(times) > 1)
     for label, path, times, _ in levels:
         print(f"{label}: {path}, {len(times)} samples, t = {times[0]:.1f}-{times[-1]:.1f} s")
     for w in args.window or [f"0:{end}"]:
-        t0, t1 = parse_window(w, end)
+        t0, t1 = parse_window(w, end, spacing)
         print(f"\n### window {t0:g}-{t1:g} s, blocks of {', '.join(f'{b:g}' for b in batches)} s\n")
         print("| level | " + " | ".join(
             f"{name} ± se ({'/'.join(f'{b:g}' for b in batches)} s)" for _, name, _ in KEYS)

@@ -1383,11 +1383,12 @@ mod tests {
     #[test]
     fn a_finished_record_lengthened_on_resume_is_the_longer_run_bit_for_bit() {
         let long = scene();
-        let short = long
-            .with_overrides(&["run.duration=1".to_string()])
-            .unwrap();
+        let with = |key: &str| {
+            long.with_overrides(&[key.to_string()])
+                .expect("a valid override")
+        };
         let (reference, _) = run(&long, None);
-        let (first, saved) = run(&short, None);
+        let (first, saved) = run(&with("run.duration=1"), None);
         assert_ne!(first, reference);
         // 1.5 s of run clock, a checkpoint every 0.4 s: the last at 1.2 s,
         // in the record's last window; resumed with the longer duration.
@@ -1395,24 +1396,20 @@ mod tests {
         let (lengthened, _) = run(&long, Some(saved[2].clone()));
         assert_eq!(lengthened, reference);
         // A shorter duration, or any other key changed, is refused in one line.
-        let shorter = long
-            .with_overrides(&["run.duration=0.8".to_string()])
-            .unwrap();
-        let Err(e) = run_scene_with_callbacks(&shorter, Vec::new(), Some(saved[2].clone())) else {
-            panic!("a shorter record is refused");
+        let refusal = |scene: &Scene| match run_scene_with_callbacks(
+            scene,
+            Vec::new(),
+            Some(saved[2].clone()),
+        ) {
+            Ok(_) => panic!("resumed a checkpoint of another scene"),
+            Err(e) => e.to_string(),
         };
-        let e = e.to_string();
+        let e = refusal(&with("run.duration=0.8"));
         assert!(
             e.contains("run.duration = 0.8 s is shorter than the checkpointed run's 1 s"),
             "{e}"
         );
-        let other = long
-            .with_overrides(&["forcing.u_star=0.6".to_string()])
-            .unwrap();
-        let Err(e) = run_scene_with_callbacks(&other, Vec::new(), Some(saved[2].clone())) else {
-            panic!("another scene is refused");
-        };
-        let e = e.to_string();
+        let e = refusal(&with("forcing.u_star=0.6"));
         assert!(e.contains("belongs to another scene"), "{e}");
     }
 

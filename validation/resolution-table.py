@@ -19,7 +19,11 @@ Petersen): the laptop LES's Q swings with a period of about 130 s, so short
 blocks hold correlated halves of one swing and understate the error. The
 change between levels takes the larger (longest-block) error of each, as
 independent records (each level is its own run): se(r)/r is the root sum of
-squares of the two relative errors.
+squares of the two relative errors. Beside the block errors, Q gets the
+error that `saltation merge --window auto` would give (docs/model.md §7.5a:
+Sokal's integrated autocorrelation time with the window W >= 5 tau,
+`stats::record::autocorrelation_time`), on 0.5 s means of the samples as a
+sweep's series stores them; marked * where Sokal's window did not close.
 """
 import argparse
 import csv
@@ -62,6 +66,35 @@ def parse_window(text, end, spacing):
     return t0, t1
 
 
+SERIES_INTERVAL = 0.5  # s, a sweep's stored series (merge reads these)
+SOKAL_WINDOW = 5.0
+
+
+def sokal_se(times, values, t0):
+    """(standard error, closed) of the mean by Sokal's autocorrelation time,
+    as stats::record does, on SERIES_INTERVAL means of the samples."""
+    bins = {}
+    for t, v in zip(times, values):
+        bins.setdefault(int((t - t0) // SERIES_INTERVAL), []).append(v)
+    x = [sum(b) / len(b) for _, b in sorted(bins.items())]
+    n = len(x)
+    if n < 4:
+        return None
+    mean = sum(x) / n
+    c0 = sum((v - mean) ** 2 for v in x) / n
+    if c0 == 0.0:
+        return 0.0, True
+    tau, closed = 0.5, False
+    for lag in range(1, n // 2):
+        tau += sum((x[i] - mean) * (x[i + lag] - mean) for i in range(n - lag)) / n / c0
+        if lag >= SOKAL_WINDOW * tau:
+            closed = True
+            break
+    tau = max(tau, 0.5)
+    sd = math.sqrt(sum((v - mean) ** 2 for v in x) / (n - 1))
+    return sd * math.sqrt(2.0 * tau / n), closed
+
+
 def window_stats(times, values, t0, t1, batches):
     sel = [(t, v) for t, v in zip(times, values) if t0 <= t < t1]
     ts = [t for t, _ in sel]
@@ -101,8 +134,8 @@ def main():
         print(f"\n### window {t0:g}-{t1:g} s, blocks of {', '.join(f'{b:g}' for b in batches)} s\n")
         print("| level | " + " | ".join(
             f"{name} ± se ({'/'.join(f'{b:g}' for b in batches)} s)" for _, name, _ in KEYS)
-            + " | ΔQ from the level before |")
-        print("|---" * (len(KEYS) + 2) + "|")
+            + " | se(Q), autocorrelation | ΔQ from the level before |")
+        print("|---" * (len(KEYS) + 3) + "|")
         before = None
         for label, _, times, series in levels:
             cells = []
@@ -114,6 +147,9 @@ def main():
                 if key == "Q_kg_m_s":
                     known = [e[1] for e in errs if e is not None]
                     q = (mean, max(known) if known else math.nan)
+            sel = [(t, v) for t, v in zip(times, series["Q_kg_m_s"]) if t0 <= t < t1]
+            r = sokal_se([t for t, _ in sel], [v for _, v in sel], t0)
+            cells.append("–" if r is None else f"{r[0]:.2g}{'' if r[1] else '*'}")
             if before is None:
                 change = "–"
             else:

@@ -95,16 +95,15 @@ def sokal_se(times, values, t0):
     return sd * math.sqrt(2.0 * tau / n), closed
 
 
-def window_stats(times, values, t0, t1, batches):
+def in_window(times, values, t0, t1):
+    """The samples with t0 <= t < t1, as (times, values)."""
     sel = [(t, v) for t, v in zip(times, values) if t0 <= t < t1]
-    ts = [t for t, _ in sel]
-    vs = [v for _, v in sel]
-    out = []
-    for b in batches:
-        r = batch_mean(ts, vs, t0, b)
-        out.append(None if r is None else r)
-    mean = sum(vs) / len(vs)
-    return mean, out
+    return [t for t, _ in sel], [v for _, v in sel]
+
+
+def window_stats(times, values, t0, t1, batches):
+    ts, vs = in_window(times, values, t0, t1)
+    return sum(vs) / len(vs), [batch_mean(ts, vs, t0, b) for b in batches]
 
 
 def main():
@@ -147,8 +146,7 @@ def main():
                 if key == "Q_kg_m_s":
                     known = [e[1] for e in errs if e is not None]
                     q = (mean, max(known) if known else math.nan)
-            sel = [(t, v) for t, v in zip(times, series["Q_kg_m_s"]) if t0 <= t < t1]
-            r = sokal_se([t for t, _ in sel], [v for _, v in sel], t0)
+            r = sokal_se(*in_window(times, series["Q_kg_m_s"], t0, t1), t0)
             cells.append("–" if r is None else f"{r[0]:.2g}{'' if r[1] else '*'}")
             if before is None:
                 change = "–"

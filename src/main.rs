@@ -9,6 +9,15 @@ use saltation::sim::{self, driver::Progress};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// An LES run's mean step is judged against the grains' response time
+/// (`sim::coarse_step_warning`) once it has taken this many steps and run
+/// [`TIME_TO_JUDGE_THE_STEP_S`] of simulated time (or reached its end): its
+/// first steps are shorter than the developed flow's (a 50 µm bed on the
+/// laptop grid: 0.5 ms at first, 2.5 ms on average over its first 0.3 s).
+const STEPS_TO_JUDGE_THE_STEP: u64 = 20;
+/// See [`STEPS_TO_JUDGE_THE_STEP`] [s].
+const TIME_TO_JUDGE_THE_STEP_S: f64 = 1.0;
+
 /// println! that ignores a closed pipe (`saltation fit ... | head`) instead of panicking.
 macro_rules! say {
     ($($arg:tt)*) => {{
@@ -323,9 +332,15 @@ fn cmd_run(
         }
     }
     check_memory(&scene)?;
-    if let Some(w) = sim::coarse_step_warning(&scene).filter(|_| lead) {
-        eprintln!("warning: {w}");
+    // The column steps by numerics.dt; the LES's CFL and diffusion limits
+    // usually take a much smaller step, so its step is judged once it runs.
+    let step_known_later = sim::driver::resolve_model(&scene) == scene::FlowModel::Les;
+    if !step_known_later {
+        if let Some(w) = sim::coarse_step_warning(&scene, scene.numerics.dt).filter(|_| lead) {
+            eprintln!("warning: {w}");
+        }
     }
+    let step_judged = std::cell::Cell::new(!(step_known_later && lead));
     saltation::io::check_writable(&out)?;
     let resume_bytes = if resume {
         let bytes = std::fs::read(&checkpoint_path)
@@ -366,6 +381,13 @@ fn cmd_run(
         let steps_per_s = (p.steps - s0) as f64 / elapsed;
         // Mean step so far (the LES's CFL step may be below numerics.dt).
         let mean_dt = (p.time - t0) / (p.steps - s0).max(1) as f64;
+        let judged_over = p.time - t0 >= TIME_TO_JUDGE_THE_STEP_S || p.time >= p.duration - mean_dt;
+        if !step_judged.get() && p.steps - s0 >= STEPS_TO_JUDGE_THE_STEP && judged_over {
+            step_judged.set(true);
+            if let Some(w) = sim::coarse_step_warning(&scene, mean_dt) {
+                bar.suspend(|| eprintln!("warning: {w}"));
+            }
+        }
         bar.set_message(format!(
             "t = {:.2} s, {:.0} steps/s, {} parcels, u*s = {:.3} m/s, {}",
             p.time,

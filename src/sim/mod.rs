@@ -417,18 +417,26 @@ pub fn turbulence_needed(scene: &Scene, drag: &DragParams) -> bool {
 /// --set run.duration=6 --set run.window=4 --set run.stop_when_steady=false`).
 pub const COARSE_STEP_RATIO: f64 = 0.2;
 
-/// A one-line warning when `numerics.dt` is coarse for the bed's mean grain
-/// (dt/τ_p above [`COARSE_STEP_RATIO`]), or None.
-pub fn coarse_step_warning(scene: &Scene) -> Option<String> {
+/// A one-line warning when the grain step `dt` [s] is coarse for the bed's
+/// mean grain (dt/τ_p above [`COARSE_STEP_RATIO`]), or None. `dt` is the step
+/// the run takes: `numerics.dt` for the column, and for the LES the mean step
+/// its CFL and diffusion limits leave (often a tenth of `numerics.dt`), which
+/// is known only once the run is under way.
+pub fn coarse_step_warning(scene: &Scene, dt: f64) -> Option<String> {
     let drag = DragParams::from_scene(scene);
     let tau_p = 1.0 / drag.stokes_rate(scene.bed.mean_diameter);
-    let ratio = scene.numerics.dt / tau_p;
+    let ratio = dt / tau_p;
+    let step = if dt < scene.numerics.dt {
+        format!(
+            "the grain step (a mean {dt:.2e} s, numerics.dt = {:e} s capped by the LES's step limits)",
+            scene.numerics.dt
+        )
+    } else {
+        format!("numerics.dt = {dt:e} s")
+    };
     (ratio > COARSE_STEP_RATIO).then(|| {
         format!(
-            "numerics.dt = {:e} s is {:.2} of the response time of the mean grain ({:.2e} s); Q is biased at first order in dt/τ_p (measured: +14 % at 0.26, +62 % at 1.3): for results, use numerics.dt <= {:.1e} s",
-            scene.numerics.dt,
-            ratio,
-            tau_p,
+            "{step} is {ratio:.2} of the response time of the mean grain ({tau_p:.2e} s); Q is biased at first order in dt/τ_p (measured: +14 % at 0.26, +62 % at 1.3): for results, use numerics.dt <= {:.1e} s",
             COARSE_STEP_RATIO * tau_p
         )
     })
@@ -529,4 +537,48 @@ pub fn les_parcel_warning(scene: &Scene) -> Result<Option<String>, SimError> {
         scene.les.ny,
         mass * per_column / MIN_PARCELS_PER_GRID_COLUMN
     )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 50 µm bed (τ_p = 7.7 ms): the default 2 ms step is 0.26 τ_p.
+    fn fine_bed() -> Scene {
+        Scene::default()
+            .with_overrides(&[
+                "bed.mean_diameter=50e-6".to_string(),
+                "bed.min_diameter=10e-6".to_string(),
+            ])
+            .expect("a valid scene")
+    }
+
+    #[test]
+    fn the_coarse_step_warning_judges_the_step_the_run_takes() {
+        let scene = fine_bed();
+        let tau_p = 1.0 / DragParams::from_scene(&scene).stokes_rate(50e-6);
+        let dt = scene.numerics.dt;
+        assert!(dt / tau_p > COARSE_STEP_RATIO, "{}", dt / tau_p);
+        // The column's step is numerics.dt, and the warning names that key.
+        let column = coarse_step_warning(&scene, dt).expect("a coarse step warns");
+        assert!(
+            column.starts_with("numerics.dt = 2e-3 s is 0.26"),
+            "{column}"
+        );
+        // An LES whose limits cap the step is judged on the mean step it
+        // takes: 0.9 of numerics.dt (0.23 τ_p) still warns, and says so;
+        // half of it (0.13 τ_p) does not.
+        let capped = coarse_step_warning(&scene, 0.9 * dt).expect("0.23 τ_p warns");
+        assert!(
+            capped.contains("capped by the LES's step limits"),
+            "{capped}"
+        );
+        assert_eq!(coarse_step_warning(&scene, 0.5 * dt), None);
+        // Just under the bound: no warning, whatever numerics.dt says.
+        assert_eq!(
+            coarse_step_warning(&scene, 0.99 * COARSE_STEP_RATIO * tau_p),
+            None
+        );
+        assert!(coarse_step_warning(&scene, 1.01 * COARSE_STEP_RATIO * tau_p).is_some());
+    }
 }

@@ -35,6 +35,12 @@ rm -rf data/column-resolution
 $bin sweep validation/sweeps/column-resolution.toml --out data/column-resolution
 rm -rf data/column-resolution-u08
 $bin sweep validation/sweeps/column-resolution-u08.toml --out data/column-resolution-u08
+# S2's 100 um bed at 0.8 on the same grids, default and calibrated (α of
+# data/column-calibration-table); about 9 and 1.5 min on two shared cores.
+rm -rf data/column-resolution-d100-u08 data/column-resolution-d100-u08-calibrated
+$bin sweep validation/sweeps/column-resolution-d100-u08.toml --out data/column-resolution-d100-u08
+$bin sweep validation/sweeps/column-resolution-d100-u08.toml \
+  --out data/column-resolution-d100-u08-calibrated --set flow.turbulence_intensity=0.5590169943749475
 rm -rf data/column-time-scale
 $bin sweep validation/sweeps/column-time-scale.toml --out data/column-time-scale
 # The column calibrated against the LES cases finished so far (each dir's

@@ -72,7 +72,7 @@ impl LesFlow {
         }
         w.reals(&self.sgs.c2);
         w.reals(&self.sgs.f_avg);
-        w.reals(&self.particle_source());
+        w.reals(&self.src);
         let flat: Vec<f64> = self
             .stats
             .iter()
@@ -181,7 +181,6 @@ impl LesFlow {
         self.sgs.c2 = c2;
         self.sgs.f_avg = f_avg;
         self.src = src;
-        self.deferred.clear();
         for (s, f) in self.stats.iter_mut().zip(flat.chunks(5)) {
             s.resolved = [f[0], f[1]];
             s.sgs = [f[2], f[3]];

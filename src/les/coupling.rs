@@ -225,8 +225,7 @@ impl Flow for LesFlow {
             sums.settle(0..g.nz, src);
             any
         } else {
-            // Spread by the next step, beside its right-hand side.
-            self.deferred.hold(g, rho, pending, [x, y, z], [fx, fy, fz])
+            spread_forces(g, rho, 0, src, pending, [x, y, z], [fx, fy, fz])
         };
         self.has_src |= any;
     }
@@ -335,80 +334,6 @@ pub(super) fn spread_forces(
             pending[2] += fz[n];
         },
     )
-}
-
-/// Parcel forces handed to the LES but not yet spread onto its nodes (the
-/// float sums of [`spread_forces`]). The serial spreading of a step's forces
-/// then runs on one thread beside the flow's right-hand side, which the
-/// other threads compute and which does not read the source
-/// ([`LesFlow::time_step`](super::LesFlow)), instead of before it with the
-/// other threads idle. The same terms are added in the same order, so the
-/// source is the same bits as when the forces were spread at once.
-#[derive(Default)]
-pub(super) struct DeferredForces {
-    /// A copy of the flow's grid, so that spreading borrows nothing of the
-    /// flow while its right-hand side is computed.
-    grid: Option<Grid>,
-    rho: f64,
-    position: [Vec<f64>; 3],
-    force: [Vec<f64>; 3],
-}
-
-impl DeferredForces {
-    pub(super) fn is_empty(&self) -> bool {
-        self.position[0].is_empty()
-    }
-
-    /// Hold these parcels' forces (after any held before), and add the
-    /// total of those at finite positions to `pending` in the parcels'
-    /// order, as [`spread_forces`] does. Returns whether any will be spread.
-    fn hold(
-        &mut self,
-        g: &Grid,
-        rho: f64,
-        pending: &mut [f64; 3],
-        position: [&[f64]; 3],
-        force: [&[f64]; 3],
-    ) -> bool {
-        if self.grid.is_none() {
-            self.grid = Some(g.clone());
-        }
-        self.rho = rho;
-        let [x, y, z] = position;
-        let mut any = false;
-        for n in 0..x.len() {
-            if x[n].is_finite() && y[n].is_finite() && z[n].is_finite() {
-                for (p, f) in pending.iter_mut().zip(&force) {
-                    *p += f[n];
-                }
-                any = true;
-            }
-        }
-        for c in 0..3 {
-            self.position[c].extend_from_slice(position[c]);
-            self.force[c].extend_from_slice(force[c]);
-        }
-        any
-    }
-
-    /// Add the held forces to `src` (all levels, the LES's layout), as
-    /// [`spread_forces`] would have when they were handed over.
-    pub(super) fn spread_onto(&self, src: &mut [f64]) {
-        if let (Some(g), false) = (&self.grid, self.is_empty()) {
-            let [x, y, z] = &self.position;
-            let [fx, fy, fz] = &self.force;
-            // Their total went to the flow's pending total when held.
-            let mut counted = [0.0; 3];
-            spread_forces(g, self.rho, 0, src, &mut counted, [x, y, z], [fx, fy, fz]);
-        }
-    }
-
-    /// Hold nothing (keeping the storage).
-    pub(super) fn clear(&mut self) {
-        for v in self.position.iter_mut().chain(self.force.iter_mut()) {
-            v.clear();
-        }
-    }
 }
 
 /// The terms of spreading parcel forces onto the staggered nodes with
@@ -813,37 +738,5 @@ mod tests {
             let size: f64 = fc.iter().map(|x| 2.0 * x.abs()).sum();
             assert!((f64::from_bits(*a) - b).abs() <= 1e-15 * size);
         }
-    }
-
-    #[test]
-    fn forces_held_for_the_next_step_spread_to_the_bits_of_spreading_at_once() {
-        let g = Grid::new(16, 8, 24, 1.6, 0.8, 1.0, 1.5);
-        let (mut p, f) = parcels(&g, 2000);
-        // A parcel at a non-finite position is skipped by both.
-        p[2][7] = f64::NAN;
-        let cut = 1234;
-        let mut at_once = vec![0.0; g.nz * 3 * g.plane()];
-        let mut pending_at_once = [0.0; 3];
-        let mut held = DeferredForces::default();
-        let mut pending_held = [0.0; 3];
-        // In two hand-overs, as two calls of `add_particle_forces` would.
-        for r in [0..cut, cut..2000] {
-            let pos = [&p[0][r.clone()], &p[1][r.clone()], &p[2][r.clone()]];
-            let force = [&f[0][r.clone()], &f[1][r.clone()], &f[2][r]];
-            let spread = spread_forces(&g, 1.3, 0, &mut at_once, &mut pending_at_once, pos, force);
-            let will = held.hold(&g, 1.3, &mut pending_held, pos, force);
-            assert_eq!(spread, will);
-        }
-        let mut later = vec![0.0; g.nz * 3 * g.plane()];
-        held.spread_onto(&mut later);
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert!(at_once.iter().any(|&v| v != 0.0), "something was spread");
-        assert_eq!(bits(&later), bits(&at_once));
-        assert_eq!(bits(&pending_held), bits(&pending_at_once));
-        held.clear();
-        assert!(held.is_empty());
-        let mut none = vec![0.0; g.nz * 3 * g.plane()];
-        held.spread_onto(&mut none);
-        assert!(none.iter().all(|&v| v == 0.0));
     }
 }

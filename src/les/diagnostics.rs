@@ -157,7 +157,6 @@ impl LesFlow {
     ///
     /// [`Flow::particle_force_total`]: crate::flow::Flow::particle_force_total
     pub fn particle_source_integral(&self) -> [f64; 3] {
-        let src = self.particle_source();
         let g = &self.grid;
         let pp = g.plane();
         let rho = self.cfg.density;
@@ -172,7 +171,9 @@ impl LesFlow {
                 } else {
                     g.volume_uvp(k)
                 };
-                let s: f64 = src[(k * 3 + c) * pp..(k * 3 + c + 1) * pp].iter().sum();
+                let s: f64 = self.src[(k * 3 + c) * pp..(k * 3 + c + 1) * pp]
+                    .iter()
+                    .sum();
                 *mc += rho * vol * s;
             }
         }

@@ -127,7 +127,7 @@ impl SlabLes {
         // A particle source spread but not yet applied: its planes, and its
         // total counted once, on the lowest rank.
         flow.src
-            .copy_from_slice(&whole.particle_source()[3 * lo * pp..3 * hi * pp]);
+            .copy_from_slice(&whole.src[3 * lo * pp..3 * hi * pp]);
         flow.has_src = whole.has_src;
         flow.pending = if rank == 0 { whole.pending } else { [0.0; 3] };
         flow.dt_prev = whole.dt_prev;

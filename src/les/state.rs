@@ -65,8 +65,6 @@ pub struct LesFlow {
     /// The exact sums the parcels' forces are spread into before they enter
     /// `src` (made at the first spread, so a particle-free flow holds none).
     pub(super) force_sums: Option<super::coupling::ForceSums>,
-    /// Float-sum forces to spread onto `src` at the next step.
-    pub(super) deferred: super::coupling::DeferredForces,
     pub(super) pending: [f64; 3],
     pub(super) has_src: bool,
     /// The levels whose values this flow answers for (local indices): every
@@ -171,7 +169,6 @@ impl LesFlow {
             mean_ustar: 0.0,
             src: vec![0.0; nz * 3 * pp],
             force_sums: None,
-            deferred: Default::default(),
             pending: [0.0; 3],
             has_src: false,
             owned: 0..nz,
@@ -519,18 +516,6 @@ impl LesFlow {
         );
     }
 
-    /// The particle source the next step applies: `src` with the forces
-    /// still held for spreading ([`super::coupling::DeferredForces`]).
-    pub(super) fn particle_source(&self) -> std::borrow::Cow<'_, [f64]> {
-        if self.deferred.is_empty() {
-            std::borrow::Cow::Borrowed(&self.src)
-        } else {
-            let mut src = self.src.clone();
-            self.deferred.spread_onto(&mut src);
-            std::borrow::Cow::Owned(src)
-        }
-    }
-
     /// The particle source has entered the state: clear its bookkeeping.
     pub(super) fn source_applied(&mut self) {
         self.has_src = false;
@@ -598,18 +583,7 @@ impl LesFlow {
     /// [`Flow::step`]: crate::flow::Flow::step
     pub(super) fn time_step(&mut self, dt: f64) -> Result<(), FlowError> {
         self.check_step(dt)?;
-        if self.deferred.is_empty() {
-            self.right_hand_side();
-        } else {
-            // The serial spreading of the grains' forces on one thread, the
-            // right-hand side (which does not read the source) on the others.
-            let deferred = std::mem::take(&mut self.deferred);
-            let mut src = std::mem::take(&mut self.src);
-            rayon::join(|| deferred.spread_onto(&mut src), || self.right_hand_side());
-            self.src = src;
-            self.deferred = deferred;
-            self.deferred.clear();
-        }
+        self.right_hand_side();
         self.advance(dt);
         self.end_step(dt);
         if let Some(what) = self.refresh() {

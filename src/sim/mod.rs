@@ -417,6 +417,10 @@ pub fn turbulence_needed(scene: &Scene, drag: &DragParams) -> bool {
 /// --set run.duration=6 --set run.window=4 --set run.stop_when_steady=false`).
 pub const COARSE_STEP_RATIO: f64 = 0.2;
 
+/// A mean step below this fraction of `numerics.dt` is said to be capped by
+/// the flow's step limits ([`coarse_step_warning`]).
+const STEP_CAPPED_BELOW: f64 = 0.999;
+
 /// A one-line warning when the grain step `dt` [s] is coarse for the bed's
 /// mean grain (dt/τ_p above [`COARSE_STEP_RATIO`]), or None. `dt` is the step
 /// the run takes: `numerics.dt` for the column, and for the LES the mean step
@@ -426,13 +430,14 @@ pub fn coarse_step_warning(scene: &Scene, dt: f64) -> Option<String> {
     let drag = DragParams::from_scene(scene);
     let tau_p = 1.0 / drag.stokes_rate(scene.bed.mean_diameter);
     let ratio = dt / tau_p;
-    let step = if dt < scene.numerics.dt {
+    // A mean of uncapped steps can fall a rounding error short of numerics.dt.
+    let step = if dt < STEP_CAPPED_BELOW * scene.numerics.dt {
         format!(
             "the grain step (a mean {dt:.2e} s, numerics.dt = {:e} s capped by the LES's step limits)",
             scene.numerics.dt
         )
     } else {
-        format!("numerics.dt = {dt:e} s")
+        format!("numerics.dt = {:e} s", scene.numerics.dt)
     };
     (ratio > COARSE_STEP_RATIO).then(|| {
         format!(
@@ -574,6 +579,9 @@ mod tests {
             "{capped}"
         );
         assert_eq!(coarse_step_warning(&scene, 0.5 * dt), None);
+        // A mean of uncapped steps, a rounding error short, names the key.
+        let mean = coarse_step_warning(&scene, dt * (1.0 - 1e-12)).expect("warns");
+        assert!(mean.starts_with("numerics.dt = 2e-3 s is 0.26"), "{mean}");
         // Just under the bound: no warning, whatever numerics.dt says.
         assert_eq!(
             coarse_step_warning(&scene, 0.99 * COARSE_STEP_RATIO * tau_p),

@@ -470,6 +470,9 @@ fn cmd_run(
     saltation::run_files::write_run(&out, &scene, &output)
         .with_context(|| format!("writing run directory {}", out.display()))?;
     print_summary(&output.summary, &out);
+    if let Some(w) = sim::les_parcel_count_warning(&scene, &output.summary) {
+        eprintln!("warning: {w}");
+    }
     Ok(())
 }
 

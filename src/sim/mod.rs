@@ -544,6 +544,36 @@ pub fn les_parcel_warning(scene: &Scene) -> Result<Option<String>, SimError> {
     )))
 }
 
+/// A one-line warning when a finished LES carried fewer than
+/// [`MIN_PARCELS_PER_GRID_COLUMN`] parcels per grid column over its averaging
+/// window, or None (other flows: None). [`les_parcel_warning`] judges the
+/// start from the column's mass aloft after 2 s, which can be far from what
+/// the LES carries: on the 100 µm bed at u* = 0.8 m s⁻¹ the column's estimate
+/// counts its suspended load and the LES kept about half of it, 16 parcels
+/// per column where 30 were asked (README, "The 100 µm bed at u* = 0.8").
+/// This says what the run did, with the parcel mass that would have given 30.
+pub fn les_parcel_count_warning(scene: &Scene, summary: &Summary) -> Option<String> {
+    use crate::scene::FlowModel;
+    if summary.model != FlowModel::Les.name()
+        || summary.parcels <= 0.0
+        || summary.parcel_mass <= 0.0
+    {
+        return None;
+    }
+    let columns = (scene.les.nx * scene.les.ny) as f64;
+    let per_column = summary.parcels / columns;
+    (per_column < MIN_PARCELS_PER_GRID_COLUMN).then(|| {
+        format!(
+            "this LES carried {per_column:.1} parcels per grid column over its window ({:.0} parcels of {:.3e} kg over {} x {} columns), below {MIN_PARCELS_PER_GRID_COLUMN}: each parcel slowed the air it sampled by its own drag, so u*,eq and Q are biased (docs/model.md §5.8); for results, rerun with numerics.parcels_per_column = 0 and numerics.parcel_mass <= {:.1e} kg",
+            summary.parcels,
+            summary.parcel_mass,
+            scene.les.nx,
+            scene.les.ny,
+            summary.parcel_mass * per_column / MIN_PARCELS_PER_GRID_COLUMN
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -588,5 +618,38 @@ mod tests {
             None
         );
         assert!(coarse_step_warning(&scene, 1.01 * COARSE_STEP_RATIO * tau_p).is_some());
+    }
+
+    #[test]
+    fn a_finished_les_with_too_few_parcels_per_grid_column_is_told_the_mass_that_gives_enough() {
+        let scene = Scene::default()
+            .with_overrides(&[
+                "run.duration=0.2".to_string(),
+                "run.window=0.1".to_string(),
+                "run.stop_when_steady=false".to_string(),
+            ])
+            .expect("a valid scene");
+        let column = run_scene(&scene, &mut |_| {})
+            .expect("a short column run")
+            .summary;
+        // The column has no grid columns to count parcels in.
+        assert_eq!(les_parcel_count_warning(&scene, &column), None);
+        let columns = (scene.les.nx * scene.les.ny) as f64;
+        let les = |per_column: f64| Summary {
+            model: "les".into(),
+            parcels: per_column * columns,
+            parcel_mass: 1e-4,
+            ..column.clone()
+        };
+        assert_eq!(
+            les_parcel_count_warning(&scene, &les(MIN_PARCELS_PER_GRID_COLUMN)),
+            None
+        );
+        let w = les_parcel_count_warning(&scene, &les(15.0)).expect("15 per column warns");
+        // Half the count: half the parcel mass gives the 30.
+        assert!(w.contains("carried 15.0 parcels per grid column"), "{w}");
+        assert!(w.ends_with("numerics.parcel_mass <= 5.0e-5 kg"), "{w}");
+        // A summary without parcels (no grains aloft) says nothing.
+        assert_eq!(les_parcel_count_warning(&scene, &les(0.0)), None);
     }
 }

@@ -540,8 +540,15 @@ pub fn les_parcel_warning(scene: &Scene) -> Result<Option<String>, SimError> {
         "numerics.parcel_mass = {mass:e} kg gives about {per_column:.1} parcels per LES grid column at the start (the column's mass aloft after 2 s, {mass_aloft:.3e} kg m-2, over {} x {} columns); each parcel then slows the air it samples by its own drag, so the grains see too little wind and u*,eq and Q are biased (docs/model.md §5.8): for results, use numerics.parcel_mass <= {:.1e} kg ({MIN_PARCELS_PER_GRID_COLUMN} per column)",
         scene.les.nx,
         scene.les.ny,
-        mass * per_column / MIN_PARCELS_PER_GRID_COLUMN
+        parcel_mass_for_enough(mass, per_column)
     )))
+}
+
+/// The parcel mass that gives [`MIN_PARCELS_PER_GRID_COLUMN`] per grid column
+/// where parcels of `mass` gave `per_column`: the count scales as 1/mass at a
+/// fixed mass aloft. One rule for the start's warning and the finished run's.
+fn parcel_mass_for_enough(mass: f64, per_column: f64) -> f64 {
+    mass * per_column / MIN_PARCELS_PER_GRID_COLUMN
 }
 
 /// A one-line warning when a finished LES carried fewer than
@@ -552,6 +559,8 @@ pub fn les_parcel_warning(scene: &Scene) -> Result<Option<String>, SimError> {
 /// counts its suspended load and the LES kept about half of it, 16 parcels
 /// per column where 30 were asked (README, "The 100 µm bed at u* = 0.8").
 /// This says what the run did, with the parcel mass that would have given 30.
+/// (The bias it names is the one measured on S1; on that 100 µm case the
+/// rerun at 30 per column moved Q by −0.1 ± 4 % and u*,eq by −1.2 %.)
 pub fn les_parcel_count_warning(scene: &Scene, summary: &Summary) -> Option<String> {
     use crate::scene::FlowModel;
     if summary.model != FlowModel::Les.name()
@@ -569,7 +578,7 @@ pub fn les_parcel_count_warning(scene: &Scene, summary: &Summary) -> Option<Stri
             summary.parcel_mass,
             scene.les.nx,
             scene.les.ny,
-            summary.parcel_mass * per_column / MIN_PARCELS_PER_GRID_COLUMN
+            parcel_mass_for_enough(summary.parcel_mass, per_column)
         )
     })
 }

@@ -259,3 +259,131 @@ fn grains_that_sample_the_mean_air_see_the_mean_wind_and_no_resolved_spread() {
     assert!(u.iter().zip(&want).any(|(a, b)| (a - b).abs() > 1e-6));
     assert!(w.iter().any(|&w| w.abs() > 1e-6));
 }
+
+/// `les.grain_subgrid_split = "flux"`: the flow reports the share of the
+/// plane-mean shear stress that its resolved eddies carry, the resolved
+/// stress along the total over the total, at each face and linearly between
+/// (0 at the bed, where the wall model carries all of it), and the grains'
+/// sub-grid variance is then at most 1 − that share of the surface layer's,
+/// as well as at most the surface layer's less the resolved variance. Held
+/// at a height where the share is large, the parcels' stochastic velocity
+/// has exactly that variance, measurably below the variance split's there.
+/// With the variance split the flow reports no share.
+#[test]
+fn the_flux_split_leaves_the_resolved_eddies_their_share_of_the_stress() {
+    let developed_with = |split: &str| {
+        let mut f = LesFlow::from_scene(&small(&[
+            "les.grain_subgrid_turbulence=true",
+            &format!("les.grain_subgrid_split={split}"),
+        ]))
+        .unwrap();
+        // Long enough for the noise to organise into eddies that carry stress.
+        for _ in 0..STEPS {
+            let dt = f.max_stable_dt().min(5e-3);
+            f.step(dt).unwrap();
+        }
+        f
+    };
+    const STEPS: usize = 40;
+    let by_variance = developed_with("variance");
+    assert_eq!(by_variance.resolved_stress_share(0.01), None);
+    let f = developed_with("flux");
+    let g = f.grid().clone();
+    let stress = f.stress_profile().clone();
+    let share_at_face = |k: usize| {
+        let (r, s) = (stress.resolved[k], stress.sgs[k]);
+        let t = [r[0] + s[0], r[1] + s[1]];
+        let m = t[0].hypot(t[1]);
+        ((r[0] * t[0] + r[1] * t[1]) / m, m)
+    };
+    assert_eq!(f.resolved_stress_share(0.0), Some(0.0), "the bed");
+    for k in 1..g.nz / 2 {
+        let (along, m) = share_at_face(k);
+        let got = f.resolved_stress_share(g.z_w[k]).unwrap();
+        assert!(
+            (got - (along / m).clamp(0.0, 1.0)).abs() < 1e-12,
+            "face {k}: {got} against {}",
+            along / m
+        );
+        // A third of the way up to the next face.
+        let (along1, m1) = share_at_face(k + 1);
+        let z = g.z_w[k] + (g.z_w[k + 1] - g.z_w[k]) / 3.0;
+        let want = ((2.0 * along + along1) / (2.0 * m + m1)).clamp(0.0, 1.0);
+        let got = f.resolved_stress_share(z).unwrap();
+        assert!((got - want).abs() < 1e-12, "z = {z}: {got} against {want}");
+    }
+    // Half-way up the first cell the share is half the first face's resolved
+    // stress over the mean of the wall stress and the first face's total.
+    let (along1, m1) = share_at_face(1);
+    let m0 = share_at_face(0).1;
+    let got = f.resolved_stress_share(0.5 * g.z_w[1]).unwrap();
+    assert!((got - (0.5 * along1 / (0.5 * (m0 + m1))).clamp(0.0, 1.0)).abs() < 1e-12);
+
+    // The face of the largest share below the middle holds the parcels.
+    let (k, share) = (1..g.nz / 2)
+        .map(|k| (k, f.resolved_stress_share(g.z_w[k]).unwrap()))
+        .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+    assert!(
+        share > 0.2,
+        "no face with a sizeable resolved share: {share} at {k}"
+    );
+    let z = g.z_w[k];
+    let s = small(&["les.grain_subgrid_turbulence=true"]);
+    let drag = DragParams::from_scene(&s);
+    let n = 20_000;
+    let mut p = Parcels::default();
+    for i in 0..n {
+        let l = Launch {
+            position: [
+                (i as f64 * 0.618_033_988_7).fract() * g.lx,
+                (i as f64 * 0.414_213_562_4).fract() * g.ly,
+                z,
+            ],
+            velocity: [0.0; 3],
+            diameter: 200e-6,
+            count: 1.0,
+            id: placed_id(i as u64),
+        };
+        p.push(&l, 1e-9, &drag);
+    }
+    let u_loc = f.local_friction_velocity(z);
+    let resolved = f.resolved_velocity_sd(z).unwrap();
+    // An intensity that makes the surface layer's variance large against the
+    // resolved (this young field's stress is small), so that the flux cap,
+    // not the variance split, decides.
+    let a = 4.0;
+    let full = [SIGMA_U * u_loc, SIGMA_V * u_loc, SIGMA_W * u_loc].map(|s| a * s);
+    let h = 0.41 * z * u_loc / (SIGMA_W * u_loc).powi(2);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+    for step in 0..20 {
+        p.w.clone_from(&p.turb_w);
+        let mut draws = Draws::keyed(&mut rng, 5, step);
+        update_fluctuations(&f, &mut p, h, [a; 3], 1.0, &mut draws);
+    }
+    println!("z {z:.4}: share {share:.3}, u*,loc {u_loc:.4}, resolved {resolved:?}, surface layer {full:?}");
+    let mut capped = 0;
+    for (c, (name, x)) in [("u", &p.turb_u), ("v", &p.turb_v), ("w", &p.turb_w)]
+        .into_iter()
+        .enumerate()
+    {
+        let by_variance = (full[c] * full[c] - resolved[c] * resolved[c]).max(0.0);
+        let want = by_variance.min(full[c] * full[c] * (1.0 - share));
+        let got = variance(x);
+        if want == 0.0 {
+            assert_eq!(got, 0.0, "{name}: nothing is left to the model");
+            continue;
+        }
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "{name}: variance {got:e}, want {want:e} (by variance alone {by_variance:e})"
+        );
+        if want < 0.9 * by_variance {
+            capped += 1;
+            assert!(got < 0.95 * by_variance, "{name}: the flux did not cap it");
+        }
+    }
+    assert!(
+        capped > 0,
+        "no component where the flux caps the variance split"
+    );
+}

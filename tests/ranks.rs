@@ -387,12 +387,21 @@ fn with_exact_force_sums_a_split_les_is_the_whole_les_bit_for_bit() {
 /// keyed draws, exact force sums) a split LES is still the whole LES bit for
 /// bit: each slab holds the planes its parcels sample, so the resolved
 /// spread they are given is the whole grid's, and the draws follow the
-/// parcels' ids.
+/// parcels' ids. With `les.grain_subgrid_split = "flux"` the resolved share
+/// of the stress that caps it is the whole grid's as well.
 #[test]
 fn with_the_grains_sub_grid_velocity_a_split_les_is_the_whole_les_bit_for_bit() {
+    for split in ["variance", "flux"] {
+        split_les_is_the_whole_les_with_the_sub_grid_velocity(split);
+    }
+}
+
+fn split_les_is_the_whole_les_with_the_sub_grid_velocity(split: &str) {
+    let split_key = format!("les.grain_subgrid_split={split}");
     let s = small_les(&[
         "les.force_sums=exact",
         "les.grain_subgrid_turbulence=true",
+        &split_key,
         "flow.turbulence=on",
     ]);
     let whole = snapshots_of(|callbacks| {
@@ -409,9 +418,9 @@ fn with_the_grains_sub_grid_velocity_a_split_les_is_the_whole_les_bit_for_bit() 
         parcel_set(plain.last().unwrap())
     );
     for ranks in [2, 8] {
-        let split = snapshots_on_ranks(&s, ranks);
-        assert_eq!(split[0].len(), whole.len());
-        for (a, b) in split[0].iter().zip(&whole) {
+        let on_ranks = snapshots_on_ranks(&s, ranks);
+        assert_eq!(on_ranks[0].len(), whole.len());
+        for (a, b) in on_ranks[0].iter().zip(&whole) {
             assert_same_parcels(a, b, ranks);
         }
     }

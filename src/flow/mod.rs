@@ -206,6 +206,17 @@ pub trait Flow: Sync {
         None
     }
 
+    /// The share f of the plane-mean shear stress at height `z` that the
+    /// resolved eddies carry (0 at the bed, where the wall model carries it
+    /// all), when the grains' sub-grid velocity must leave the resolved eddies
+    /// their flux as well as their variance (`les.grain_subgrid_split =
+    /// "flux"`): each component's sub-grid variance is then at most 1 − f of
+    /// the surface layer's (`grains::turbulence::update_fluctuations`).
+    /// `None` otherwise.
+    fn resolved_stress_share(&self, _z: f64) -> Option<f64> {
+        None
+    }
+
     /// The resolved 3-D velocity now, for snapshots; `None` for a flow that
     /// has none (the column's and the prescribed wind are horizontal means).
     fn velocity_field(&self) -> Option<VelocityField> {

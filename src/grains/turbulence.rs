@@ -22,6 +22,16 @@
 //! LES's first cell, thicker than the whole saltation layer, cannot give).
 //! The time scale stays the surface layer's T_L: at the grains' heights,
 //! far below the first grid node, the energetic eddies are of size κz.
+//! With `les.grain_subgrid_split = "flux"` each σ_sub² is also at most
+//! (1 − f) σ², f the share of the plane-mean shear stress at the grain's
+//! height that the resolved eddies carry ([`Flow::resolved_stress_share`]).
+//! Why: the modelled part's eddy diffusivity is σ_sub² T_L, and a resolved
+//! eddy moves grains by its flux, which lasts as long as the eddy, not by
+//! its variance alone; where the grid's eddies outlive T_L along the grains'
+//! paths (README, "How long the grains see an eddy"), the variance split
+//! gives the grains more than the surface layer's diffusivity κ z u_τ,
+//! the flux split about that (the Reynolds analogy between the momentum
+//! and the grains' vertical flux, as for a passive scalar).
 
 use super::Parcels;
 use crate::flow::{Flow, KARMAN};
@@ -82,8 +92,19 @@ pub fn update_fluctuations<F: Flow>(
                 parcels.turb_w[i] = parcels.turb_w[i] * decay + sw * aw * xw;
             }
             Some([ru, rv, rw]) => {
+                // With the flux split, the share of the stress the resolved
+                // eddies leave bounds the modelled variance too; 1 leaves
+                // the variance split exactly as it is.
+                let left = flow
+                    .resolved_stress_share(z)
+                    .map_or(1.0, |share| 1.0 - share);
                 let rest = |sigma: f64, a: f64, resolved: f64| {
-                    ((a * sigma).powi(2) - resolved * resolved).max(0.0).sqrt() * kick
+                    let whole = (a * sigma).powi(2);
+                    (whole - resolved * resolved)
+                        .max(0.0)
+                        .min(whole * left)
+                        .sqrt()
+                        * kick
                 };
                 let [au, av, aw] = intensity;
                 parcels.turb_u[i] = parcels.turb_u[i] * decay + rest(su, au, ru) * xu;

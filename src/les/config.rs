@@ -36,6 +36,10 @@ pub struct LesConfig {
     /// Grains sample the plane-mean wind instead of the resolved velocity
     /// (`les.grain_air = "mean"`).
     pub grains_see_mean_air: bool,
+    /// The grains' sub-grid velocity leaves the resolved eddies their share
+    /// of the shear stress as well as their variance
+    /// (`les.grain_subgrid_split = "flux"`).
+    pub subgrid_split_by_flux: bool,
 }
 
 fn range_err(key: &str, value: impl std::fmt::Display, expected: &str) -> SceneError {
@@ -125,6 +129,7 @@ impl LesConfig {
             exact_force_sums: l.force_sums == crate::scene::ForceSumMode::Exact,
             grain_subgrid_turbulence: l.grain_subgrid_turbulence,
             grains_see_mean_air: l.grain_air == crate::scene::GrainAir::Mean,
+            subgrid_split_by_flux: l.grain_subgrid_split == crate::scene::SubgridSplit::Flux,
         };
         let g = Grid::new(c.nx, c.ny, c.nz, c.lx, c.ly, c.lz, c.stretching);
         let z1 = g.z_c[0];

@@ -275,6 +275,35 @@ impl Flow for LesFlow {
         })
     }
 
+    fn resolved_stress_share(&self, z: f64) -> Option<f64> {
+        if self.seen.is_none() || self.cfg.grains_see_mean_air || !self.cfg.subgrid_split_by_flux {
+            return None;
+        }
+        // The resolved stress along the total, and the total, at the faces
+        // around z, interpolated as `local_friction_velocity` interpolates
+        // the total; face 0 (the bed) holds the wall stress alone.
+        let g = &self.grid;
+        let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_w, z);
+        let at = |k: usize| {
+            let (r, s) = (self.stress.resolved[k], self.stress.sgs[k]);
+            let total = [r[0] + s[0], r[1] + s[1]];
+            let magnitude = total[0].hypot(total[1]);
+            let along = if magnitude > 0.0 {
+                (r[0] * total[0] + r[1] * total[1]) / magnitude
+            } else {
+                0.0
+            };
+            (along, magnitude)
+        };
+        let ((r0, m0), (r1, m1)) = (at(k0), at(k1));
+        let total = (1.0 - t) * m0 + t * m1;
+        Some(if total > 0.0 {
+            (((1.0 - t) * r0 + t * r1) / total).clamp(0.0, 1.0)
+        } else {
+            0.0
+        })
+    }
+
     fn flow_profile(&self) -> Option<crate::flow::FlowProfile> {
         Some(self.stress_and_closure_profile())
     }

@@ -747,6 +747,10 @@ impl Flow for RankLes<'_> {
         self.slab.flow.resolved_velocity_sd(z)
     }
 
+    fn resolved_stress_share(&self, z: f64) -> Option<f64> {
+        self.slab.flow.resolved_stress_share(z)
+    }
+
     /// The whole LES's profile on every rank. Collective: the driver asks
     /// for it once, at the end, on every rank.
     fn flow_profile(&self) -> Option<crate::flow::FlowProfile> {

@@ -270,6 +270,23 @@ pub struct LesSection {
     pub grain_subgrid_turbulence: bool,
     /// The air the grains sample (`les.grain_air`).
     pub grain_air: GrainAir,
+    /// What the grains' sub-grid velocity leaves to the resolved eddies
+    /// (`les.grain_subgrid_split`).
+    pub grain_subgrid_split: SubgridSplit,
+}
+
+/// How the grains' sub-grid velocity shares the surface layer's turbulence
+/// with the resolved velocity (`les.grain_subgrid_split`; docs/model.md §5.8a).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SubgridSplit {
+    /// Each component's variance is the surface layer's less the resolved
+    /// variance the grains sample (Weil, Sullivan & Moeng 2004).
+    Variance,
+    /// As `Variance`, and at most the share of the surface layer's variance
+    /// that the resolved eddies leave of the shear stress, so that resolved
+    /// and modelled parts together carry no more flux than the surface layer.
+    Flux,
 }
 
 /// The air the LES's grains sample (`les.grain_air`).

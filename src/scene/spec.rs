@@ -559,6 +559,13 @@ pub const KEYS: &[KeySpec] = &[
         Choice(&["resolved", "mean"]),
         "the air the grains sample: resolved (the LES's velocity interpolated to each grain) or mean (the plane-mean wind at each grain's height, as the column's grains see it, with no resolved fluctuation; with les.grain_subgrid_turbulence the grains then get the surface layer's whole spread): a diagnostic of what the resolved fluctuations do to the grains (README, \"What the LES's grains see\"); the air feels the grains either way; one process only (not split over ranks)"
     ),
+    key!(
+        "les.grain_subgrid_split",
+        Str("variance"),
+        "-",
+        Choice(&["variance", "flux"]),
+        "how les.grain_subgrid_turbulence shares the surface layer's turbulence with the resolved velocity: variance (each component's sub-grid variance is the surface layer's less the resolved variance the grains sample) or flux (the same, and at most the surface layer's variance times 1 - f, f the share of the plane-mean shear stress at the grain's height that the resolved eddies carry, 0 at the bed: resolved eddies that outlive the surface layer's Lagrangian time move grains more than their variance says, and the resolved flux is what they move them by; docs/model.md §5.8a)"
+    ),
     // numerics
     key!(
         "numerics.dt",

@@ -262,8 +262,9 @@ fn grains_that_sample_the_mean_air_see_the_mean_wind_and_no_resolved_spread() {
 
 /// `les.grain_subgrid_split = "flux"`: the flow reports the share of the
 /// plane-mean shear stress that its resolved eddies carry, the resolved
-/// stress along the total over the total, at each face and linearly between
-/// (0 at the bed, where the wall model carries all of it), and the grains'
+/// stress along the total over the total at each face, interpolated
+/// linearly between faces (0 at the bed, where the wall model carries all
+/// of it), and the grains'
 /// sub-grid variance is then at most 1 − that share of the surface layer's,
 /// as well as at most the surface layer's less the resolved variance. Held
 /// at a height where the share is large, the parcels' stochastic velocity
@@ -293,31 +294,24 @@ fn the_flux_split_leaves_the_resolved_eddies_their_share_of_the_stress() {
     let share_at_face = |k: usize| {
         let (r, s) = (stress.resolved[k], stress.sgs[k]);
         let t = [r[0] + s[0], r[1] + s[1]];
-        let m = t[0].hypot(t[1]);
-        ((r[0] * t[0] + r[1] * t[1]) / m, m)
+        ((r[0] * t[0] + r[1] * t[1]) / (t[0] * t[0] + t[1] * t[1])).clamp(0.0, 1.0)
     };
+    assert_eq!(share_at_face(0), 0.0, "the wall stress is not resolved");
     assert_eq!(f.resolved_stress_share(0.0), Some(0.0), "the bed");
-    for k in 1..g.nz / 2 {
-        let (along, m) = share_at_face(k);
+    for k in 0..g.nz / 2 {
         let got = f.resolved_stress_share(g.z_w[k]).unwrap();
         assert!(
-            (got - (along / m).clamp(0.0, 1.0)).abs() < 1e-12,
+            (got - share_at_face(k)).abs() < 1e-12,
             "face {k}: {got} against {}",
-            along / m
+            share_at_face(k)
         );
-        // A third of the way up to the next face.
-        let (along1, m1) = share_at_face(k + 1);
+        // A third of the way up to the next face (below the first face:
+        // a third of its share).
         let z = g.z_w[k] + (g.z_w[k + 1] - g.z_w[k]) / 3.0;
-        let want = ((2.0 * along + along1) / (2.0 * m + m1)).clamp(0.0, 1.0);
+        let want = (2.0 * share_at_face(k) + share_at_face(k + 1)) / 3.0;
         let got = f.resolved_stress_share(z).unwrap();
         assert!((got - want).abs() < 1e-12, "z = {z}: {got} against {want}");
     }
-    // Half-way up the first cell the share is half the first face's resolved
-    // stress over the mean of the wall stress and the first face's total.
-    let (along1, m1) = share_at_face(1);
-    let m0 = share_at_face(0).1;
-    let got = f.resolved_stress_share(0.5 * g.z_w[1]).unwrap();
-    assert!((got - (0.5 * along1 / (0.5 * (m0 + m1))).clamp(0.0, 1.0)).abs() < 1e-12);
 
     // The face of the largest share below the middle holds the parcels.
     let (k, share) = (1..g.nz / 2)

@@ -279,29 +279,26 @@ impl Flow for LesFlow {
         if self.seen.is_none() || self.cfg.grains_see_mean_air || !self.cfg.subgrid_split_by_flux {
             return None;
         }
-        // The resolved stress along the total, and the total, at the faces
-        // around z, interpolated as `local_friction_velocity` interpolates
-        // the total; face 0 (the bed) holds the wall stress alone.
+        // The share at each face, the resolved stress along the total over
+        // the total, interpolated linearly between the faces around z. Face 0
+        // is the bed, whose stress is the wall model's alone: below the first
+        // face the grains sample w as t times its value there, so their
+        // resolved flux, and its share, grows as t (not as the ratio of
+        // interpolated stresses, which the small wall stress at the bed
+        // would make rise several times faster).
         let g = &self.grid;
         let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_w, z);
-        let at = |k: usize| {
+        let share = |k: usize| {
             let (r, s) = (self.stress.resolved[k], self.stress.sgs[k]);
             let total = [r[0] + s[0], r[1] + s[1]];
-            let magnitude = total[0].hypot(total[1]);
-            let along = if magnitude > 0.0 {
-                (r[0] * total[0] + r[1] * total[1]) / magnitude
+            let squared = total[0] * total[0] + total[1] * total[1];
+            if squared > 0.0 {
+                ((r[0] * total[0] + r[1] * total[1]) / squared).clamp(0.0, 1.0)
             } else {
                 0.0
-            };
-            (along, magnitude)
+            }
         };
-        let ((r0, m0), (r1, m1)) = (at(k0), at(k1));
-        let total = (1.0 - t) * m0 + t * m1;
-        Some(if total > 0.0 {
-            (((1.0 - t) * r0 + t * r1) / total).clamp(0.0, 1.0)
-        } else {
-            0.0
-        })
+        Some((1.0 - t) * share(k0) + t * share(k1))
     }
 
     fn flow_profile(&self) -> Option<crate::flow::FlowProfile> {

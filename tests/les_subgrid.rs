@@ -93,19 +93,14 @@ fn the_resolved_spread_is_that_of_the_velocity_the_grains_sample() {
     assert!(f.needs_grain_turbulence_model());
 }
 
-/// Parcels held at one height with the LES frozen: after a burn-in of many
-/// Lagrangian times each component of their stochastic velocity has the
-/// surface layer's variance (σ_u, σ_v, σ_w = 2.5, 1.9, 1.4 u*,loc, times the
-/// intensities) less the resolved variance at that height, and a resolved
-/// spread beyond the surface layer's leaves that component at zero.
-#[test]
-fn the_sub_grid_velocity_tops_the_resolved_spread_up_to_the_surface_layers() {
-    let f = developed();
-    let g = f.grid().clone();
-    let s = small(&["les.grain_subgrid_turbulence=true"]);
-    let drag = DragParams::from_scene(&s);
-    // Below the first face, where the resolved w is a fraction of its value there.
-    let z = 0.4 * g.z_w[1];
+/// `n` = 20 000 parcels of 200 µm spread over the plane at height `z`,
+/// their stochastic velocity advanced 20 steps of one Lagrangian time
+/// κ z u*,loc / σ_w² (many of its correlation times, so the draws are
+/// stationary) with `intensity`, each parcel moving with the air it is given
+/// (no crossing trajectory).
+fn stationary_parcels_at(f: &LesFlow, z: f64, intensity: [f64; 3]) -> Parcels {
+    let g = f.grid();
+    let drag = DragParams::from_scene(&small(&["les.grain_subgrid_turbulence=true"]));
     let n = 20_000;
     let mut p = Parcels::default();
     for i in 0..n {
@@ -123,6 +118,28 @@ fn the_sub_grid_velocity_tops_the_resolved_spread_up_to_the_surface_layers() {
         p.push(&l, 1e-9, &drag);
     }
     let u_loc = f.local_friction_velocity(z);
+    let h = 0.41 * z * u_loc / (SIGMA_W * u_loc).powi(2);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+    for step in 0..20 {
+        p.w.clone_from(&p.turb_w);
+        let mut draws = Draws::keyed(&mut rng, 5, step);
+        update_fluctuations(f, &mut p, h, intensity, 1.0, &mut draws);
+    }
+    p
+}
+
+/// Parcels held at one height with the LES frozen: after a burn-in of many
+/// Lagrangian times each component of their stochastic velocity has the
+/// surface layer's variance (σ_u, σ_v, σ_w = 2.5, 1.9, 1.4 u*,loc, times the
+/// intensities) less the resolved variance at that height, and a resolved
+/// spread beyond the surface layer's leaves that component at zero.
+#[test]
+fn the_sub_grid_velocity_tops_the_resolved_spread_up_to_the_surface_layers() {
+    let f = developed();
+    let g = f.grid().clone();
+    // Below the first face, where the resolved w is a fraction of its value there.
+    let z = 0.4 * g.z_w[1];
+    let u_loc = f.local_friction_velocity(z);
     let resolved = f.resolved_velocity_sd(z).unwrap();
     // Intensities that make the resolved share large in u and v, and larger
     // than the whole in w (the young noisy field's stress makes u*,loc big).
@@ -133,15 +150,7 @@ fn the_sub_grid_velocity_tops_the_resolved_spread_up_to_the_surface_layers() {
         intensity[2] * SIGMA_W * u_loc,
     ];
     assert!(resolved[2] > full[2], "{resolved:?} {full:?}");
-    let t_l = 0.41 * z * u_loc / (SIGMA_W * u_loc).powi(2);
-    let h = t_l;
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
-    for step in 0..20 {
-        // Each parcel moves with the air it is given: no crossing trajectory.
-        p.w.clone_from(&p.turb_w);
-        let mut draws = Draws::keyed(&mut rng, 5, step);
-        update_fluctuations(&f, &mut p, h, intensity, 1.0, &mut draws);
-    }
+    let p = stationary_parcels_at(&f, z, intensity);
     println!("u*,loc {u_loc:.4}, resolved {resolved:?}, surface layer {full:?}");
     let mut taken_off = 0;
     for (c, (name, x)) in [("u", &p.turb_u), ("v", &p.turb_v), ("w", &p.turb_w)]
@@ -322,24 +331,6 @@ fn the_flux_split_leaves_the_resolved_eddies_their_share_of_the_stress() {
         "no face with a sizeable resolved share: {share} at {k}"
     );
     let z = g.z_w[k];
-    let s = small(&["les.grain_subgrid_turbulence=true"]);
-    let drag = DragParams::from_scene(&s);
-    let n = 20_000;
-    let mut p = Parcels::default();
-    for i in 0..n {
-        let l = Launch {
-            position: [
-                (i as f64 * 0.618_033_988_7).fract() * g.lx,
-                (i as f64 * 0.414_213_562_4).fract() * g.ly,
-                z,
-            ],
-            velocity: [0.0; 3],
-            diameter: 200e-6,
-            count: 1.0,
-            id: placed_id(i as u64),
-        };
-        p.push(&l, 1e-9, &drag);
-    }
     let u_loc = f.local_friction_velocity(z);
     let resolved = f.resolved_velocity_sd(z).unwrap();
     // An intensity that makes the surface layer's variance large against the
@@ -347,13 +338,7 @@ fn the_flux_split_leaves_the_resolved_eddies_their_share_of_the_stress() {
     // not the variance split, decides.
     let a = 4.0;
     let full = [SIGMA_U * u_loc, SIGMA_V * u_loc, SIGMA_W * u_loc].map(|s| a * s);
-    let h = 0.41 * z * u_loc / (SIGMA_W * u_loc).powi(2);
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
-    for step in 0..20 {
-        p.w.clone_from(&p.turb_w);
-        let mut draws = Draws::keyed(&mut rng, 5, step);
-        update_fluctuations(&f, &mut p, h, [a; 3], 1.0, &mut draws);
-    }
+    let p = stationary_parcels_at(&f, z, [a; 3]);
     println!("z {z:.4}: share {share:.3}, u*,loc {u_loc:.4}, resolved {resolved:?}, surface layer {full:?}");
     let mut capped = 0;
     for (c, (name, x)) in [("u", &p.turb_u), ("v", &p.turb_v), ("w", &p.turb_w)]

@@ -273,9 +273,9 @@ fn grains_that_sample_the_mean_air_see_the_mean_wind_and_no_resolved_spread() {
 /// plane-mean shear stress that its resolved eddies carry, the resolved
 /// stress along the total over the total at each face, interpolated
 /// linearly between faces (0 at the bed, where the wall model carries all
-/// of it), and the grains'
-/// sub-grid variance is then at most 1 − that share of the surface layer's,
-/// as well as at most the surface layer's less the resolved variance. Held
+/// of it), and the grains' sub-grid variance is then at most 1 − that share
+/// of the surface layer's, as well as at most the surface layer's less the
+/// resolved variance. Held
 /// at a height where the share is large, the parcels' stochastic velocity
 /// has exactly that variance, measurably below the variance split's there.
 /// With the variance split the flow reports no share.

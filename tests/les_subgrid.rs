@@ -20,14 +20,22 @@ fn small(extra: &[&str]) -> Scene {
     scene(&o)
 }
 
-/// A noisy LES a few steps on, with the sub-grid velocity on.
-fn developed() -> LesFlow {
-    let mut f = LesFlow::from_scene(&small(&["les.grain_subgrid_turbulence=true"])).unwrap();
-    for _ in 0..4 {
+/// A noisy LES `steps` steps on, with the sub-grid velocity on and the
+/// scene keys `extra`.
+fn developed_with(extra: &[&str], steps: usize) -> LesFlow {
+    let mut keys = vec!["les.grain_subgrid_turbulence=true"];
+    keys.extend_from_slice(extra);
+    let mut f = LesFlow::from_scene(&small(&keys)).unwrap();
+    for _ in 0..steps {
         let dt = f.max_stable_dt().min(5e-3);
         f.step(dt).unwrap();
     }
     f
+}
+
+/// A noisy LES a few steps on, with the sub-grid velocity on.
+fn developed() -> LesFlow {
+    developed_with(&[], 4)
 }
 
 /// Plane variance of `x` about its mean.
@@ -223,19 +231,10 @@ fn a_saltation_les_with_the_sub_grid_velocity_does_not_depend_on_the_thread_coun
 /// The same developed LES sampled as resolved does vary across the plane.
 #[test]
 fn grains_that_sample_the_mean_air_see_the_mean_wind_and_no_resolved_spread() {
-    let developed_with = |air: &str| {
-        let mut f = LesFlow::from_scene(&small(&[
-            "les.grain_subgrid_turbulence=true",
-            &format!("les.grain_air={air}"),
-        ]))
-        .unwrap();
-        for _ in 0..4 {
-            let dt = f.max_stable_dt().min(5e-3);
-            f.step(dt).unwrap();
-        }
-        f
-    };
-    let (mean, resolved) = (developed_with("mean"), developed_with("resolved"));
+    let (mean, resolved) = (
+        developed_with(&["les.grain_air=mean"], 4),
+        developed_with(&["les.grain_air=resolved"], 4),
+    );
     let g = mean.grid().clone();
     let mut rng = rand::rngs::StdRng::seed_from_u64(7);
     use rand::Rng;
@@ -275,29 +274,17 @@ fn grains_that_sample_the_mean_air_see_the_mean_wind_and_no_resolved_spread() {
 /// linearly between faces (0 at the bed, where the wall model carries all
 /// of it), and the grains' sub-grid variance is then at most 1 − that share
 /// of the surface layer's, as well as at most the surface layer's less the
-/// resolved variance. Held
-/// at a height where the share is large, the parcels' stochastic velocity
-/// has exactly that variance, measurably below the variance split's there.
+/// resolved variance. Held at a height where the share is large, the
+/// parcels' stochastic velocity has exactly that variance, measurably below
+/// the variance split's there.
 /// With the variance split the flow reports no share.
 #[test]
 fn the_flux_split_leaves_the_resolved_eddies_their_share_of_the_stress() {
-    let developed_with = |split: &str| {
-        let mut f = LesFlow::from_scene(&small(&[
-            "les.grain_subgrid_turbulence=true",
-            &format!("les.grain_subgrid_split={split}"),
-        ]))
-        .unwrap();
-        // Long enough for the noise to organise into eddies that carry stress.
-        for _ in 0..STEPS {
-            let dt = f.max_stable_dt().min(5e-3);
-            f.step(dt).unwrap();
-        }
-        f
-    };
+    // Long enough for the noise to organise into eddies that carry stress.
     const STEPS: usize = 40;
-    let by_variance = developed_with("variance");
+    let by_variance = developed_with(&["les.grain_subgrid_split=variance"], STEPS);
     assert_eq!(by_variance.resolved_stress_share(0.01), None);
-    let f = developed_with("flux");
+    let f = developed_with(&["les.grain_subgrid_split=flux"], STEPS);
     let g = f.grid().clone();
     let stress = f.stress_profile().clone();
     let share_at_face = |k: usize| {

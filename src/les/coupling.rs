@@ -145,6 +145,16 @@ impl Corner {
     }
 }
 
+impl LesFlow {
+    /// A quantity given at the faces (`at(k)`, face 0 the bed) at height `z`:
+    /// linear between the two faces around it, clamped near the bed as the
+    /// grains' sampling is.
+    fn between_faces(&self, z: f64, at: impl Fn(usize) -> f64) -> f64 {
+        let (k0, k1, t) = Grid::locate_clamped_near_bed(&self.grid.z_w, z);
+        (1.0 - t) * at(k0) + t * at(k1)
+    }
+}
+
 impl Flow for LesFlow {
     fn domain(&self) -> Domain {
         Domain {
@@ -182,16 +192,13 @@ impl Flow for LesFlow {
     }
 
     fn local_friction_velocity(&self, z: f64) -> f64 {
-        let g = &self.grid;
         // The grains ask, nearly all of them below the first faces.
-        let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_w, z);
-        let at = |k: usize| {
+        self.between_faces(z, |k| {
             let (r, s) = (self.stress.resolved[k], self.stress.sgs[k]);
             ((r[0] + s[0]).powi(2) + (r[1] + s[1]).powi(2))
                 .sqrt()
                 .sqrt()
-        };
-        (1.0 - t) * at(k0) + t * at(k1)
+        })
     }
 
     fn mean_wind(&self, z: &[f64], out: &mut [f64]) {
@@ -286,9 +293,7 @@ impl Flow for LesFlow {
         // resolved flux, and its share, grows as t (not as the ratio of
         // interpolated stresses, which the small wall stress at the bed
         // would make rise several times faster).
-        let g = &self.grid;
-        let (k0, k1, t) = Grid::locate_clamped_near_bed(&g.z_w, z);
-        let share = |k: usize| {
+        Some(self.between_faces(z, |k| {
             let (r, s) = (self.stress.resolved[k], self.stress.sgs[k]);
             let total = [r[0] + s[0], r[1] + s[1]];
             let squared = total[0] * total[0] + total[1] * total[1];
@@ -297,8 +302,7 @@ impl Flow for LesFlow {
             } else {
                 0.0
             }
-        };
-        Some((1.0 - t) * share(k0) + t * share(k1))
+        }))
     }
 
     fn flow_profile(&self) -> Option<crate::flow::FlowProfile> {

@@ -41,6 +41,16 @@ rm -rf data/column-resolution-d100-u08 data/column-resolution-d100-u08-calibrate
 $bin sweep validation/sweeps/column-resolution-d100-u08.toml --out data/column-resolution-d100-u08
 $bin sweep validation/sweeps/column-resolution-d100-u08.toml \
   --out data/column-resolution-d100-u08-calibrated --set flow.turbulence_intensity=0.5590169943749475
+# The default column of that bed on the first cell of the LES's 3.5 mm grid,
+# 240 s with a 120 s window, whose concentration profile
+# validation/grain-diffusivity.py takes as the reference grain diffusivity
+# (383 s wall on one core beside two LES runs); its NetCDF copy is not kept.
+rm -rf data/column-d100-u08-7mm-240s
+$bin run validation/scenes/s1_d200.toml --quiet --out data/column-d100-u08-7mm-240s \
+  --set forcing.u_star=0.8 --set bed.mean_diameter=100e-6 --set flow.turbulence=on \
+  --set column.first_cell=0.007 --set column.nz=64 --set numerics.seed=3 \
+  --set run.stop_when_steady=false --set run.duration=240 --set run.window=120
+rm -f data/column-d100-u08-7mm-240s/run.nc
 rm -rf data/column-time-scale
 $bin sweep validation/sweeps/column-time-scale.toml --out data/column-time-scale
 # The column calibrated against the LES cases finished so far (each dir's

@@ -415,31 +415,59 @@ fn the_start_of_a_shipped_les_case_is_reproduced_bit_for_bit() {
     let tmp = tempfile::tempdir().unwrap();
     let scene_file = tmp.path().join("scene.toml");
     std::fs::write(&scene_file, scene.to_toml()).unwrap();
+    let made = rerun_series(&scene_file, &[]);
+    let shipped = std::fs::read_to_string(root().join("data/les-table/series/c0003.csv")).unwrap();
+    let compared = assert_series_start(&made, &shipped, 0.55);
+    assert!(compared >= 2, "compared {compared} samples");
+}
+
+/// The shipped reference column of `validation/grain-diffusivity.py`
+/// (data/column-d100-u08-7mm-240s, a `saltation run` with its command in
+/// data/README.md) is what this code computes: its first 3 s, rerun from
+/// its own scene.toml, give the rows of its committed series bit for bit.
+#[test]
+fn the_start_of_the_shipped_reference_column_run_is_reproduced_bit_for_bit() {
+    let dir = root().join("data/column-d100-u08-7mm-240s");
+    let made = rerun_series(&dir.join("scene.toml"), &["run.duration=3", "run.window=1"]);
+    let shipped = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+    let compared = assert_series_start(&made, &shipped, 3.0);
+    assert!(compared >= 100, "compared {compared} samples");
+}
+
+/// `saltation run SCENE --set KEY=VALUE...` into a scratch directory; its
+/// timeseries.csv.
+fn rerun_series(scene_file: &Path, sets: &[&str]) -> String {
+    let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    let o = Command::new(env!("CARGO_BIN_EXE_saltation"))
+    let mut command = Command::new(env!("CARGO_BIN_EXE_saltation"));
+    command
         .current_dir(root())
         .env("CI", "1")
         .arg("run")
-        .arg(&scene_file)
+        .arg(scene_file)
         .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+        .arg(&out);
+    for set in sets {
+        command.args(["--set", set]);
+    }
+    let o = command.output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let made = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
-    let shipped = std::fs::read_to_string(root().join("data/les-table/series/c0003.csv")).unwrap();
+    std::fs::read_to_string(out.join("timeseries.csv")).unwrap()
+}
+
+/// Every sample of the `shipped` series up to `t_end` [s] is a row of the
+/// rerun's series `made` at the same time, the same text (a sweep's shipped
+/// series keeps every 0.5 s, a run's every step); how many were compared.
+fn assert_series_start(made: &str, shipped: &str, t_end: f64) -> usize {
     let (mut made_lines, mut shipped_lines) = (made.lines(), shipped.lines());
     assert_eq!(made_lines.next(), shipped_lines.next(), "series header");
     let made_rows: Vec<&str> = made_lines.collect();
-    // The shipped series is the record every 0.5 s: its samples up to the
-    // rerun's end are rows of the rerun's full series, each the same text.
     let mut compared = 0;
     for row in shipped_lines {
-        let t: f64 = row.split(',').next().unwrap().parse().unwrap();
-        if t > 0.55 {
+        let time = row.split(',').next().unwrap();
+        if time.parse::<f64>().unwrap() > t_end {
             break;
         }
-        let time = row.split(',').next().unwrap();
         let mine = made_rows
             .iter()
             .find(|r| r.split(',').next() == Some(time))
@@ -447,5 +475,5 @@ fn the_start_of_a_shipped_les_case_is_reproduced_bit_for_bit() {
         assert_eq!(*mine, row, "the sample at t = {time} s");
         compared += 1;
     }
-    assert!(compared >= 2, "compared {compared} samples");
+    compared
 }

@@ -108,7 +108,8 @@ commit_new() {
     | awk '{print $2}' | grep -E '(\.csv|sweep\.json|table\.nc)$'
     git ls-files --deleted -- "$dir/cases/*.checkpoint.bin") || true)
   [ -z "$new" ] && return 0
-  ids=$(echo "$new" | grep -o 'c[0-9]*\.csv' | sed 's/\.csv//' | tr '\n' ' ' || true)
+  # A landed case writes its row and its series: name it once.
+  ids=$(echo "$new" | grep -o 'c[0-9]*\.csv' | sed 's/\.csv//' | sort -u | paste -sd' ' - || true)
   # --only: commit just these files, whatever else is staged.
   git add -- $new && git commit -q --only -m "Sweep: ${ids:-manifest or table} landed ($dir)" -- $new \
     && echo "$(date -u +%FT%TZ) committed ${ids:-manifest or table}"

@@ -109,6 +109,12 @@ $bin merge data/les-table --out data/les-table-long --partial --window auto
 $bin merge data/les-bonds --out data/les-bonds-long --partial --window auto
 $bin merge data/les-cohesion-u06 --out data/les-cohesion-u06-long --partial --window auto
 $bin merge data/les-sorting --out data/les-sorting-long --partial --window auto
+# The LES table with the grains' sub-grid velocity split by flux
+# (validation/sweeps/les-table-flux.toml, in progress), re-averaged the same
+# way: the reference the default column is judged by (README, "A sub-grid
+# velocity split by flux").
+rm -rf data/les-table-flux-long
+$bin merge data/les-table-flux --out data/les-table-flux-long --partial --window auto
 # The near-bed resolution study with light parcels (validation/sweeps/
 # les-resolution-light.toml), re-averaged the same way.
 rm -rf data/les-resolution-light-long
